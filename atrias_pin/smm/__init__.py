@@ -1,0 +1,1 @@
+"""Layer 1: the spring-mass model (numpy/scipy only)."""
