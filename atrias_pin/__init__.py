@@ -1,0 +1,15 @@
+"""atrias-pin: the ATRIAS biped on its boom in Pinocchio, its spring-mass model policies, the paper's
+controller and a simulator ("Robust Spring Mass Model Running for a Physical Bipedal Robot").
+
+Subpackages: ``model`` (URDF, Pinocchio, eq. 4 terms), ``smm`` (spring-mass model, numpy/scipy only),
+``control``, ``sim``, ``logs``, ``viz``, ``experiments``. ``load_robot`` is re-exported here.
+"""
+
+__version__ = "0.1.0"
+
+
+def load_robot(preset="paper", urdf=None):
+    """Load ATRIAS on its boom; see :func:`atrias_pin.model.load_robot`."""
+    from .model import load_robot as _load
+
+    return _load(preset, urdf)

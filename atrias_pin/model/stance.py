@@ -1,0 +1,202 @@
+"""The terms of the paper's eq. (4), computed from the full Pinocchio model with its loop closures.
+
+Reduction (documented in docs/model.md): in stance the paper's coordinates are
+
+    y = [x, z, L, gamma, theta]: COM travel and height (sagittal frame), stance-leg length (hip to
+        foot), global stance-leg angle gamma = theta + phi, torso pitch theta.
+
+They are a smooth change of coordinates of five independent joints of the full model,
+
+    p = [boom_yaw, boom_roll, torso_pitch, <side>_thigh_front, <side>_thigh_back],
+
+and every other DOF is *held*: the swing leg and both abduction joints keep their current angle with
+zero velocity and acceleration, and the four rotors are held, so that each spring torque reacts on the
+hip shaft (the rotor in equilibrium: motor torque = spring torque). The four-bar's dependent joints
+follow p exactly (parallelogram: q = A p with a constant A). Then, on the full model,
+
+    M_p = A^T M A,   h_p = -A^T (C(q, A pdot) A pdot + g(q))   (Pinocchio CRBA / RNEA, counterweight
+    included),  S_p = A^T [e_front e_back],  J_p = J_foot A,
+
+and with T = dy/dp and (Tdot pdot) the drift of y, the paper's terms are
+
+    M = T^-T M_p T^-1,  h = T^-T (h_p + M_p T^-1 Tdot pdot),  S = T^-T S_p,  J = J_p T^-1,
+    Jdot ydot = Jdot_p pdot - J Tdot pdot.
+
+Signs follow eq. (4) as printed: M ydd = h + S tau + J^T F, J ydd = -Jdot ydot, with F the ground
+reaction force on the foot (sagittal x, z) and tau = (tau_front, tau_back) the spring torques on the
+segments. So ``h`` is minus Pinocchio's nonlinear effects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .urdf import SIDES
+from .wholebody import (LWA, counterweight_force, robot_com_world, robot_root_joint,
+                        sagittal_jacobian, sagittal_point)
+
+STANCE_COORDINATES = ("com_x", "com_z", "leg_length", "leg_angle_global", "torso_pitch")
+
+
+@dataclass(frozen=True)
+class StanceTerms:
+    """Terms of eq. (4) in the coordinates y = [x, z, L, gamma, theta] (``STANCE_COORDINATES``).
+
+    ``M`` (5x5, kg and kg m^2), ``h`` (5), ``J`` (2x5), ``Jdot_v`` (2: Jdot ydot), ``S`` (5x2),
+    the current ``y`` and ``ydot``, the change of coordinates ``T`` = dy/dp and its drift ``Tdot_v``,
+    and the reduced joint-space terms ``M_p``, ``h_p``, ``S_p``, ``J_p``, ``Jdot_p_v`` with the joint
+    names ``p_joints``.
+    """
+
+    side: str
+    M: np.ndarray
+    h: np.ndarray
+    J: np.ndarray
+    Jdot_v: np.ndarray
+    S: np.ndarray
+    y: np.ndarray
+    ydot: np.ndarray
+    T: np.ndarray
+    Tdot_v: np.ndarray
+    M_p: np.ndarray
+    h_p: np.ndarray
+    S_p: np.ndarray
+    J_p: np.ndarray
+    Jdot_p_v: np.ndarray
+    p_joints: tuple[str, ...]
+
+
+def stance_joints(side: str) -> tuple[str, ...]:
+    """The five joints p of the stance reduction for ``side``."""
+    if side not in SIDES:
+        raise ValueError(f"side = {side!r}: must be one of {SIDES}")
+    return ("boom_yaw", "boom_roll", "torso_pitch", f"{side}_thigh_front", f"{side}_thigh_back")
+
+
+def reduction_matrix(robot, side: str) -> np.ndarray:
+    """A (nv x 5): full joint velocities produced by the five stance coordinates p."""
+    cols = [robot.independent_joints.index(n) for n in stance_joints(side)]
+    return robot.independent_matrix[:, cols]
+
+
+def stance_terms(robot, q, v, side: str) -> StanceTerms:
+    """M, h, J, Jdot*v and S of eq. (4) for the ``side`` leg in stance, from the full model.
+
+    ``q``, ``v``: full configuration and velocity (closure-consistent). The held DOF (swing leg,
+    abduction, rotors) are taken at their configuration in ``q`` with zero velocity; the velocities
+    of the five stance joints are read from ``v``. See the module docstring for the reduction.
+    """
+    model, data = robot.model, robot.data
+    joints = stance_joints(side)
+    A = reduction_matrix(robot, side)
+    pdot = np.array([v[robot.v_index[n]] for n in joints])
+    v_red = A @ pdot
+    ls = robot.params.geometry.segment_length
+
+    # joint-space terms of the reduced system
+    m_full = pin.crba(model, data, q)
+    m_full = np.triu(m_full) + np.triu(m_full, 1).T
+    M_p = A.T @ m_full @ A
+    nle = pin.nonLinearEffects(model, data, q, v_red) - counterweight_force(robot, q)
+    h_p = -A.T @ nle
+    S_p = A.T[:, [robot.v_index[f"{side}_thigh_front"], robot.v_index[f"{side}_thigh_back"]]]
+
+    # foot Jacobian and drift (kinematics with zero joint acceleration)
+    fid = robot.frame_id[f"{side}_foot"]
+    pin.forwardKinematics(model, data, q, v_red, np.zeros(model.nv))
+    pin.updateFramePlacement(model, data, fid)
+    foot = data.oMf[fid].translation.copy()
+    foot_v = pin.getFrameVelocity(model, data, fid, LWA).linear
+    foot_a = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
+    pin.computeJointJacobians(model, data, q)
+    jac_foot = pin.getFrameJacobian(model, data, fid, LWA)[:3]
+    J_p = sagittal_jacobian(robot, foot, jac_foot) @ A
+    _, _, foot_acc = sagittal_point(robot, foot, foot_v, foot_a)
+    Jdot_p_v = foot_acc
+
+    # change of coordinates y(p), T = dy/dp, drift Tdot pdot
+    root = robot_root_joint(robot)
+    com, vcom, acom = robot_com_world(robot, q, v_red, np.zeros(model.nv))
+    jac_com = pin.jacobianSubtreeCenterOfMass(model, data, q, root)
+    com_pos, com_vel, com_acc = sagittal_point(robot, com, vcom, acom)
+    J_com = sagittal_jacobian(robot, com, jac_com) @ A
+
+    tf, tb = q[robot.q_index[joints[3]]], q[robot.q_index[joints[4]]]
+    dtf, dtb = pdot[3], pdot[4]
+    rho, rho_dot = tb - tf, dtb - dtf
+    theta = q[robot.q_index["torso_pitch"]]
+    L = 2.0 * ls * np.cos(rho / 2.0)
+    gamma = theta + 0.5 * (tf + tb)
+    dL = ls * np.sin(rho / 2.0)
+    T = np.zeros((5, 5))
+    T[0:2] = J_com
+    T[2, 3], T[2, 4] = dL, -dL
+    T[3, 2], T[3, 3], T[3, 4] = 1.0, 0.5, 0.5
+    T[4, 2] = 1.0
+    Tdot_v = np.array([com_acc[0], com_acc[1], -0.5 * ls * np.cos(rho / 2.0) * rho_dot**2, 0.0, 0.0])
+    y = np.array([com_pos[0], com_pos[1], L, gamma, theta])
+    ydot = T @ pdot
+
+    # paper coordinates
+    T_inv = np.linalg.inv(T)
+    M = T_inv.T @ M_p @ T_inv
+    M = 0.5 * (M + M.T)
+    h = T_inv.T @ (h_p + M_p @ (T_inv @ Tdot_v))
+    S = T_inv.T @ S_p
+    J = J_p @ T_inv
+    Jdot_v = Jdot_p_v - J @ Tdot_v
+    return StanceTerms(side, M, h, J, Jdot_v, S, y, ydot, T, Tdot_v, M_p, h_p, S_p, J_p, Jdot_p_v,
+                       joints)
+
+
+@dataclass(frozen=True)
+class StanceSolution:
+    """Solution z of eq. (4): accelerations ``ydd`` = [xdd, zdd, Ldd, gammadd, thetadd] and the
+    segment torques ``tau`` = [tau_front, tau_back] (N m), with the 7-equation residual."""
+
+    ydd: np.ndarray
+    tau: np.ndarray
+    residual: float
+
+    @property
+    def z(self) -> np.ndarray:
+        """The paper's z = [xdd, ydd, Ldd, gammadd, thetadd, tau_f, tau_b]."""
+        return np.concatenate([self.ydd, self.tau])
+
+
+def stance_kkt(terms: StanceTerms):
+    """The 7x7 matrix and right-hand side of eq. (4) without the force term: (K, rhs0, B).
+
+    K z = rhs0 + B F with K = [[M, -S], [J, 0]], rhs0 = [h; -Jdot ydot], B = [J^T; 0].
+    """
+    K = np.zeros((7, 7))
+    K[:5, :5] = terms.M
+    K[:5, 5:] = -terms.S
+    K[5:, :5] = terms.J
+    rhs0 = np.concatenate([terms.h, -terms.Jdot_v])
+    B = np.vstack([terms.J.T, np.zeros((2, 2))])
+    return K, rhs0, B
+
+
+def solve_stance_inverse_dynamics(terms: StanceTerms, force) -> StanceSolution:
+    """Solve eq. (4) as written for the GRF ``force`` = [F_x, F_z] (N, sagittal frame, on the foot).
+
+    Returns the accelerations and the two segment (spring) torques that produce that GRF with the foot
+    held still. Raises ``ValueError`` for a non-finite force or a singular system (the leg straight:
+    splay 0 makes the leg force's moment arm vanish).
+    """
+    F = np.asarray(force, dtype=float).reshape(-1)
+    if F.shape != (2,) or not np.all(np.isfinite(F)):
+        raise ValueError(f"force = {force!r}: must be two finite numbers [F_x, F_z] in N")
+    K, rhs0, B = stance_kkt(terms)
+    rhs = rhs0 + B @ F
+    cond = np.linalg.cond(K)
+    if not np.isfinite(cond) or cond > 1e12:
+        raise ValueError(f"eq. (4) is singular here (condition number {cond:.3g}): the stance leg is "
+                         "at a four-bar singularity")
+    z = np.linalg.solve(K, rhs)
+    res = float(np.max(np.abs(K @ z - rhs)))
+    return StanceSolution(z[:5], z[5:], res)

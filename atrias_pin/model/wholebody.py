@@ -1,0 +1,352 @@
+"""Whole-body quantities in the sagittal (running) frame, configurations, gravity with the counterweight.
+
+The sagittal frame unrolls the boom circle: a world point P has travel ``x = R atan2(P_x, -P_y)`` (arc
+length at the travel radius R, the horizontal distance from the post to the pelvis centre when
+standing) and height ``z = P_z``. At boom yaw 0 the robot is at -y and runs towards +x.
+
+"Robot" quantities (COM, mass) are those of the subtree hanging from ``torso_pitch``: torso, hip
+shafts, legs and rotors; the boom parts are not part of the robot's COM but are part of the dynamics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import brentq
+
+from .fourbar import segment_angles
+from .urdf import SIDES
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+# ----------------------------------------------------------------------------------- sagittal map
+def _angle_derivatives(p):
+    """atan2(p_x, -p_y) with its gradient and Hessian w.r.t. (p_x, p_y)."""
+    px, py = float(p[0]), float(p[1])
+    r2 = px * px + py * py
+    ang = np.arctan2(px, -py)
+    grad = np.array([-py, px]) / r2
+    hxx = 2.0 * px * py / r2**2
+    hyy = -2.0 * px * py / r2**2
+    hxy = (py * py - px * px) / r2**2
+    return ang, grad, np.array([[hxx, hxy], [hxy, hyy]])
+
+
+def sagittal_point(robot, p, dp=None, ddp=None):
+    """Sagittal (x, z) of a world point, and optionally its rate and acceleration.
+
+    ``p``, ``dp``, ``ddp``: world position (m), velocity (m/s), acceleration (m/s^2). Returns
+    ``(pos, vel, acc)`` as 2-vectors (``vel``/``acc`` None if not given).
+    """
+    R = robot.travel_radius if hasattr(robot, "travel_radius") else 1.0
+    ang, grad, hess = _angle_derivatives(p)
+    pos = np.array([R * ang, p[2]])
+    vel = acc = None
+    if dp is not None:
+        vel = np.array([R * grad @ dp[:2], dp[2]])
+        if ddp is not None:
+            acc = np.array([R * (grad @ ddp[:2] + dp[:2] @ hess @ dp[:2]), ddp[2]])
+    return pos, vel, acc
+
+
+def sagittal_jacobian(robot, p, jac_world):
+    """Map a 3 x n world linear Jacobian of point ``p`` to the 2 x n sagittal (x, z) Jacobian."""
+    _, grad, _ = _angle_derivatives(p)
+    return np.vstack([robot.travel_radius * grad @ jac_world[:2], jac_world[2]])
+
+
+# ----------------------------------------------------------------------------------- COM, mass
+def robot_root_joint(robot) -> int:
+    """Pinocchio joint id of ``torso_pitch``: the robot's subtree root."""
+    return robot.model.getJointId("torso_pitch")
+
+
+def robot_mass(robot) -> float:
+    """Mass of the robot without the boom (kg), from the model."""
+    pin.computeSubtreeMasses(robot.model, robot.data)
+    return float(robot.data.mass[robot_root_joint(robot)])
+
+
+@dataclass(frozen=True)
+class ComState:
+    """Robot COM in the sagittal frame: position (m) and velocity (m/s)."""
+
+    x: float
+    z: float
+    vx: float
+    vz: float
+
+
+def robot_com_world(robot, q, v=None, a=None):
+    """World position, velocity and acceleration of the robot COM (torso subtree).
+
+    Runs forward kinematics with (q, v, a) and sums the bodies of the subtree. ``v``/``a`` None gives
+    None for the rate(s). With ``a = 0`` the acceleration is the drift (velocity-product) term.
+    """
+    model, data = robot.model, robot.data
+    if v is None:
+        pin.forwardKinematics(model, data, q)
+    elif a is None:
+        pin.forwardKinematics(model, data, q, v)
+    else:
+        pin.forwardKinematics(model, data, q, v, a)
+    total = 0.0
+    pos = np.zeros(3)
+    vel = np.zeros(3)
+    acc = np.zeros(3)
+    for i in model.subtrees[robot_root_joint(robot)]:
+        inertia = model.inertias[i]
+        m = inertia.mass
+        if m == 0.0:
+            continue
+        c = inertia.lever
+        rot = data.oMi[i].rotation
+        total += m
+        pos += m * data.oMi[i].act(c)
+        if v is not None:
+            w, lin = data.v[i].angular, data.v[i].linear
+            vc = lin + np.cross(w, c)
+            vel += m * (rot @ vc)
+            if a is not None:
+                acc += m * (rot @ (data.a[i].linear + np.cross(data.a[i].angular, c) + np.cross(w, vc)))
+    return pos / total, (vel / total if v is not None else None), \
+        (acc / total if a is not None else None)
+
+
+def com_state(robot, q, v=None) -> ComState:
+    """COM of the robot (torso subtree) in the sagittal frame, with its velocity if ``v`` is given."""
+    p, dp, _ = robot_com_world(robot, q, v)
+    pos, vel, _ = sagittal_point(robot, p, dp)
+    if vel is None:
+        return ComState(float(pos[0]), float(pos[1]), float("nan"), float("nan"))
+    return ComState(float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
+
+
+def com_jacobian(robot, q) -> np.ndarray:
+    """2 x nv sagittal Jacobian of the robot COM."""
+    j = robot_root_joint(robot)
+    jac = pin.jacobianSubtreeCenterOfMass(robot.model, robot.data, q, j)
+    return sagittal_jacobian(robot, robot.data.com[j], jac)
+
+
+def frame_sagittal(robot, q, v, frame: str):
+    """Sagittal position and velocity of a frame's origin (e.g. ``left_foot``)."""
+    fid = robot.frame_id[frame]
+    pin.forwardKinematics(robot.model, robot.data, q, v)
+    pin.updateFramePlacement(robot.model, robot.data, fid)
+    p = robot.data.oMf[fid].translation
+    dp = pin.getFrameVelocity(robot.model, robot.data, fid, LWA).linear
+    pos, vel, _ = sagittal_point(robot, p, dp)
+    return pos, vel
+
+
+# ----------------------------------------------------------------------------------- gravity
+def counterweight_force(robot, q) -> np.ndarray:
+    """Generalised force (nv) of the counterweight's gravity in ``force`` mode (zero in ``body``
+    mode, where the counterweight is a body of the model). Enters as tau_ext in M a + nle = tau +
+    tau_ext."""
+    if robot.counterweight_mode != "force" or robot.counterweight_mass == 0.0:
+        return np.zeros(robot.model.nv)
+    fid = robot.counterweight_frame
+    jac = pin.computeFrameJacobian(robot.model, robot.data, q, fid, LWA)[:3]
+    return jac.T @ np.array([0.0, 0.0, -robot.counterweight_mass * robot.gravity])
+
+
+def generalized_gravity(robot, q) -> np.ndarray:
+    """Gravity term g(q) (N m per joint) of M a + C v + g = tau, counterweight included."""
+    return pin.computeGeneralizedGravity(robot.model, robot.data, q) - counterweight_force(robot, q)
+
+
+def nonlinear_effects(robot, q, v) -> np.ndarray:
+    """C(q, v) v + g(q), counterweight included."""
+    return pin.nonLinearEffects(robot.model, robot.data, q, v) - counterweight_force(robot, q)
+
+
+def potential_energy(robot, q) -> float:
+    """Gravitational potential energy (J) of the whole model (robot, boom, counterweight)."""
+    e = pin.computePotentialEnergy(robot.model, robot.data, q)
+    if robot.counterweight_mode == "force":
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        z = robot.data.oMf[robot.counterweight_frame].translation[2]
+        e += robot.counterweight_mass * robot.gravity * z
+    return float(e)
+
+
+def mechanical_energy(robot, q, v) -> float:
+    """Kinetic (rotor armature included) plus potential energy (J) of the whole model."""
+    m = pin.crba(robot.model, robot.data, q)
+    m = np.triu(m) + np.triu(m, 1).T
+    return 0.5 * float(v @ m @ v) + potential_energy(robot, q)
+
+
+# ----------------------------------------------------------------------------------- configurations
+def full_configuration(robot, independent) -> np.ndarray:
+    """Full q (nq = 17) from the 13 independent coordinates, exactly (parallelogram closed form).
+
+    ``independent``: an array in ``robot.independent_joints`` order, or a mapping joint -> value
+    (missing joints are 0). The lower-leg and four-bar-link joints are +-(theta_back - theta_front).
+    """
+    return robot.independent_matrix @ _independent_vector(robot, independent)
+
+
+def full_velocity(robot, independent_velocity) -> np.ndarray:
+    """Full v (nv = 17) from the 13 independent velocities (the map is linear: v = A v_ind)."""
+    return robot.independent_matrix @ _independent_vector(robot, independent_velocity)
+
+
+def independent_coordinates(robot, q) -> np.ndarray:
+    """The 13 independent coordinates of a full configuration (inverse of full_configuration)."""
+    return np.array([q[robot.q_index[n]] for n in robot.independent_joints])
+
+
+def _independent_vector(robot, x) -> np.ndarray:
+    names = robot.independent_joints
+    if isinstance(x, dict):
+        unknown = set(x) - set(names)
+        if unknown:
+            raise ValueError(f"independent coordinates: unknown joint(s) {sorted(unknown)}; "
+                             f"allowed: {list(names)}")
+        return np.array([float(x.get(n, 0.0)) for n in names])
+    arr = np.asarray(x, dtype=float).reshape(-1)
+    if arr.shape != (len(names),):
+        raise ValueError(f"independent coordinates: expected {len(names)} values "
+                         f"({', '.join(names)}), got shape {np.shape(x)}")
+    return arr
+
+
+def leg_configuration(robot, side: str, leg_length: float, leg_angle: float = np.pi,
+                      abduction: float = 0.0) -> dict[str, float]:
+    """Independent coordinates of one leg (segments, and motors at zero spring deflection)."""
+    tf, tb = segment_angles(leg_length, leg_angle, robot.params.geometry.segment_length)
+    return {f"{side}_hip_abduction": abduction, f"{side}_thigh_front": float(tf),
+            f"{side}_thigh_back": float(tb), f"{side}_motor_front": float(tf),
+            f"{side}_motor_back": float(tb)}
+
+
+def foot_bottom_heights(robot, q) -> dict[str, float]:
+    """Height (m) of the lowest point of each foot sphere."""
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    r = robot.params.geometry.foot_radius
+    return {s: float(robot.data.oMf[robot.frame_id[f"{s}_foot"]].translation[2] - r) for s in SIDES}
+
+
+def standing_configuration(robot, leg_length: float = 0.9, ground_height: float = 0.0,
+                           torso_pitch: float = 0.0, boom_yaw: float = 0.0,
+                           swing_leg_length: float | None = None, swing_side: str = "right"):
+    """A closure-consistent configuration with the lower foot touching ``ground_height``.
+
+    Both legs straight down (phi = pi) at ``leg_length`` (or the ``swing_side`` leg at
+    ``swing_leg_length``), motors at zero spring deflection; the boom roll is solved so the lowest
+    foot point is at the ground.
+    """
+    if swing_side not in SIDES:
+        raise ValueError(f"swing_side = {swing_side!r}: must be one of {SIDES}")
+    coords: dict[str, float] = {"boom_yaw": boom_yaw, "torso_pitch": torso_pitch}
+    for side in SIDES:
+        L = swing_leg_length if (side == swing_side and swing_leg_length is not None) else leg_length
+        coords.update(leg_configuration(robot, side, L))
+
+    def gap(roll):
+        coords["boom_roll"] = roll
+        return min(foot_bottom_heights(robot, full_configuration(robot, coords)).values()) - ground_height
+
+    lo, hi = robot.model.lowerPositionLimit[robot.q_index["boom_roll"]], \
+        robot.model.upperPositionLimit[robot.q_index["boom_roll"]]
+    if gap(lo) > 0 or gap(hi) < 0:
+        raise ValueError(f"ground_height = {ground_height} m with leg_length = {leg_length} m: "
+                         "the boom cannot bring the foot to that height")
+    coords["boom_roll"] = brentq(gap, lo, hi, xtol=1e-14)
+    return full_configuration(robot, coords)
+
+
+def travel_radius(robot) -> float:
+    """Horizontal distance (m) from the boom post to the pelvis centre in the standing configuration.
+
+    The sagittal travel x is arc length at this radius.
+    """
+    q = standing_configuration(robot)
+    pin.forwardKinematics(robot.model, robot.data, q)
+    p = robot.data.oMi[robot.model.getJointId("left_hip_abduction")].translation
+    return float(np.hypot(p[0], p[1]))
+
+
+# ----------------------------------------------------------------------------------- SMM equivalents
+@dataclass(frozen=True)
+class EffectivePointMass:
+    """The boom-mounted robot seen as a point mass at its COM, for vertical motion (boom roll).
+
+    ``mass`` (kg): generalised roll inertia over (dz_com/droll)^2 with every other joint held;
+    ``weight`` (N): generalised roll gravity load over dz_com/droll (counterweight included);
+    ``gravity`` (m/s^2) = weight / mass, the effective gravity of the spring-mass model on the boom.
+    """
+
+    mass: float
+    weight: float
+    gravity: float
+
+
+def effective_point_mass(robot, q=None) -> EffectivePointMass:
+    """Effective mass, weight and gravity of the robot on the boom (default: standing config)."""
+    if q is None:
+        q = standing_configuration(robot)
+    i = robot.v_index["boom_roll"]
+    m = pin.crba(robot.model, robot.data, q)
+    dz = com_jacobian(robot, q)[1, i]
+    g = generalized_gravity(robot, q)[i]
+    mass = float(m[i, i] / dz**2)
+    weight = float(g / dz)
+    return EffectivePointMass(mass, weight, weight / mass)
+
+
+def smm_energy(robot, q, v, point_mass: EffectivePointMass | None = None,
+               ground_height: float = 0.0) -> float:
+    """Spring-mass-equivalent energy E = m (xdot^2 + zdot^2)/2 + m g_eff (z - ground) (J).
+
+    m and g_eff are the robot's effective point mass on the boom (:func:`effective_point_mass`,
+    standing configuration unless given); x, z are the COM's sagittal coordinates (paper III-D2).
+    """
+    pm = point_mass if point_mass is not None else robot_effective_point_mass(robot)
+    c = com_state(robot, q, v)
+    return 0.5 * pm.mass * (c.vx**2 + c.vz**2) + pm.mass * pm.gravity * (c.z - ground_height)
+
+
+def robot_effective_point_mass(robot) -> EffectivePointMass:
+    """Cached :func:`effective_point_mass` at the standing configuration."""
+    pm = getattr(robot, "_point_mass", None)
+    if pm is None:
+        pm = effective_point_mass(robot)
+        robot._point_mass = pm
+    return pm
+
+
+def random_configuration(robot, rng: np.random.Generator, max_pitch: float = 0.5,
+                         max_spring_deflection: float = 0.05):
+    """A random closure-consistent configuration inside the joint limits (for tests and studies).
+
+    Leg angles phi within +-0.6 rad of straight down, splay inside its limits, both segments inside
+    their ranges (rejection sampling), abduction inside its limits, motors within
+    ``max_spring_deflection`` (rad) of their segment.
+    """
+    lim = robot.params.limits
+    coords: dict[str, float] = {
+        "boom_yaw": rng.uniform(-np.pi, np.pi),
+        "boom_roll": rng.uniform(-0.2, 0.4),
+        "torso_pitch": rng.uniform(-max_pitch, max_pitch),
+    }
+    for side in SIDES:
+        while True:
+            phi = rng.uniform(np.pi - 0.6, np.pi + 0.6)
+            rho = np.radians(rng.uniform(*lim.splay_deg))
+            tf, tb = phi - rho / 2, phi + rho / 2
+            if (np.radians(lim.thigh_deg[0]) < tf < np.radians(lim.thigh_deg[1])
+                    and np.radians(lim.shin_deg[0]) < tb < np.radians(lim.shin_deg[1])):
+                break
+        coords[f"{side}_hip_abduction"] = np.radians(rng.uniform(*lim.abduction_deg))
+        coords[f"{side}_thigh_front"] = tf
+        coords[f"{side}_thigh_back"] = tb
+        coords[f"{side}_motor_front"] = tf + rng.uniform(-1, 1) * max_spring_deflection
+        coords[f"{side}_motor_back"] = tb + rng.uniform(-1, 1) * max_spring_deflection
+    return full_configuration(robot, coords)
