@@ -233,21 +233,29 @@ def foot_bottom_heights(robot, q) -> dict[str, float]:
     return {s: float(robot.data.oMf[robot.frame_id[f"{s}_foot"]].translation[2] - r) for s in SIDES}
 
 
+#: Leg angles (rad, relative to the torso) of the default standing pose: the left foot slightly
+#: ahead, the right behind (0.2 rad each). With point feet side by side the robot on its boom is an
+#: inverted pendulum about the feet; splitting them makes hip and feet a rigid triangle.
+STANDING_LEG_ANGLES = {"left": np.pi - 0.2, "right": np.pi + 0.2}
+
+
 def standing_configuration(robot, leg_length: float = 0.9, ground_height: float = 0.0,
                            torso_pitch: float = 0.0, boom_yaw: float = 0.0,
-                           swing_leg_length: float | None = None, swing_side: str = "right"):
+                           swing_leg_length: float | None = None, swing_side: str = "right",
+                           leg_angles: dict[str, float] | None = None):
     """A closure-consistent configuration with the lower foot touching ``ground_height``.
 
-    Both legs straight down (phi = pi) at ``leg_length`` (or the ``swing_side`` leg at
-    ``swing_leg_length``), motors at zero spring deflection; the boom roll is solved so the lowest
-    foot point is at the ground.
+    Legs at ``leg_length`` (m; the ``swing_side`` leg at ``swing_leg_length`` if given) and at
+    ``leg_angles`` (rad, relative to the torso; default :data:`STANDING_LEG_ANGLES`), motors at zero
+    spring deflection; the boom roll is solved so the lowest foot point is at the ground.
     """
     if swing_side not in SIDES:
         raise ValueError(f"swing_side = {swing_side!r}: must be one of {SIDES}")
+    angles = dict(STANDING_LEG_ANGLES if leg_angles is None else leg_angles)
     coords: dict[str, float] = {"boom_yaw": boom_yaw, "torso_pitch": torso_pitch}
     for side in SIDES:
         L = swing_leg_length if (side == swing_side and swing_leg_length is not None) else leg_length
-        coords.update(leg_configuration(robot, side, L))
+        coords.update(leg_configuration(robot, side, L, angles[side]))
 
     def gap(roll):
         coords["boom_roll"] = roll

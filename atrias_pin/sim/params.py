@@ -1,0 +1,151 @@
+"""Simulator parameters (ground, hard stops, sensors, stepping) as frozen validated dataclasses.
+
+They come from the same preset TOML as the robot (tables ``[ground]``, ``[hard_stops]``,
+``[sensors]``, ``[sim]``) and are recorded in every run's metadata.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..model.params import ParameterError, _check_finite, _check_positive, load_preset_dict
+
+
+def _pos(**kw):
+    return field(metadata={"rule": _check_positive}, **kw)
+
+
+def _nonneg(**kw):
+    return field(metadata={"rule": lambda n, v: _check_positive(n, v, allow_zero=True)}, **kw)
+
+
+class _Section:
+    _table = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            rule = f.metadata.get("rule")
+            if rule is not None:
+                object.__setattr__(self, f.name, rule(f"{self._table}.{f.name}", getattr(self, f.name)))
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]):
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"{cls._table}: must be a table, got {data!r}")
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ParameterError(f"{cls._table}: unknown key(s) {sorted(unknown)}; allowed: {sorted(names)}")
+        missing = names - set(data)
+        if missing:
+            raise ParameterError(f"{cls._table}: missing key(s) {sorted(missing)}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class GroundParams(_Section):
+    """Compliant ground (sheet section 5). Stiffness N/m, speeds m/s."""
+
+    normal_stiffness: float = _pos()
+    normal_vmax: float = _pos()
+    tangential_stiffness: float = _pos()
+    tangential_vmax: float = _pos()
+    mu_stick: float = _pos()
+    mu_slide: float = _pos()
+    v_limit: float = _pos()
+    _table = "ground"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.mu_slide > self.mu_stick:
+            raise ParameterError(f"ground.mu_slide = {self.mu_slide}: must be <= ground.mu_stick = "
+                                 f"{self.mu_stick}")
+
+
+@dataclass(frozen=True)
+class HardStopParams(_Section):
+    """Joint hard stops: the ground's law in joint space (N m/rad, rad/s, deg)."""
+
+    stiffness: float = _pos()
+    vmax: float = _pos()
+    max_penetration_deg: float = _pos()
+    _table = "hard_stops"
+
+
+@dataclass(frozen=True)
+class SensorParams(_Section):
+    """Encoder noise: standard deviation (rad) of the Gaussian noise on every channel."""
+
+    noise_std: float = _nonneg()
+    _table = "sensors"
+
+
+@dataclass(frozen=True)
+class StepParams(_Section):
+    """Stepping: plant step ``dt`` and controller period ``control_dt`` (s), logging decimation and
+    stop conditions."""
+
+    dt: float = _pos()
+    control_dt: float = _pos()
+    fall_height: float = _pos()
+    max_pitch_deg: float = _pos()
+    max_speed: float = _pos()
+    log_every: int = 1
+    _table = "sim"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        ratio = self.control_dt / self.dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ParameterError(
+                f"sim.dt = {self.dt}: must divide sim.control_dt = {self.control_dt} into a whole "
+                f"number of plant steps (e.g. {self.control_dt / 2:g} or {self.control_dt:g})")
+        if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
+            raise ParameterError(f"sim.log_every = {self.log_every!r}: must be a whole number >= 1")
+
+    @property
+    def substeps(self) -> int:
+        """Plant steps per control period."""
+        return int(round(self.control_dt / self.dt))
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """All simulator parameters of a preset."""
+
+    ground: GroundParams
+    hard_stops: HardStopParams
+    sensors: SensorParams
+    step: StepParams
+
+    def to_dict(self) -> dict:
+        """Plain dict (for run metadata)."""
+        return {"ground": asdict(self.ground), "hard_stops": asdict(self.hard_stops),
+                "sensors": asdict(self.sensors), "sim": asdict(self.step)}
+
+    def with_step(self, **changes) -> "SimParams":
+        """A copy with some ``[sim]`` values changed (validated)."""
+        return replace(self, step=StepParams(**{**asdict(self.step), **changes}))
+
+
+def sim_params_from_dict(preset: Mapping[str, Any]) -> SimParams:
+    """Build and validate :class:`SimParams` from a parsed preset."""
+    tables = {"ground": GroundParams, "hard_stops": HardStopParams, "sensors": SensorParams,
+              "sim": StepParams}
+    out = {}
+    for key, cls in tables.items():
+        if key not in preset:
+            raise ParameterError(f"preset has no [{key}] table")
+        out[key] = cls.from_mapping(preset[key])
+    return SimParams(out["ground"], out["hard_stops"], out["sensors"], out["sim"])
+
+
+def load_sim_params(preset: str | Path = "paper") -> SimParams:
+    """Simulator parameters of a preset (name or TOML path)."""
+    return sim_params_from_dict(load_preset_dict(preset))
+
+
+__all__ = ["GroundParams", "HardStopParams", "SensorParams", "StepParams", "SimParams",
+           "sim_params_from_dict", "load_sim_params", "_check_finite"]

@@ -1,0 +1,162 @@
+"""Terrain: ground height (m) versus travel x along the boom circle (arc length at the travel radius).
+
+A foot touches the top surface of the tile under it (the tiles' side faces are not modelled).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class TerrainError(ValueError):
+    """Bad terrain parameters or a malformed terrain CSV (the message names the line)."""
+
+
+class Terrain:
+    """Base class: ``height(x)`` (m) for travel ``x`` (m, scalar or array) and a JSON description."""
+
+    def height(self, x):
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class FlatTerrain(Terrain):
+    """Level ground at ``height`` (m)."""
+
+    height_m: float = 0.0
+
+    def height(self, x):
+        return np.zeros_like(np.asarray(x, dtype=float)) + self.height_m if np.ndim(x) else self.height_m
+
+    def describe(self) -> dict:
+        return {"kind": "flat", "height": self.height_m}
+
+
+@dataclass(frozen=True)
+class PiecewiseTerrain(Terrain):
+    """Piecewise-constant ground: ``heights[i]`` on ``[x_starts[i], x_starts[i+1])`` (m).
+
+    Before the first start the height is ``heights[0]``; after the last start it stays at
+    ``heights[-1]``, unless ``period`` is given, in which case the profile repeats every ``period``
+    metres of travel (the boom circle closes on itself).
+    """
+
+    x_starts: tuple[float, ...]
+    heights: tuple[float, ...]
+    period: float | None = None
+    kind: str = "piecewise"
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        xs = np.asarray(self.x_starts, dtype=float)
+        hs = np.asarray(self.heights, dtype=float)
+        if xs.ndim != 1 or xs.size == 0 or xs.shape != hs.shape:
+            raise TerrainError("x_starts and heights must be non-empty lists of equal length")
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(hs))):
+            raise TerrainError("x_starts and heights must be finite")
+        if np.any(np.diff(xs) <= 0):
+            i = int(np.argmax(np.diff(xs) <= 0))
+            raise TerrainError(f"x_starts must increase strictly: x_starts[{i + 1}] = {xs[i + 1]} "
+                               f"after {xs[i]}")
+        if self.period is not None and not (self.period > xs[-1] - xs[0]):
+            raise TerrainError(f"period = {self.period}: must exceed the profile length "
+                               f"{xs[-1] - xs[0]} m")
+        object.__setattr__(self, "_xs", xs)
+        object.__setattr__(self, "_hs", hs)
+
+    def height(self, x):
+        xa = np.asarray(x, dtype=float)
+        if self.period is not None:
+            xa = self._xs[0] + np.mod(xa - self._xs[0], self.period)
+        idx = np.clip(np.searchsorted(self._xs, xa, side="right") - 1, 0, len(self._hs) - 1)
+        out = self._hs[idx]
+        return out if np.ndim(x) else float(out)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "x_starts": list(map(float, self.x_starts)),
+                "heights": list(map(float, self.heights)), "period": self.period,
+                "source": self.source}
+
+
+def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2, seed: int = 0,
+                 tile_angle_deg: float = 30.0, flat_start: float = 2.0, laps: int = 1) -> PiecewiseTerrain:
+    """Random tiles along the boom circle (the authors' rough terrain, sheet section 5).
+
+    ``tile_angle_deg`` of boom yaw per tile (30 deg: 12 tiles a lap) at ``travel_radius`` (m);
+    heights uniform in [-amplitude, +amplitude] * ``leg_length`` (amplitude as a fraction of l0);
+    the first ``flat_start`` metres are level (height 0) so a run can start on flat ground. The
+    profile repeats every lap (``laps`` laps of independent tiles).
+    """
+    for name, val in (("travel_radius", travel_radius), ("leg_length", leg_length),
+                      ("tile_angle_deg", tile_angle_deg)):
+        if not (math.isfinite(val) and val > 0):
+            raise TerrainError(f"{name} = {val!r}: must be finite and > 0")
+    if not (math.isfinite(amplitude) and 0 <= amplitude < 1):
+        raise TerrainError(f"amplitude = {amplitude!r}: must be a fraction of the leg length in [0, 1)")
+    if not (math.isfinite(flat_start) and flat_start >= 0):
+        raise TerrainError(f"flat_start = {flat_start!r}: must be >= 0 m")
+    if int(laps) != laps or laps < 1:
+        raise TerrainError(f"laps = {laps!r}: must be a whole number >= 1")
+    rng = np.random.default_rng(seed)
+    tile = travel_radius * math.radians(tile_angle_deg)
+    lap = 2 * math.pi * travel_radius
+    n = int(round(laps * lap / tile))
+    starts = [0.0] + [flat_start + i * tile for i in range(n) if flat_start + i * tile < laps * lap]
+    heights = [0.0] + list(rng.uniform(-amplitude, amplitude, size=len(starts) - 1) * leg_length)
+    if flat_start == 0.0:
+        starts, heights = starts[1:], heights[1:]
+    terr = PiecewiseTerrain(tuple(starts), tuple(heights), period=laps * lap, kind="tiles",
+                            source=f"random_tiles(amplitude={amplitude}, seed={seed}, "
+                                   f"tile_angle_deg={tile_angle_deg})")
+    return terr
+
+
+def terrain_from_csv(path: str | Path) -> PiecewiseTerrain:
+    """Piecewise-constant terrain from a CSV with header ``x_start,height`` (metres).
+
+    Raises :class:`TerrainError` naming the file and line for a bad header, a non-numeric or
+    non-finite cell, or an unsorted / duplicate ``x_start``.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise TerrainError(f"terrain file {str(p)!r}: no such file")
+    xs: list[float] = []
+    hs: list[float] = []
+    with p.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or [h.strip() for h in header] != ["x_start", "height"]:
+            raise TerrainError(f"{p}: line 1: header must be 'x_start,height', got "
+                               f"{','.join(header) if header else '(empty file)'!r}")
+        for row in reader:
+            line = reader.line_num
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != 2:
+                raise TerrainError(f"{p}: line {line}: expected 2 cells (x_start,height), got {len(row)}")
+            vals = []
+            for name, cell in zip(("x_start", "height"), row):
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise TerrainError(f"{p}: line {line}: {name} = {cell.strip()!r} is not a number") from None
+                if not math.isfinite(v):
+                    raise TerrainError(f"{p}: line {line}: {name} = {cell.strip()!r} must be finite")
+                vals.append(v)
+            if xs and vals[0] <= xs[-1]:
+                what = "duplicate" if vals[0] == xs[-1] else "unsorted"
+                raise TerrainError(f"{p}: line {line}: {what} x_start = {vals[0]} (previous {xs[-1]}); "
+                                   "x_start must increase strictly")
+            xs.append(vals[0])
+            hs.append(vals[1])
+    if not xs:
+        raise TerrainError(f"{p}: no data rows after the header")
+    return PiecewiseTerrain(tuple(xs), tuple(hs), kind="csv", source=str(p))
