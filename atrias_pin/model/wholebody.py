@@ -118,8 +118,10 @@ def robot_com_world(robot, q, v=None, a=None):
 
 def com_state(robot, q, v=None) -> ComState:
     """COM of the robot (torso subtree) in the sagittal frame, with its velocity if ``v`` is given."""
-    p, dp, _ = robot_com_world(robot, q, v)
-    pos, vel, _ = sagittal_point(robot, p, dp)
+    j = robot_root_joint(robot)
+    jac = pin.jacobianSubtreeCenterOfMass(robot.model, robot.data, q, j)
+    p = robot.data.com[j]
+    pos, vel, _ = sagittal_point(robot, p, None if v is None else jac @ v)
     if vel is None:
         return ComState(float(pos[0]), float(pos[1]), float("nan"), float("nan"))
     return ComState(float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))

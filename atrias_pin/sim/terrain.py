@@ -13,6 +13,10 @@ from pathlib import Path
 import numpy as np
 
 
+#: The paper's spring-mass rest length l0 (m): terrain amplitudes are fractions of it (+-20 % of l0).
+PAPER_REST_LENGTH = 1.037112
+
+
 class TerrainError(ValueError):
     """Bad terrain parameters or a malformed terrain CSV (the message names the line)."""
 
@@ -92,8 +96,9 @@ def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2
 
     ``tile_angle_deg`` of boom yaw per tile (30 deg: 12 tiles a lap) at ``travel_radius`` (m);
     heights uniform in [-amplitude, +amplitude] * ``leg_length`` (amplitude as a fraction of l0);
-    the first ``flat_start`` metres are level (height 0) so a run can start on flat ground. The
-    profile repeats every lap (``laps`` laps of independent tiles).
+    the first ``flat_start`` metres and the last metre before the lap closes are level (height 0),
+    so a run can start on flat ground with its feet on either side of x = 0. The profile repeats
+    every lap (``laps`` laps of independent tiles).
     """
     for name, val in (("travel_radius", travel_radius), ("leg_length", leg_length),
                       ("tile_angle_deg", tile_angle_deg)):
@@ -108,11 +113,14 @@ def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2
     rng = np.random.default_rng(seed)
     tile = travel_radius * math.radians(tile_angle_deg)
     lap = 2 * math.pi * travel_radius
-    n = int(round(laps * lap / tile))
-    starts = [0.0] + [flat_start + i * tile for i in range(n) if flat_start + i * tile < laps * lap]
+    end = laps * lap - 1.0  # level run-out before the profile wraps to x = 0
+    n = int(math.ceil((end - flat_start) / tile))
+    starts = [0.0] + [flat_start + i * tile for i in range(n) if flat_start + i * tile < end]
     heights = [0.0] + list(rng.uniform(-amplitude, amplitude, size=len(starts) - 1) * leg_length)
     if flat_start == 0.0:
         starts, heights = starts[1:], heights[1:]
+    starts.append(end)
+    heights.append(0.0)
     terr = PiecewiseTerrain(tuple(starts), tuple(heights), period=laps * lap, kind="tiles",
                             source=f"random_tiles(amplitude={amplitude}, seed={seed}, "
                                    f"tile_angle_deg={tile_angle_deg})")

@@ -1,0 +1,12 @@
+"""The simulator: plant (Pinocchio multibody with exact four-bar closures, ground, hard stops,
+actuators), terrain, sensors and the runner that writes run directories."""
+
+from .ground import ContactForce, FootContact, evaluate_contact
+from .params import (GroundParams, HardStopParams, SensorParams, SimParams, StepParams,
+                     load_sim_params, sim_params_from_dict)
+from .plant import IdealActuators, Plant, PlantError, PlantState
+from .runner import RunResult, SimulationInputError, simulate
+from .terrain import (FlatTerrain, PiecewiseTerrain, Terrain, TerrainError, random_tiles,
+                      terrain_from_csv)
+
+__all__ = [n for n in dir() if not n.startswith("_")]
