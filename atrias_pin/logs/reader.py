@@ -1,0 +1,216 @@
+"""Reading run directories: finished, failed, killed, or still being written."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from . import schema
+from .errors import RunDirectoryError
+
+__all__ = ["RunDirectory", "read_run", "is_run_directory", "find_runs"]
+
+_ARROW_TYPES = {"float64": pa.float64(), "string": pa.string()}
+
+
+def _load_metadata(path: Path) -> dict[str, Any]:
+    """metadata.json of run directory ``path``; RunDirectoryError if it is not a run."""
+    meta_path = path / schema.METADATA_FILE
+    if not meta_path.is_file():
+        raise RunDirectoryError(
+            f"{str(path)!r} is not a run directory: it has no {schema.METADATA_FILE}")
+    try:
+        metadata = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise RunDirectoryError(
+            f"{str(meta_path)!r} cannot be read as JSON: {exc}") from exc
+    if not isinstance(metadata, dict) or metadata.get("format") != schema.FORMAT_NAME:
+        found = metadata.get("format") if isinstance(metadata, dict) else type(metadata).__name__
+        raise RunDirectoryError(
+            f"{str(path)!r} is not a run directory: {schema.METADATA_FILE} has format "
+            f"{found!r}, expected {schema.FORMAT_NAME!r}")
+    return metadata
+
+
+def is_run_directory(path: str | os.PathLike) -> bool:
+    """True if ``path`` is a directory with an atrias-pin ``metadata.json`` (any status)."""
+    try:
+        _load_metadata(Path(path))
+    except (RunDirectoryError, OSError):
+        return False
+    return True
+
+
+def find_runs(root: str | os.PathLike) -> list[Path]:
+    """Run directories at or below ``root``, sorted by path (does not look inside runs)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise RunDirectoryError(f"find_runs: root {str(root)!r} is not a directory")
+    found: list[Path] = []
+    for directory, subdirs, _files in os.walk(root):
+        if is_run_directory(directory):
+            found.append(Path(directory))
+            subdirs.clear()
+        else:
+            subdirs.sort()
+    return sorted(found)
+
+
+class RunDirectory:
+    """A run directory opened for reading.
+
+    Attributes: ``path`` (Path), ``metadata`` (dict from metadata.json), ``status``
+    ("running" while written or after a kill, else the final status), ``status_reason``,
+    ``complete`` (True once the writer closed the run), ``log`` (per-tick pandas DataFrame,
+    read on first access), ``events`` (DataFrame with ``time``, ``event``, ``side`` and
+    state columns).
+
+    The log is read from ``log.parquet`` when it exists (written atomically on close);
+    otherwise from the part files in ``log.parquet.parts/`` (a killed or running writer),
+    in write order; otherwise it is empty, with the columns recorded in the metadata.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        path = Path(path)
+        if not path.exists():
+            raise RunDirectoryError(f"run directory {str(path)!r} does not exist")
+        if not path.is_dir():
+            raise RunDirectoryError(
+                f"{str(path)!r} is not a run directory: it is a file, not a directory")
+        self.path = path
+        self.metadata: dict[str, Any] = _load_metadata(path)
+        self._log: pd.DataFrame | None = None
+        self._events: pd.DataFrame | None = None
+
+    # ------------------------------------------------------------------ status
+
+    @property
+    def status(self) -> str:
+        """"running" (being written, or the writer was killed) or the final status:
+        "completed", "fell", "diverged", "interrupted", "error"."""
+        return str(self.metadata.get("status", schema.STATUS_RUNNING))
+
+    @property
+    def status_reason(self) -> str:
+        """Free text saying why the run ended with its status ("" if none)."""
+        return str(self.metadata.get("status_reason") or "")
+
+    @property
+    def complete(self) -> bool:
+        """True if the writer closed the run (any final status). False while it runs and
+        after a hard kill: then the log holds the rows flushed before the kill."""
+        return self.status in schema.FINAL_STATUSES
+
+    @property
+    def log_source(self) -> str | None:
+        """Where :attr:`log` comes from: "log.parquet", "log.parquet.parts", or None."""
+        if (self.path / schema.LOG_FILE).is_file():
+            return schema.LOG_FILE
+        if self._part_files():
+            return schema.LOG_PARTS_DIR
+        return None
+
+    def __repr__(self) -> str:
+        return f"RunDirectory({str(self.path)!r}, status={self.status!r}, complete={self.complete})"
+
+    # ------------------------------------------------------------------ log
+
+    def _part_files(self) -> list[Path]:
+        parts_dir = self.path / schema.LOG_PARTS_DIR
+        if not parts_dir.is_dir():
+            return []
+        indexed = [(index, entry) for entry in parts_dir.iterdir()
+                   if (index := schema.part_index(entry.name)) is not None]
+        return [entry for _, entry in sorted(indexed)]
+
+    def _recorded_schema(self) -> pa.Schema:
+        columns = self.metadata.get("columns") or {}
+        return pa.schema([(name, _ARROW_TYPES.get((spec or {}).get("dtype"), pa.float64()))
+                          for name, spec in columns.items()])
+
+    def read_log(self, columns: list[str] | None = None) -> pd.DataFrame:
+        """Read the per-tick log (or only ``columns``) as a DataFrame, one row per tick,
+        with a RangeIndex; not cached (see :attr:`log`)."""
+        if columns is not None:
+            columns = list(columns)
+        merged = self.path / schema.LOG_FILE
+        for attempt in range(2):
+            try:
+                if merged.is_file():
+                    return pq.read_table(merged, columns=columns).to_pandas()
+                parts = self._part_files()
+                if parts:
+                    tables = [pq.read_table(part, columns=columns) for part in parts]
+                    return pa.concat_tables(tables).to_pandas()
+                break
+            except FileNotFoundError as exc:
+                # A live writer closed the run between listing and reading the parts: the
+                # merged log.parquet exists now; read again.
+                if attempt or not merged.is_file():
+                    raise RunDirectoryError(
+                        f"run directory {str(self.path)!r}: cannot read the log: {exc}") from exc
+            except (OSError, pa.ArrowException) as exc:
+                raise RunDirectoryError(
+                    f"run directory {str(self.path)!r}: cannot read the log: {exc}") from exc
+        empty = self._recorded_schema().empty_table()
+        if columns is not None:
+            missing = [c for c in columns if c not in empty.column_names]
+            if missing:
+                raise RunDirectoryError(
+                    f"run directory {str(self.path)!r}: the log has no columns {missing}; "
+                    f"it has {empty.column_names}")
+            empty = empty.select(columns)
+        return empty.to_pandas()
+
+    @property
+    def log(self) -> pd.DataFrame:
+        """The per-tick log, one column per signal (read once, then cached)."""
+        if self._log is None:
+            self._log = self.read_log()
+        return self._log
+
+    @property
+    def columns(self) -> list[str]:
+        """Names of the log's columns (from the metadata, or the file schema)."""
+        recorded = self.metadata.get("columns")
+        if recorded:
+            return list(recorded)
+        merged = self.path / schema.LOG_FILE
+        if merged.is_file():
+            return list(pq.read_schema(merged).names)
+        parts = self._part_files()
+        return list(pq.read_schema(parts[0]).names) if parts else []
+
+    # ------------------------------------------------------------------ events
+
+    @property
+    def events(self) -> pd.DataFrame:
+        """The events table: ``time`` (s), ``event`` ("touchdown", "takeoff", "apex", ...),
+        ``side`` ("left", "right", ""), then float state columns (NaN where not given)."""
+        if self._events is None:
+            path = self.path / schema.EVENTS_FILE
+            if path.is_file():
+                try:
+                    self._events = pq.read_table(path).to_pandas()
+                except (OSError, pa.ArrowException) as exc:
+                    raise RunDirectoryError(f"{str(path)!r} cannot be read: {exc}") from exc
+            else:
+                self._events = pa.schema([
+                    (schema.EVENT_TIME, pa.float64()), (schema.EVENT_NAME, pa.string()),
+                    (schema.EVENT_SIDE, pa.string())]).empty_table().to_pandas()
+        return self._events
+
+
+def read_run(path: str | os.PathLike) -> RunDirectory:
+    """Open the run directory at ``path`` (see :class:`RunDirectory`).
+
+    Raises RunDirectoryError if ``path`` does not exist, is not a directory, or has no
+    (valid) metadata.json.
+    """
+    return RunDirectory(path)
