@@ -14,7 +14,7 @@ Column names (one column per signal, SI units, angles in radians)::
     tau.<actuator>            N*m    actuator torque
     grf.<side>.x, grf.<side>.z  N    ground reaction force on the <side> foot, world frame
     contact.<side>            -      contact state: "stick", "slip" or "none" (string column)
-    terrain_height.<side>     m      terrain height (world z) below the <side> foot
+    terrain_height.<side>     m      terrain height (world z) below the <side> foot (NaN if unknown)
     ctrl.<name>               -      controller signal, free name, unit chosen by the controller
 
 ``<side>`` is ``"left"`` or ``"right"``. Every number is stored as float64; ``contact.*``
