@@ -32,7 +32,7 @@ class StandingController:
     def __init__(self, control_dt: float = 1e-3, leg_length: float = 0.9,
                  leg_angles: dict | None = None, kp_leg: float = 2.0e4, kd_leg: float = 300.0,
                  weight: float = 360.0, kp_pitch: float = 1500.0, kd_pitch: float = 150.0,
-                 kp_split: float = 200.0, kd_split: float = 10.0, kp_abduction: float = 1000.0,
+                 kp_split: float = 200.0, kd_split: float = 40.0, kp_abduction: float = 1000.0,
                  kd_abduction: float = 56.6, segment_length: float = 0.5):
         for n, v in (("control_dt", control_dt), ("leg_length", leg_length), ("kp_leg", kp_leg),
                      ("kd_leg", kd_leg), ("kp_pitch", kp_pitch), ("kd_pitch", kd_pitch),

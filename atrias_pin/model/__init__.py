@@ -3,6 +3,8 @@
 from .fourbar import (force_moment_arm, foot_in_hip_frame, leg_force_and_hip_torque,
                       leg_length_and_angle, leg_length_rate, segment_angles, segment_torques,
                       swing_leg_targets, virtual_leg)
+from .mjcf import (MjcfExportError, apply_counterweight, load_mujoco_model, mujoco_joint_map,
+                   pinocchio_state, set_mujoco_state, to_mjcf)
 from .params import (ParameterError, PresetError, RobotParams, available_presets,
                      load_preset_dict, load_robot_params, robot_params_from_dict)
 from .robot import (INDEPENDENT_JOINTS, SEA_ACTUATORS, Closure, ClosureError, Robot, Transmission,
