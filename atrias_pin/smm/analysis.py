@@ -1,0 +1,341 @@
+"""Analyses of the spring-mass model: return maps, robustness over unobserved terrain, policy comparison.
+
+All analyses run on the batched integrator (:func:`atrias_pin.smm.batch.stride_batch`), so a grid or a
+set of terrain sequences costs one numpy loop per stride.  Heights are world-frame [m] with the ground
+of the first stride at 0; ground amplitudes are fractions of the leg rest length l0.
+
+Terrain model (:func:`terrain_run`): stride i lands on ground of height h_i = A l0 u_i with u_i drawn
+independently and uniformly from [-1, 1] by ``numpy.random.default_rng(seed)``; the model does not know
+h_i in advance (unobserved terrain).  Consecutive grounds can therefore differ by up to 2 A l0.  A run
+survives when every stride reaches its next apex.  The same seed gives the same normalised sequence u,
+scaled by A, so survival as a function of A is evaluated on one fixed terrain shape.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .batch import APEX, stride_batch
+from .dynamics import check_energy_reference
+from .errors import SMMParameterError
+from .params import SMMParams
+from .policies import as_policy
+
+__all__ = [
+    "ReturnMap",
+    "return_map",
+    "apex_sequence",
+    "TerrainRun",
+    "terrain_sequence",
+    "terrain_run",
+    "tolerated_amplitude",
+    "tolerated_step",
+    "apex_error_over_ground",
+    "strides_to_converge",
+]
+
+
+@dataclass(frozen=True)
+class ReturnMap:
+    """Apex return map on a grid: next apex [m] (NaN where the stride fails) and outcome codes.
+
+    Arrays have shape (len(apex_heights), len(ground_heights)).
+    """
+
+    apex_heights: np.ndarray
+    ground_heights: np.ndarray
+    apex_speeds: np.ndarray
+    next_apex_height: np.ndarray
+    next_apex_speed: np.ndarray
+    outcome: np.ndarray
+
+
+def return_map(
+    params: SMMParams,
+    policy,
+    apex_heights,
+    ground_heights=0.0,
+    *,
+    apex_speed=None,
+    system_energy: float | None = None,
+    energy_reference: str = "conserved",
+) -> ReturnMap:
+    """Apex return map y_{i+1}(y_i, h) over a grid of apex heights and ground heights (batched).
+
+    Give either ``apex_speed`` [m/s] (same for every apex) or ``system_energy`` [J]: then each apex has the
+    speed of that energy, v = sqrt(2 (E/m - g y)) (the classic 1-D SMM return map at fixed energy).
+    For ``"ground"`` the same energy is the E_sys the stance restores.
+
+    Returns:
+        :class:`ReturnMap`.
+    """
+    check_energy_reference(energy_reference)
+    ys = np.atleast_1d(np.asarray(apex_heights, dtype=float))
+    hs = np.atleast_1d(np.asarray(ground_heights, dtype=float))
+    if (apex_speed is None) == (system_energy is None):
+        raise SMMParameterError("give exactly one of apex_speed= or system_energy= to return_map")
+    Y, H = np.meshgrid(ys, hs, indexing="ij")
+    if system_energy is not None:
+        kin = system_energy / params.mass - params.gravity * Y
+        V = np.sqrt(np.where(kin >= 0, 2.0 * kin, np.nan))
+    else:
+        V = np.full_like(Y, float(apex_speed))
+    valid = np.isfinite(V)
+    out_h = np.full(Y.shape, np.nan)
+    out_v = np.full(Y.shape, np.nan)
+    code = np.full(Y.shape, 1, dtype=np.int8)
+    if np.any(valid):
+        kw = {}
+        if energy_reference == "ground" and system_energy is not None:
+            kw["system_energy"] = system_energy
+        r = stride_batch(
+            params, Y[valid], V[valid], H[valid], as_policy(policy), energy_reference=energy_reference, **kw
+        )
+        out_h[valid], out_v[valid], code[valid] = r.apex_height, r.apex_speed, r.outcome
+    return ReturnMap(ys, hs, V, out_h, out_v, code)
+
+
+def apex_sequence(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    n_strides: int,
+    *,
+    apex_speed: float | None = None,
+    system_energy: float | None = None,
+    grounds=None,
+    energy_reference: str = "conserved",
+) -> np.ndarray:
+    """Apex heights [m] of consecutive strides (world frame), NaN after a failure.
+
+    ``grounds``: landing ground height of each stride [m] (default flat, 0).  The first apex has
+    ``apex_speed`` or, with ``system_energy`` [J] in the conserved model, the speed of that energy.
+    """
+    if grounds is None:
+        grounds = np.zeros(n_strides)
+    grounds = np.asarray(grounds, dtype=float)
+    if apex_speed is None:
+        if system_energy is None:
+            raise SMMParameterError("give apex_speed= or system_energy=")
+        apex_speed = params.apex_speed_for_energy(system_energy, apex_height)
+    run = _terrain_batch(params, policy, apex_height, apex_speed, grounds[None, :], energy_reference)
+    return run[0][0]
+
+
+def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference):
+    """Run rows of ground sequences (M, n) in lockstep.  Returns (apex heights (M, n+1), speeds, n_ok)."""
+    check_energy_reference(energy_reference)
+    policy = as_policy(policy)
+    grounds = np.asarray(grounds, dtype=float)
+    M, n = grounds.shape
+    ys = np.full((M, n + 1), np.nan)
+    vs = np.full((M, n + 1), np.nan)
+    ys[:, 0] = apex_height
+    vs[:, 0] = apex_speed
+    alive = np.ones(M, dtype=bool)
+    n_ok = np.zeros(M, dtype=int)
+    current = np.zeros(M)  # ground the model stands on / took off from
+    e_sys = params.apex_energy(apex_height, apex_speed, 0.0)
+    for i in range(n):
+        rows = np.flatnonzero(alive)
+        if rows.size == 0:
+            break
+        kw = {"system_energy": e_sys} if energy_reference == "ground" else {}
+        r = stride_batch(
+            params,
+            ys[rows, i] - current[rows],
+            vs[rows, i],
+            grounds[rows, i] - current[rows],
+            policy,
+            energy_reference=energy_reference,
+            **kw,
+        )
+        ok = r.outcome == APEX
+        good = rows[ok]
+        ys[good, i + 1] = r.apex_height[ok] + current[good]
+        vs[good, i + 1] = r.apex_speed[ok]
+        n_ok[good] += 1
+        current[good] = grounds[good, i]
+        alive[rows[~ok]] = False
+    return ys, vs, n_ok
+
+
+def terrain_sequence(amplitude: float, n_strides: int, seed: int, rest_length: float, n_sequences: int = 1):
+    """Ground heights [m], shape (n_sequences, n_strides): A l0 u with u ~ U(-1, 1) from ``default_rng(seed)``."""
+    amplitude = float(amplitude)
+    if not math.isfinite(amplitude) or amplitude < 0:
+        raise SMMParameterError(f"amplitude={amplitude!r} is not allowed; it must be a finite fraction of l0 >= 0")
+    u = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n_sequences, n_strides))
+    return amplitude * rest_length * u
+
+
+@dataclass(frozen=True)
+class TerrainRun:
+    """Strides over random terrain.  Arrays per sequence (rows); heights world frame [m]."""
+
+    amplitude: float
+    seed: int
+    grounds: np.ndarray
+    apex_heights: np.ndarray
+    apex_speeds: np.ndarray
+    strides_survived: np.ndarray
+
+    @property
+    def survived(self) -> np.ndarray:
+        """Per sequence: all strides reached their apex."""
+        return self.strides_survived == self.grounds.shape[1]
+
+    @property
+    def survival_rate(self) -> float:
+        """Fraction of sequences that survived every stride."""
+        return float(np.mean(self.survived))
+
+
+def terrain_run(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    apex_speed: float,
+    amplitude: float,
+    n_strides: int = 100,
+    seed: int = 0,
+    energy_reference: str = "conserved",
+    n_sequences: int = 1,
+) -> TerrainRun:
+    """Run ``n_strides`` strides over seeded random ground of amplitude A (fraction of l0), see module doc.
+
+    The model starts at the apex (``apex_height`` [m], ``apex_speed`` [m/s]) over ground 0; in ``"ground"``
+    the restored E_sys is that apex's energy.
+
+    Returns:
+        :class:`TerrainRun` with the survival per sequence.
+    """
+    grounds = terrain_sequence(amplitude, n_strides, seed, params.rest_length, n_sequences)
+    ys, vs, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
+    return TerrainRun(float(amplitude), int(seed), grounds, ys, vs, n_ok)
+
+
+def _ksection(survives, lo, hi, tol, points):
+    """(lo, hi): survives(lo) (or lo is the bracket start) and not survives(hi), hi - lo <= tol.
+
+    Assumes one threshold in [lo, hi]; ``survives`` takes an array of values.  If the bracket's top
+    survives, returns (hi, nan)."""
+    top = survives(np.array([hi]))[0]
+    if top:
+        return hi, math.nan
+    while hi - lo > tol:
+        xs = lo + (hi - lo) * np.arange(1, points + 1) / (points + 1)
+        ok = survives(xs)
+        fails = np.flatnonzero(~ok)
+        if fails.size == 0:
+            lo = xs[-1]
+        else:
+            k = fails[0]
+            hi = xs[k]
+            lo = xs[k - 1] if k > 0 else lo
+    return lo, hi
+
+
+def tolerated_amplitude(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    apex_speed: float,
+    energy_reference: str = "conserved",
+    *,
+    n_strides: int = 100,
+    n_sequences: int = 4,
+    seed: int = 0,
+    bracket: tuple[float, float] = (0.0, 0.5),
+    tol: float = 0.0025,
+    points_per_round: int = 7,
+    return_bracket: bool = False,
+):
+    """Largest terrain amplitude A (fraction of l0) survived by all ``n_sequences`` seeded sequences.
+
+    Bisection generalised to ``points_per_round`` amplitudes per round (one batch each): each round keeps
+    the interval between the largest amplitude that survived and the first that failed, until it is
+    narrower than ``tol``.  Returns the lower end (a tolerated amplitude); ``bracket[1]`` if even that
+    survives.  With ``return_bracket=True`` returns (tolerated, first failing amplitude found) (the
+    second is NaN if the bracket's top survives).
+    """
+    base = terrain_sequence(1.0, n_strides, seed, params.rest_length, n_sequences)
+
+    def survives(amps):
+        grounds = (amps[:, None, None] * base[None, :, :]).reshape(-1, n_strides)
+        _, _, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
+        return np.all(n_ok.reshape(amps.size, n_sequences) == n_strides, axis=1)
+
+    lo, hi = _ksection(survives, float(bracket[0]), float(bracket[1]), tol, points_per_round)
+    return (float(lo), float(hi)) if return_bracket else float(lo)
+
+
+def tolerated_step(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    apex_speed: float,
+    energy_reference: str = "conserved",
+    *,
+    direction: int = -1,
+    n_after: int = 10,
+    bracket: tuple[float, float] = (0.0, 0.5),
+    tol: float = 0.0025,
+    points_per_round: int = 7,
+    return_bracket: bool = False,
+):
+    """Largest single step (fraction of l0) down (``direction=-1``) or up (+1) the model survives.
+
+    From the apex over ground 0 the model lands on ground ``direction * s * l0`` and keeps running on it
+    for ``n_after`` more strides; s is found as in :func:`tolerated_amplitude` (``return_bracket`` too).
+    """
+    if direction not in (-1, 1):
+        raise SMMParameterError(f"direction={direction!r} must be -1 (down) or +1 (up)")
+    l0 = params.rest_length
+
+    def survives(steps):
+        grounds = np.repeat((direction * steps * l0)[:, None], n_after + 1, axis=1)
+        _, _, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
+        return n_ok == n_after + 1
+
+    lo, hi = _ksection(survives, float(bracket[0]), float(bracket[1]), tol, points_per_round)
+    return (float(lo), float(hi)) if return_bracket else float(lo)
+
+
+def apex_error_over_ground(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    apex_speed: float,
+    ground_heights,
+    energy_reference: str = "conserved",
+):
+    """Apex-height error [m] after one stride onto each ground height, against the deadbeat target.
+
+    Target: the starting apex height (absolute) for ``"conserved"``; the starting apex height above the
+    landing ground for ``"ground"``.  NaN where the stride fails.
+
+    Returns:
+        (error [m], next apex height [m], outcome codes) arrays.
+    """
+    hs = np.atleast_1d(np.asarray(ground_heights, dtype=float))
+    r = stride_batch(params, apex_height, apex_speed, hs, as_policy(policy), energy_reference=energy_reference)
+    target = apex_height + (hs if energy_reference == "ground" else 0.0)
+    return r.apex_height - target, r.apex_height, r.outcome
+
+
+def strides_to_converge(apex_heights, tolerance: float) -> int | None:
+    """Index of the first apex from which all later apexes stay within ``tolerance`` [m] of the last one.
+
+    ``None`` if the sequence failed (contains NaN).
+    """
+    ys = np.asarray(apex_heights, dtype=float)
+    if not np.all(np.isfinite(ys)):
+        return None
+    dev = np.abs(ys - ys[-1]) < tolerance
+    # first index i with dev[i:] all True
+    bad = np.flatnonzero(~dev)
+    return int(bad[-1] + 1) if bad.size else 0

@@ -1,0 +1,334 @@
+"""Figures of a run in the manner of the paper's Figs. 9-11 (matplotlib, Agg backend).
+
+:func:`plot_run` draws one figure with these panels; each Axes carries a stable label
+(``ax.get_label()``) and each data line the log column it shows (``line.get_gid()``):
+
+=================  =========================================================================
+``apex_height``    COM height at each step's apex (m) with the mean and a +-1 std band
+``forward_speed``  forward speed at each apex (m/s) with the mean and a +-1 std band
+``terrain``        terrain height under each foot, ``terrain_height.<side>`` (m)
+``leg_angle``      virtual leg angle ``ctrl.alpha`` against the policy ``ctrl.alpha_desired``
+                   (alpha*(t), rad) in flight (samples with every ``contact.<side>`` "none")
+``grf_z``          vertical ground reaction force per foot, ``grf.<side>.z`` (N)
+``motor_torque``   motor torques ``tau.<actuator>`` (N m) and the +-limit lines
+``energy``         system energy E (J): ``ctrl.energy``, or m (vx^2 + vz^2)/2 + m g_eff z from the COM
+                   columns; and its target (``ctrl.energy_target`` or the metadata's)
+``summary``        text: status, duration, steps, apex height and speed mean +- std
+=================  =========================================================================
+
+A panel whose data are absent says so in its middle (e.g. "no swing-leg policy in this run").
+Apex values come from :func:`atrias_pin.logs.apex_table` (flight phases from the events, the contact
+columns or the COM maxima), or, without the logs layer, from the events table's ``apex`` rows.
+
+Metadata looked up (dotted paths from the top, bare names at any depth; first found wins):
+
+* torque limit (N m): ``parameters.robot.limits.sagittal_torque``, ``sagittal_torque``,
+  ``torque_limit``, ``motor_torque_limit``; default 300 N m (the paper's current amplifiers).
+  Actuators with "abduction" in their name use ``abduction_torque`` (no line if absent).
+* SMM mass m (kg) and effective gravity g_eff (m/s^2) for E: ``parameters.smm.mass`` /
+  ``smm.mass`` / ``effective_mass`` and ``parameters.smm.gravity`` / ``smm.gravity`` /
+  ``effective_gravity`` / ``g_eff``; defaults 60 kg and 9.81 m/s^2 (the paper's SMM), said in the
+  panel's legend.
+* energy target (J): ``parameters.smm.energy``, ``energy_target``, ``target_energy``,
+  ``system_energy``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .runs import find_in_metadata, metadata_number, open_run
+
+__all__ = ["plot_run", "save_summary", "PANELS", "apex_steps", "energy_series", "torque_limit",
+           "DEFAULT_TORQUE_LIMIT", "DEFAULT_SMM_MASS", "DEFAULT_SMM_GRAVITY"]
+
+PANELS = ("apex_height", "forward_speed", "terrain", "leg_angle", "grf_z", "motor_torque",
+          "energy", "summary")
+SIDES = ("left", "right")
+SIDE_COLOURS = {"left": "C0", "right": "C3"}
+#: Motor torque limit (N m) used when the metadata gives none: the paper's 300 N m.
+DEFAULT_TORQUE_LIMIT = 300.0
+#: The paper's spring-mass model mass (kg) and gravity (m/s^2), when the metadata gives none.
+DEFAULT_SMM_MASS = 60.0
+DEFAULT_SMM_GRAVITY = 9.81
+
+_NO_POLICY = "no swing-leg policy in this run"
+
+
+def _note(ax, text: str) -> None:
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=9,
+            color="0.35", wrap=True)
+
+
+def _column(log: pd.DataFrame, name: str) -> np.ndarray:
+    return log[name].to_numpy(dtype=float)
+
+
+def apex_steps(log: pd.DataFrame, events: pd.DataFrame | None) -> pd.DataFrame:
+    """Per-step apex table with at least ``step``, ``time`` (s), ``com_z`` (m) and ``com_vx``
+    (m/s): :func:`atrias_pin.logs.apex_table` when available, else the events' ``apex`` rows."""
+    try:
+        from atrias_pin.logs import apex_table
+
+        return apex_table(log, events)
+    except ImportError:
+        pass
+    except ValueError:
+        if events is None or not len(events):
+            raise
+    if events is None or "event" not in events.columns:
+        return pd.DataFrame(columns=["step", "time", "com_z", "com_vx"])
+    apex = events[events["event"] == "apex"].sort_values("time").reset_index(drop=True)
+    out = pd.DataFrame({"step": np.arange(len(apex)), "time": apex["time"].astype(float)})
+    for c in ("com_x", "com_z", "com_vx", "com_vz"):
+        out[c] = apex[c].astype(float) if c in apex.columns else np.nan
+    return out
+
+
+def _mean_std(values: np.ndarray) -> tuple[float, float]:
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return math.nan, math.nan
+    return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else math.nan
+
+
+def torque_limit(metadata: Mapping, abduction: bool = False) -> float | None:
+    """Torque limit (N m) of the sagittal motors (default 300 N m) or, with ``abduction``, of the
+    abduction motors (None when the metadata has none); see the module docstring for the keys."""
+    if abduction:
+        return metadata_number(metadata, "parameters.robot.limits.abduction_torque",
+                               "abduction_torque")
+    found = metadata_number(metadata, "parameters.robot.limits.sagittal_torque",
+                            "parameters.limits.sagittal_torque", "sagittal_torque", "torque_limit",
+                            "motor_torque_limit")
+    return DEFAULT_TORQUE_LIMIT if found is None else found
+
+
+def energy_series(log: pd.DataFrame, metadata: Mapping) -> tuple[np.ndarray | None, str, str]:
+    """System energy E (J) per tick, the column it came from ("ctrl.energy" or "computed") and a
+    legend text. Computed as m (vx^2 + vz^2)/2 + m g_eff z from ``com_vx``, ``com_vz``, ``com_z``
+    (None if they are missing)."""
+    if "ctrl.energy" in log.columns:
+        return _column(log, "ctrl.energy"), "ctrl.energy", "E (ctrl.energy)"
+    if not all(c in log.columns for c in ("com_vx", "com_vz", "com_z")):
+        return None, "", ""
+    mass = metadata_number(metadata, "parameters.smm.mass", "smm.mass", "effective_mass")
+    grav = metadata_number(metadata, "parameters.smm.gravity", "smm.gravity", "effective_gravity",
+                           "g_eff")
+    note = []
+    if mass is None:
+        mass = DEFAULT_SMM_MASS
+        note.append(f"m = {mass:g} kg default")
+    if grav is None:
+        grav = DEFAULT_SMM_GRAVITY
+        note.append(f"g = {grav:g} m/s² default")
+    e = 0.5 * mass * (_column(log, "com_vx") ** 2 + _column(log, "com_vz") ** 2) \
+        + mass * grav * _column(log, "com_z")
+    label = "E from COM" + (f" ({', '.join(note)})" if note else "")
+    return e, "computed", label
+
+
+def _flight_mask(log: pd.DataFrame) -> np.ndarray:
+    cols = [f"contact.{s}" for s in SIDES if f"contact.{s}" in log.columns]
+    mask = np.ones(len(log), dtype=bool)
+    for c in cols:
+        mask &= log[c].astype(object).to_numpy() == "none"
+    return mask
+
+
+def _step_panel(ax, steps: pd.DataFrame, column: str, label: str, unit: str, gid: str) -> tuple:
+    values = steps[column].to_numpy(dtype=float) if column in steps.columns else np.zeros(0)
+    mean, std = _mean_std(values)
+    if len(values):
+        x = steps["step"].to_numpy(dtype=float)
+        (line,) = ax.plot(x, values, "o-", color="k", ms=4, lw=1, label=label)
+        line.set_gid(gid)
+        if math.isfinite(mean):
+            ax.axhline(mean, color="C1", lw=1.2, label="mean").set_gid(f"{gid}.mean")
+            if math.isfinite(std):
+                ax.axhspan(mean - std, mean + std, color="C1", alpha=0.2, lw=0, label="± 1 std")
+        text = f"{mean:.3f} ± {std:.3f} {unit}" if math.isfinite(std) else f"{mean:.3f} {unit}"
+        ax.set_title(f"{label}: {text}", fontsize=10)
+        ax.legend(fontsize=7, loc="lower right")
+    else:
+        ax.set_title(label, fontsize=10)
+        _note(ax, "no flight phase (apex) found in this run")
+    ax.set_xlabel("step")
+    ax.set_ylabel(f"{label} ({unit})")
+    return mean, std
+
+
+def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
+             metadata: Mapping | None = None, *, title: str | None = None) -> Figure:
+    """The run's figure (panels in the module docstring); returns a matplotlib Figure (Agg canvas).
+
+    ``log``: per-tick DataFrame (``time`` in s, columns of the gait log); ``events``: events table
+    (``time``, ``event``, ``side``...) or None; ``metadata``: the run's metadata dict or None.
+    """
+    metadata = dict(metadata or {})
+    if "time" not in log.columns:
+        from .errors import LogContentError
+
+        raise LogContentError(f"log has no 'time' column (columns: {list(log.columns)[:10]})")
+    fig = Figure(figsize=(12, 12), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(4, 2)
+    panels = dict(zip(PANELS, axes.flat))
+    for name, ax in panels.items():
+        ax.set_label(name)
+    t = _column(log, "time")
+
+    try:
+        steps = apex_steps(log, events)
+    except (ValueError, KeyError):
+        steps = pd.DataFrame(columns=["step", "time", "com_z", "com_vx"])
+    height = _step_panel(panels["apex_height"], steps, "com_z", "apex height", "m", "apex.com_z")
+    speed = _step_panel(panels["forward_speed"], steps, "com_vx", "forward speed", "m/s",
+                        "apex.com_vx")
+
+    ax = panels["terrain"]
+    cols = [(s, f"terrain_height.{s}") for s in SIDES if f"terrain_height.{s}" in log.columns]
+    for side, c in cols:
+        (line,) = ax.plot(t, _column(log, c), color=SIDE_COLOURS[side], lw=1, label=f"{side} foot",
+                          drawstyle="steps-post")
+        line.set_gid(c)
+    if cols:
+        ax.legend(fontsize=7)
+    else:
+        _note(ax, "no terrain_height columns in this log")
+    terrain_md = metadata.get("terrain")
+    kind = (str(terrain_md.get("kind", "flat")) if isinstance(terrain_md, dict)
+            else "flat" if terrain_md is None else "?")
+    ax.set_title(f"terrain under the feet ({kind})", fontsize=10)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("height (m)")
+
+    ax = panels["leg_angle"]
+    ax.set_title("virtual leg angle in flight vs α*(t)", fontsize=10)
+    have = [c for c in ("ctrl.alpha", "ctrl.alpha_desired") if c in log.columns]
+    if have:
+        flight = _flight_mask(log)
+        styles = {"ctrl.alpha": dict(color="k", lw=1.2, label="α (virtual leg)"),
+                  "ctrl.alpha_desired": dict(color="C2", lw=1.2, ls="--", label="α*(t) policy")}
+        for c in have:
+            y = np.where(flight, _column(log, c), np.nan)
+            (line,) = ax.plot(t, y, **styles[c])
+            line.set_gid(c)
+        ax.legend(fontsize=7)
+        if not np.any(flight & np.isfinite(np.column_stack([_column(log, c) for c in have])).any(1)):
+            _note(ax, "no flight phase with leg angle samples")
+    else:
+        _note(ax, _NO_POLICY)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("α (rad)")
+
+    ax = panels["grf_z"]
+    cols = [(s, f"grf.{s}.z") for s in SIDES if f"grf.{s}.z" in log.columns]
+    for side, c in cols:
+        (line,) = ax.plot(t, _column(log, c), color=SIDE_COLOURS[side], lw=1, label=f"{side}")
+        line.set_gid(c)
+    if cols:
+        ax.legend(fontsize=7)
+    else:
+        _note(ax, "no grf.<side>.z columns in this log")
+    ax.set_title("vertical ground reaction force", fontsize=10)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("F_z (N)")
+
+    ax = panels["motor_torque"]
+    cols = [c for c in log.columns if str(c).startswith("tau.")]
+    limit = torque_limit(metadata)
+    abd_limit = torque_limit(metadata, abduction=True)
+    peaks = []
+    for i, c in enumerate(cols):
+        abd = "abduction" in c
+        (line,) = ax.plot(t, _column(log, c), lw=0.9 if not abd else 0.7,
+                          alpha=1.0 if not abd else 0.6, label=c[len("tau."):], color=f"C{i % 10}")
+        line.set_gid(c)
+        values = np.abs(_column(log, c))
+        if not abd and np.isfinite(values).any():
+            peaks.append(float(np.nanmax(values)))
+    peak = max(peaks) if peaks else math.nan
+    for sign in (1, -1):
+        ax.axhline(sign * limit, color="r", ls="--", lw=1.2,
+                   label=f"limit ±{limit:g} N·m" if sign > 0 else None).set_gid(
+            "limit" if sign > 0 else "-limit")
+        if abd_limit is not None and any("abduction" in c for c in cols):
+            ax.axhline(sign * abd_limit, color="0.4", ls=":", lw=1,
+                       label=f"abduction limit ±{abd_limit:g} N·m" if sign > 0 else None)
+    if cols:
+        ax.legend(fontsize=6, ncol=2, loc="upper right")
+    else:
+        _note(ax, "no tau.<actuator> columns in this log")
+    ax.set_title("motor torques against their limits", fontsize=10)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("torque (N·m)")
+
+    ax = panels["energy"]
+    energy, source, label = energy_series(log, metadata)
+    if energy is not None:
+        (line,) = ax.plot(t, energy, color="k", lw=1, label=label)
+        line.set_gid("energy")
+        target_col = next((c for c in ("ctrl.energy_target", "ctrl.energy_desired")
+                           if c in log.columns), None)
+        if target_col is not None:
+            (line,) = ax.plot(t, _column(log, target_col), color="C1", ls="--", lw=1.2,
+                              label=f"target ({target_col})")
+            line.set_gid(target_col)
+        else:
+            target = metadata_number(metadata, "parameters.smm.energy", "energy_target",
+                                     "target_energy", "system_energy")
+            if target is not None:
+                ax.axhline(target, color="C1", ls="--", lw=1.2,
+                           label=f"target {target:.0f} J").set_gid("energy_target")
+        ax.legend(fontsize=7)
+    else:
+        _note(ax, "no ctrl.energy and no COM columns to compute E")
+    ax.set_title("system energy", fontsize=10)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("E (J)")
+
+    ax = panels["summary"]
+    ax.axis("off")
+    status = metadata.get("status", "?")
+    reason = str(metadata.get("status_reason") or "")
+    if len(reason) > 48:
+        reason = reason[:47] + "…"
+    lines = [f"status: {status}" + (f" ({reason})" if reason else ""),
+             f"time: {t[0]:.2f} - {t[-1]:.2f} s, {len(log)} ticks" if len(t) else "empty log",
+             f"steps (flight phases): {len(steps)}",
+             f"apex height: {height[0]:.3f} ± {height[1]:.3f} m",
+             f"forward speed: {speed[0]:.3f} ± {speed[1]:.3f} m/s",
+             f"peak sagittal torque: {peak:.0f} / {limit:g} N·m",
+             f"terrain: {kind}", f"seed: {metadata.get('seed', '?')}"]
+    ax.text(0.02, 0.95, "\n".join(lines), transform=ax.transAxes, va="top", family="monospace",
+            fontsize=9)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def save_summary(run_dir: str | os.PathLike, png_path: str | os.PathLike | None = None,
+                 dpi: int = 100) -> Path:
+    """Plot a run directory (:func:`plot_run`) into a PNG file (default ``<run_dir>/summary.png``);
+    returns its path. Raises the viewer's errors for a missing or non-run directory and an
+    unwritable path."""
+    import io
+
+    from .files import check_output_path, write_atomic
+
+    run = open_run(run_dir)
+    out = check_output_path(png_path if png_path is not None else run.path / "summary.png",
+                            "png_path")
+    fig = plot_run(run.log, run.events, run.metadata, title=f"run {run.path.name}")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return write_atomic(out, buf.getvalue(), "png_path")

@@ -1,0 +1,147 @@
+"""Analyses: return maps, Seyfarth 2003, terrain robustness, and the paper's policy examined."""
+
+import math
+
+import numpy as np
+import pytest
+
+from atrias_pin.smm import (
+    PAPER_PARAMS,
+    PAPER_POLICY,
+    SEYFARTH_2003_PARAMS,
+    ConstantAnglePolicy,
+    RetractionPolicy,
+    apex_error_over_ground,
+    apex_sequence,
+    deadbeat_policy,
+    return_map,
+    stride,
+    strides_to_converge,
+    terrain_run,
+    tolerated_amplitude,
+    tolerated_step,
+)
+
+P = PAPER_PARAMS
+Y0, V0 = 1.057112, 1.5
+E_SYS = P.apex_energy(Y0, V0)
+
+
+def test_return_map_matches_exact_strides():
+    # Batched grid against the tight solver (another integrator): 1e-8 m.
+    ys = np.array([1.0, 1.05, 1.1])
+    hs = np.array([-0.05, 0.0, 0.02])
+    rm = return_map(P, PAPER_POLICY, ys, hs, system_energy=E_SYS)
+    for i, y in enumerate(ys):
+        v = P.apex_speed_for_energy(E_SYS, y)
+        for j, h in enumerate(hs):
+            r = stride(P, y, v, h, PAPER_POLICY)
+            if r.ok:
+                assert rm.next_apex_height[i, j] == pytest.approx(r.apex_height, abs=1e-8)
+            else:
+                assert np.isnan(rm.next_apex_height[i, j])
+
+
+# ------------------------------------------------------------------ Seyfarth, Geyer & Herr 2003, Fig. 2
+S = SEYFARTH_2003_PARAMS
+E_S = S.apex_energy(1.0, 5.0)  # "system energy corresponds to 5 m/s at an apex height of 1 m"
+
+
+def test_seyfarth_retraction_converges_in_two_strides():
+    # Their Fig. 2C: from y0 = 1.25 m, retraction from 60 deg at 50 deg/s reaches steady state after two
+    # steps.  Criterion: every later apex within 1 cm of the steady state (the figure's resolution).
+    ys = apex_sequence(S, RetractionPolicy(math.radians(60), math.radians(50)), 1.25, 15, system_energy=E_S)
+    assert strides_to_converge(ys, 0.01) <= 2
+    assert abs(ys[-1] - ys[-2]) < 1e-6  # a true fixed point
+
+
+def test_seyfarth_fixed_angle_needs_about_eight_strides():
+    # Their Fig. 2B: without retraction about 8 steps.  The fixed angle is not given; the retraction's
+    # own steady landing angle (66.45 deg here) has an *unstable* fixed point at this energy (the model
+    # falls), so their run must use a nearby stable angle.  Between 67.6 and 67.8 deg we get 7-8 strides
+    # (6 at 68 deg, 11 at 67.4 deg).  Criterion as above (1 cm).
+    pol = RetractionPolicy(math.radians(60), math.radians(50))
+    v = S.apex_speed_for_energy(E_S, 1.25)
+    r = stride(S, 1.25, v, 0.0, pol)
+    ys = apex_sequence(S, pol, 1.25, 12, system_energy=E_S)
+    steady = stride(S, ys[-1], S.apex_speed_for_energy(E_S, ys[-1]), 0.0, pol).touchdown_angle
+    assert math.degrees(steady) == pytest.approx(66.45, abs=0.05) and r.ok
+    unstable = apex_sequence(S, ConstantAnglePolicy(steady), 1.25, 12, system_energy=E_S)
+    assert np.any(np.isnan(unstable))  # the fixed angle at the same landing angle falls
+    ys = apex_sequence(S, ConstantAnglePolicy(math.radians(67.7)), 1.25, 30, system_energy=E_S)
+    n = strides_to_converge(ys, 0.01)
+    assert 6 <= n <= 9
+
+
+# ------------------------------------------------------------------ terrain robustness
+def test_terrain_run_is_reproducible_with_a_seed():
+    a = terrain_run(P, PAPER_POLICY, Y0, V0, 0.02, n_strides=8, seed=11, n_sequences=2)
+    b = terrain_run(P, PAPER_POLICY, Y0, V0, 0.02, n_strides=8, seed=11, n_sequences=2)
+    c = terrain_run(P, PAPER_POLICY, Y0, V0, 0.02, n_strides=8, seed=12, n_sequences=2)
+    np.testing.assert_array_equal(a.grounds, b.grounds)
+    np.testing.assert_array_equal(a.apex_heights, b.apex_heights)
+    assert not np.array_equal(a.grounds, c.grounds)
+    assert np.max(np.abs(a.grounds)) <= 0.02 * P.rest_length
+
+
+def test_terrain_run_matches_chained_exact_strides():
+    # Chaining strides by hand (frame shifts, E_sys kept) with the exact solver: same apexes to 1e-8 m.
+    run = terrain_run(P, PAPER_POLICY, Y0, V0, 0.02, n_strides=5, seed=5, energy_reference="ground")
+    y, v, cur = Y0, V0, 0.0
+    for i, h in enumerate(run.grounds[0]):
+        r = stride(P, y - cur, v, h - cur, PAPER_POLICY, "ground", system_energy=E_SYS)
+        assert r.ok
+        y, v, cur = r.apex_height + cur, r.apex_speed, h
+        assert run.apex_heights[0, i + 1] == pytest.approx(y, abs=1e-8)
+
+
+def test_tolerated_amplitude_brackets_the_threshold():
+    lo, hi = tolerated_amplitude(
+        P, PAPER_POLICY, Y0, V0, "ground", n_strides=15, n_sequences=2, seed=1, bracket=(0.0, 0.2),
+        tol=0.005, return_bracket=True,
+    )
+    assert 0.0 < lo < hi <= lo + 0.005 + 1e-12
+    assert terrain_run(P, PAPER_POLICY, Y0, V0, lo, 15, 1, "ground", 2).survived.all()
+    assert not terrain_run(P, PAPER_POLICY, Y0, V0, hi, 15, 1, "ground", 2).survived.all()
+
+
+def test_tolerated_step_down_of_the_paper_policy():
+    # The paper's leg passes vertical at 0.2254 s: a step down deeper than
+    # y0 - g t^2/2 - l0 sin(pi/2) = 1.057112 - 5.900428 * 0.2254^2 / 2 - 1.037112 = -0.130 m can never be
+    # touched before the leg sweeps past vertical.  The tolerated step must be shallower (analytic bound).
+    bound = (Y0 - 0.5 * P.gravity * 0.2254**2 - P.rest_length) / P.rest_length
+    s = tolerated_step(P, PAPER_POLICY, Y0, V0, "conserved", direction=-1, n_after=3, tol=0.005)
+    assert 0.0 < s <= -bound
+
+
+# ------------------------------------------------------------------ the paper's policy examined
+def test_paper_policy_is_not_ground_deadbeat():
+    # Numbers reported in docs/smm.md: one stride onto ground -0.05 m misses the deadbeat target by
+    # about 8.5 cm in both references; a synthesized policy misses it by < 1 mm.
+    for ref in ("conserved", "ground"):
+        err, _, _ = apex_error_over_ground(P, PAPER_POLICY, Y0, V0, [-0.05], ref)
+        assert abs(err[0]) > 0.05
+        db = deadbeat_policy(P, Y0, V0, (-0.1, 0.03), ref, n_ground=12)
+        err_db, _, _ = apex_error_over_ground(P, db, Y0, V0, [-0.05], ref)
+        assert abs(err_db[0]) < 1e-3
+
+
+def _slope(policy):
+    """d y_{i+1} / d y_i of the flat-ground apex return map at E_sys, central difference of +-1 mm
+    with the exact solver (truncation ~1e-6, far below the differences tested)."""
+    ys = []
+    for dy in (-1e-3, 1e-3):
+        y = Y0 + dy
+        ys.append(stride(P, y, P.apex_speed_for_energy(E_SYS, y), 0.0, policy).apex_height)
+    return (ys[1] - ys[0]) / 2e-3
+
+
+def test_apex_return_map_slopes():
+    # The paper's policy flattens the flat-ground return map (deadbeat for apex disturbances); the
+    # ground-deadbeat policy is unstable for them (slope > 1), which is why its terrain runs fail from
+    # round-off growth (docs/smm.md).  The fixed angle at the fixed point is unstable too.
+    assert abs(_slope(PAPER_POLICY)) < 0.1
+    db = deadbeat_policy(P, Y0, V0, (-0.1, 0.03), "conserved", n_ground=12)
+    assert _slope(db) > 1.2
+    fixed = ConstantAnglePolicy(stride(P, Y0, V0, 0.0, PAPER_POLICY).touchdown_angle)
+    assert _slope(fixed) > 1.2
