@@ -194,7 +194,8 @@ class RobotScene:
         :class:`TerrainSegments`, or None for flat ground at 0.
     travel_range:
         ``(x_min, x_max)`` (m) of travel x the view covers: only tiles within one half boom circle of
-        it are drawn. None: all tiles.
+        it are drawn. None: all tiles (one boom circle around x = 0 of an unbounded or repeating
+        profile).
     grf, virtual_leg, com:
         Draw the ground-reaction-force arrows, the virtual legs (foot to COM), the COM marker.
     grf_scale:
@@ -240,10 +241,15 @@ class RobotScene:
     # ------------------------------------------------------------------ terrain
     def _select_tiles(self) -> TerrainSegments:
         segs = self.terrain
-        if self.travel_range is not None and not segs.is_flat:
+        if segs.is_flat:
+            return segs
+        if self.travel_range is not None:
             lo, hi = self.travel_range
-            segs = segs.within(lo - self.circumference / 2, hi + self.circumference / 2)
-        return segs
+        elif not segs.is_finite:  # unbounded or repeating profile: one boom circle around x = 0
+            lo = hi = 0.0
+        else:
+            return segs
+        return segs.within(lo - self.circumference / 2, hi + self.circumference / 2)
 
     @property
     def tiles(self) -> TerrainSegments:
@@ -349,12 +355,12 @@ class RobotScene:
 
     def _build_camera(self, vis) -> None:
         if self.camera == "follow":
-            eye = np.array([1.2, -2.8, 0.75])  # beside the robot, outside the circle
-            vis["/Grid"].set_property("visible", False)
-            vis["/Axes"].set_property("visible", False)
+            eye = np.array([1.0, -2.3, 0.6])  # beside the robot (at the origin), outside the circle
         else:
-            eye = np.array([0.0, -(self.radius + 4.5), 3.2])
-            vis["/Axes"].set_property("visible", False)
+            eye = np.array([0.0, -(self.radius + 3.2), 2.6])  # outside the circle, above it
+        # the ground disc replaces meshcat's grid (which would not move with the world)
+        vis["/Grid"].set_property("visible", False)
+        vis["/Axes"].set_property("visible", False)
         # the camera lives in meshcat's y-up "rotated" frame: world (x, y, z) -> (x, z, -y)
         vis["/Cameras/default/rotated/<object>"].set_property(
             "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
