@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import OUTCOMES, check_energy_reference
-from .errors import SMMParameterError, SMMPolicyError
-from .flight import TD_NO_TOUCHDOWN, TD_OK, TD_PAST_VERTICAL, TD_TRIPPED, touchdown_search
+from .errors import SMMParameterError, SMMPolicyError, SMMStateError
+from .flight import TD_NO_TOUCHDOWN, TD_PAST_VERTICAL, TD_TRIPPED, touchdown_search
 from .params import SMMParams
 from .policies import as_policy
 
@@ -192,8 +192,8 @@ def stride_batch(
         such points on purpose).
 
     Raises:
-        SMMParameterError: bad ``energy_reference``, both or neither of policy/touchdown_angle, non-finite
-            inputs.
+        SMMParameterError: bad ``energy_reference``, both or neither of policy/touchdown_angle.
+        SMMStateError: non-finite heights or speeds, a negative speed.
         SMMPolicyError: the policy returns a non-finite angle.
     """
     check_energy_reference(energy_reference)
@@ -212,9 +212,9 @@ def stride_batch(
     y0, v0, h = arrays[0], arrays[1], arrays[2]
     for name, a in (("apex_height", y0), ("apex_speed", v0), ("ground_height", h)):
         if not np.all(np.isfinite(a)):
-            raise SMMParameterError(f"{name} must be finite; got non-finite values")
+            raise SMMStateError(f"{name} must be finite; got non-finite values")
     if np.any(v0 < 0):
-        raise SMMParameterError("apex_speed must be >= 0 m/s")
+        raise SMMStateError(f"apex_speed={float(v0.min())!r} m/s is not allowed; it must be >= 0 m/s")
     n = y0.size
     if energy_reference == "ground":
         e_sys = arrays[-1] if system_energy is not None else m * (0.5 * v0 * v0 + g * y0)

@@ -37,7 +37,6 @@ the apex error it gives there.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
