@@ -57,7 +57,8 @@ def test_the_page_holds_the_scene_and_an_autoplaying_animation(run_dir, robot, t
     starts = TILES["x0"] + TILES["tile_length"] * np.arange(len(TILES["heights"]))
     near = np.sum((starts < reach[0]) & (starts + TILES["tile_length"] > reach[1]))
     assert 0 < near < len(TILES["heights"])
-    assert sum(p.startswith("/meshcat/world/terrain/tile_") for p in objects) == near
+    tiles = {p.split("/")[4] for p in objects if p.startswith("/meshcat/world/terrain/tile_")}
+    assert len(tiles) == near
     animation = [m for m in messages if m["type"] == "set_animation"]
     assert len(animation) == 1 and messages[-1]["type"] == "set_animation"  # after the objects
     assert animation[0]["options"]["play"] is True

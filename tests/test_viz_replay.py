@@ -1,6 +1,9 @@
 """Replay: resampling the log at animation frames, and the meshcat animation built from them."""
 
+import sys
+
 import numpy as np
+import pandas as pd
 import pytest
 
 from atrias_pin.viz.errors import LogContentError, VizError
@@ -89,3 +92,20 @@ def test_animation_clips_hold_one_key_per_frame(robot, run_dir):
     expected = np.maximum(5e-4 * np.hypot(*frames.grf["left"][stance].T), 1e-4)
     np.testing.assert_allclose(lengths[stance], expected, rtol=1e-9)
     assert np.all(lengths[~stance] < 1e-3)
+
+
+def test_fallback_reader_reads_the_same_run(run_dir, monkeypatch):
+    reference = open_run(run_dir)
+    monkeypatch.setitem(sys.modules, "atrias_pin.logs", None)  # as if the logs layer were absent
+    fallback = open_run(run_dir)
+    pd.testing.assert_frame_equal(fallback.log, reference.log)
+    pd.testing.assert_frame_equal(fallback.events.reset_index(drop=True),
+                                  reference.events.reset_index(drop=True))
+    assert fallback.metadata["status"] == reference.metadata["status"] == "completed"
+
+
+def test_an_empty_log_is_a_named_error(robot):
+    empty = pd.DataFrame({"time": pd.Series(dtype=float)}
+                         | {f"q.{n}": pd.Series(dtype=float) for n in robot.model.names[1:]})
+    with pytest.raises(LogContentError, match="no rows"):
+        log_configurations(empty, robot)

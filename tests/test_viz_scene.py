@@ -127,18 +127,22 @@ def test_tiles_are_boxes_on_the_boom_circle_with_their_top_at_the_height(robot):
     scene.build(rec)
     objects, transforms = _objects(rec), _transforms(rec)
     R = robot.travel_radius
+    outer = (R + scene.tile_width / 2) / R
     for i, h in enumerate(terrain["heights"]):
-        path = f"/meshcat/world/terrain/tile_{i:04d}"
-        box = objects[path].object.geometry
-        m = transforms[path]
-        assert box.lengths[0] == pytest.approx(0.5)
-        assert m[2, 3] + box.lengths[2] / 2 == pytest.approx(h)  # top of the box at the height
-        x_centre = 1.0 + 0.5 * i + 0.25
-        assert math.atan2(m[0, 3], -m[1, 3]) * R == pytest.approx(x_centre)
-        assert math.hypot(m[0, 3], m[1, 3]) == pytest.approx(R)
-        np.testing.assert_allclose(m[:3, 0], [math.cos(x_centre / R), math.sin(x_centre / R), 0],
-                                   atol=1e-12)  # box length along the circle
-    assert f"/meshcat/world/terrain/tile_{3:04d}" not in objects
+        for j in range(2):  # 0.5 m of arc: two pieces of 0.25 m following the circle
+            path = f"/meshcat/world/terrain/tile_{i:04d}/piece_{j:02d}"
+            box = objects[path].object.geometry
+            m = transforms[path]
+            assert box.lengths[0] == pytest.approx(0.25 * outer)  # no gap at the outer edge
+            assert box.lengths[1] == scene.tile_width
+            assert m[2, 3] + box.lengths[2] / 2 == pytest.approx(h)  # top of the box at the height
+            x_centre = 1.0 + 0.5 * i + 0.125 + 0.25 * j
+            assert math.atan2(m[0, 3], -m[1, 3]) * R == pytest.approx(x_centre)
+            assert math.hypot(m[0, 3], m[1, 3]) == pytest.approx(R)
+            np.testing.assert_allclose(m[:3, 0], [math.cos(x_centre / R), math.sin(x_centre / R), 0],
+                                       atol=1e-12)  # box length along the circle
+        assert f"/meshcat/world/terrain/tile_{i:04d}/piece_02" not in objects
+    assert not any(p.startswith("/meshcat/world/terrain/tile_0003") for p in objects)
 
 
 def test_tiles_of_several_laps_toggle_with_the_robot(robot):
@@ -164,10 +168,23 @@ def test_terrain_descriptions_are_checked(tmp_path):
     assert terrain_segments({"kind": "flat", "height": 0.1}).base_height == 0.1
     segs = terrain_segments({"kind": "tiles", "tile_length": 0.4, "heights": [0.1, 0.2], "x0": 1.0})
     np.testing.assert_allclose(segs.height_at([0.9, 1.0, 1.39, 1.41, 1.8]), [0, 0.1, 0.1, 0.2, 0])
-    (tmp_path / "t.csv").write_text("x,height\n0,0.0\n1,0.05\n2,-0.02\n")
+    (tmp_path / "t.csv").write_text("x_start,height\n0,0.0\n1,0.05\n2,-0.02\n")
     csv = terrain_segments({"kind": "csv", "path": "t.csv"}, tmp_path)
-    np.testing.assert_allclose(csv.height_at([0.5, 1.5, 2.5, 3.5]), [0.0, 0.05, -0.02, 0.0])
-    with pytest.raises(VizError, match=r"terrain\['kind'\] = 'hills'.*flat"):
+    np.testing.assert_allclose(csv.height_at([-1.0, 0.5, 1.5, 2.5, 30.0]), [0.0, 0.0, 0.05, -0.02, -0.02])
+    # the simulator's piecewise description (atrias_pin.sim.terrain), repeating every lap
+    sim = {"kind": "tiles", "x_starts": [0.0, 2.0, 3.0, 11.0], "heights": [0.0, 0.1, -0.05, 0.0],
+           "period": 12.0, "source": "random_tiles(...)"}
+    segs = terrain_segments(sim)
+    np.testing.assert_allclose(segs.height_at([1.0, 2.5, 3.5, 11.5, 14.5, 27.5]),
+                               [0.0, 0.1, -0.05, 0.0, 0.1, -0.05])
+    window = segs.within(10.0, 26.0)
+    assert window.is_finite and window.starts[0] == 10.0 and window.ends[-1] == 26.0
+    np.testing.assert_allclose(window.height_at([10.5, 14.5, 15.5, 26.5]), [-0.05, 0.1, -0.05, 0.0])
+    unbounded = terrain_segments({"kind": "piecewise", "x_starts": [1.0, 2.0], "heights": [0.2, 0.3]})
+    np.testing.assert_allclose(unbounded.height_at([-5.0, 1.5, 50.0]), [0.2, 0.2, 0.3])
+    with pytest.raises(VizError, match="period"):
+        terrain_segments({"x_starts": [0.0, 5.0], "heights": [0, 1], "period": 3.0})
+    with pytest.raises(VizError, match=r"terrain\['kind'\] = 'hills' without x_starts.*flat"):
         terrain_segments({"kind": "hills"})
     with pytest.raises(VizError, match=r"tile_length.*> 0"):
         terrain_segments({"kind": "tiles", "tile_length": 0, "heights": [0.1]})
@@ -198,3 +215,18 @@ def test_live_viewer_sends_the_scene_then_one_transform_per_node(robot, rng):
     assert len(sent) == len(pose.nodes)
     torso = next(c for c in sent if c.path.lower().endswith("/torso_pitch"))
     np.testing.assert_allclose(torso.matrix, pose.nodes["world/robot/torso_pitch"].matrix())
+
+
+def test_a_profile_repeating_every_lap_is_drawn_once(robot):
+    lap = 2 * math.pi * robot.travel_radius
+    tile = lap / 12
+    starts = [0.0] + [2.0 + i * tile for i in range(10)] + [lap - 1.0]
+    heights = [0.0] + list(np.random.default_rng(2).uniform(-0.1, 0.1, 10)) + [0.0]
+    # as atrias_pin.sim.terrain.random_tiles(...).describe() records it
+    description = {"kind": "tiles", "x_starts": starts, "heights": heights, "period": lap,
+                   "source": "random_tiles(amplitude=0.1, seed=2, tile_angle_deg=30.0)"}
+    scene = RobotScene(robot, description, travel_range=(0.0, 60.0))  # ~5 laps of running
+    assert not scene.tiles_toggle
+    assert scene.tiles.ends.max() - scene.tiles.starts.min() == pytest.approx(lap)
+    assert len(scene.tiles.heights) == len(description["heights"])
+    np.testing.assert_allclose(scene.tiles.heights, description["heights"])

@@ -6,8 +6,8 @@ animation starts playing at once and loops. It does not use meshcat's ``Visualiz
 which needs meshcat's server process (listening on all interfaces) and loads the messages with
 asynchronous ``fetch`` calls whose order is not guaranteed.
 
-Size: about 0.86 MB of viewer code plus ~1.5 kB per frame (single-precision floats), e.g. ~2.2 MB
-for 30 s at 30 fps.
+Size: 0.86 MB of viewer code, the scene (0.1-0.4 MB, most of it terrain tiles) and ~1.35 kB per
+frame (single-precision floats, three.js's flat track arrays): 30 s at 30 fps is 2.1-2.5 MB.
 """
 
 from __future__ import annotations

@@ -144,6 +144,13 @@ def _flight_mask(log: pd.DataFrame) -> np.ndarray:
     return mask
 
 
+def _pm(mean_std: tuple[float, float], unit: str) -> str:
+    mean, std = mean_std
+    if not math.isfinite(mean):
+        return "n/a"
+    return f"{mean:.3f} ± {std:.3f} {unit}" if math.isfinite(std) else f"{mean:.3f} {unit}"
+
+
 def _step_panel(ax, steps: pd.DataFrame, column: str, label: str, unit: str, gid: str) -> tuple:
     values = steps[column].to_numpy(dtype=float) if column in steps.columns else np.zeros(0)
     mean, std = _mean_std(values)
@@ -305,9 +312,9 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
     lines = [f"status: {status}" + (f" ({reason})" if reason else ""),
              f"time: {t[0]:.2f} - {t[-1]:.2f} s, {len(log)} ticks" if len(t) else "empty log",
              f"steps (flight phases): {len(steps)}",
-             f"apex height: {height[0]:.3f} ± {height[1]:.3f} m",
-             f"forward speed: {speed[0]:.3f} ± {speed[1]:.3f} m/s",
-             f"peak sagittal torque: {peak:.0f} / {limit:g} N·m",
+             f"apex height: {_pm(height, 'm')}",
+             f"forward speed: {_pm(speed, 'm/s')}",
+             f"peak sagittal torque: {'n/a' if math.isnan(peak) else f'{peak:.0f}'} / {limit:g} N·m",
              f"terrain: {kind}", f"seed: {metadata.get('seed', '?')}"]
     ax.text(0.02, 0.95, "\n".join(lines), transform=ax.transAxes, va="top", family="monospace",
             fontsize=9)

@@ -237,8 +237,12 @@ def replay(run: str | os.PathLike | ViewedRun, vis=None, *, fps: float = 30.0, s
     """
     recorded = build_animation(run, fps=fps, speed=speed, **options)
     if vis is None:
+        import warnings
+
         import meshcat
 
+        warnings.warn("meshcat's server listens on all network interfaces (0.0.0.0), not only "
+                      "on the 127.0.0.1 it prints", stacklevel=2)
         vis = meshcat.Visualizer()
     recorded.scene.build(vis)
     vis.set_animation(recorded.animation, play=True, repetitions=1_000_000 if loop else 1)

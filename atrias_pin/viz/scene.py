@@ -15,9 +15,9 @@ static HTML file). The scene tree, under meshcat's ``/meshcat`` root::
 Conventions (see :mod:`atrias_pin.model.urdf`): world z up, the boom post is the z axis, at boom yaw 0
 the robot is at -y and runs towards +x. The travel x of a world point is ``R atan2(P_x, -P_y)`` with R
 the travel radius (``robot.travel_radius``, m); the terrain's height at travel x is the world z of
-its surface. A tile covering ``[x_a, x_b)`` is a box centred on the circle of radius R at angle
-``(x_a + x_b) / (2 R)``, ``x_b - x_a`` long along the circle, ``tile_width`` wide, its top at the
-tile's height.
+its surface. A tile covering ``[x_a, x_b)`` is drawn as boxes (``world/terrain/tile_<i>/piece_<j>``)
+centred on the circle of radius R, each at most ``TILE_PIECE`` (0.25 m) of arc long along the circle
+(at its outer edge), ``tile_width`` wide, their tops at the tile's height.
 
 Camera modes: ``"follow"`` turns and shifts ``world`` so that the robot stays at the origin, facing
 +x, with the camera beside it (the terrain moves past; the meshcat grid is hidden); ``"fixed"``
@@ -58,6 +58,8 @@ _GRF_COLOUR = 0x2ca02c
 _GROUND_COLOUR = 0x8a8f78
 _MARK_COLOUR = 0x3a3d33
 _MIN_SCALE = 1e-4  # a zero scale makes a singular matrix in three.js
+#: Longest straight piece (m of arc at the travel radius) of a terrain tile drawn along the circle.
+TILE_PIECE = 0.25
 
 
 def rgba_to_hex(rgba: Iterable[float]) -> tuple[int, float]:
@@ -243,6 +245,9 @@ class RobotScene:
         segs = self.terrain
         if segs.is_flat:
             return segs
+        if segs.period is not None and abs(segs.period - self.circumference) < 1e-6 * segs.period:
+            # the profile repeats every lap: the tiles of all laps coincide, draw one lap
+            return segs.within(float(segs.starts[0]), float(segs.starts[0]) + segs.period)
         if self.travel_range is not None:
             lo, hi = self.travel_range
         elif not segs.is_finite:  # unbounded or repeating profile: one boom circle around x = 0
@@ -261,7 +266,7 @@ class RobotScene:
         """True when the drawn tiles span more than one boom circle: each is then shown only while
         the robot is within half a circle of it (tiles of different laps share the same floor)."""
         t = self._tiles
-        return (not t.is_flat) and float(t.ends.max() - t.starts.min()) > self.circumference
+        return (not t.is_flat) and float(t.ends.max() - t.starts.min()) > self.circumference * (1 + 1e-9)
 
     def tile_path(self, i: int) -> str:
         """meshcat path (relative to /meshcat) of drawn tile ``i``."""
@@ -296,16 +301,21 @@ class RobotScene:
             return
         bottom = disc_top
         span = max(float(np.ptp(t.heights)), 1e-6) if len(t.heights) > 1 else 1.0
+        outer = (self.radius + self.tile_width / 2) / self.radius  # outer arc / arc at R
         for i, (xa, xb, h) in enumerate(zip(t.starts, t.ends, t.heights)):
             height = max(float(h) - bottom, 0.002)
             shade = 0.55 + 0.35 * (float(h) - float(t.heights.min())) / span
             shade *= 1.0 if i % 2 == 0 else 0.85
             colour = rgba_to_hex((0.55 * shade, 0.45 * shade, 0.30 * shade, 1.0))[0]
-            xc = 0.5 * (xa + xb)
-            p = self._circle_point(xc, z=bottom + height / 2)
-            node = vis[self.tile_path(i)]
-            node.set_object(mg.Box([float(xb - xa), self.tile_width, height]), _material(colour))
-            node.set_transform(self._tangent_frame(xc, p))
+            # a tile follows the circle as straight pieces of at most TILE_PIECE of arc
+            n = max(1, int(math.ceil((xb - xa) / TILE_PIECE - 1e-9)))
+            piece = (xb - xa) / n
+            for j in range(n):
+                xc = xa + (j + 0.5) * piece
+                node = vis[f"{self.tile_path(i)}/piece_{j:02d}"]
+                node.set_object(mg.Box([float(piece * outer), self.tile_width, height]),
+                                _material(colour))
+                node.set_transform(self._tangent_frame(xc, self._circle_point(xc, z=bottom + height / 2)))
 
     def _tangent_frame(self, x: float, p: np.ndarray) -> np.ndarray:
         a = x / self.radius
