@@ -20,6 +20,8 @@ DEFAULT_SEGMENT_LENGTH = 0.5  # l_s (m), both effective segments of ATRIAS' para
 
 
 def _check_ls(segment_length):
+    if type(segment_length) is float and segment_length > 0 and segment_length < float("inf"):
+        return segment_length  # fast path for the controllers' scalar calls
     ls = np.asarray(segment_length, dtype=float)
     if np.any(~np.isfinite(ls)) or np.any(ls <= 0):
         raise ValueError(f"segment_length = {segment_length!r}: must be finite and > 0 (m)")

@@ -123,6 +123,10 @@ class Plant:
         self.terrain = terrain if terrain is not None else FlatTerrain()
         self.actuators = actuators if actuators is not None else IdealActuators(robot)
         self.A = robot.independent_matrix
+        self.At = np.ascontiguousarray(self.A.T)
+        self.n = self.A.shape[1]
+        self._zero_nv = np.zeros(robot.model.nv)
+        self._max_pen = np.radians(params.hard_stops.max_penetration_deg)
         self.model = robot.model
         self.data = robot.model.createData()
         self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
@@ -177,58 +181,61 @@ class Plant:
     def step(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
         """Advance ``state`` in place by one plant step ``dt`` (s) under ``command`` and return it."""
         dt = self.params.step.dt if dt is None else dt
-        model, data, A = self.model, self.data, self.A
+        model, data, A, At = self.model, self.data, self.A, self.At
         qi, vi = state.q, state.v
         q, v = A @ qi, A @ vi
         pin.computeJointJacobians(model, data, q)
         pin.framesForwardKinematics(model, data, q)
-        nv = model.nv
         tau, K, D = self.actuators.forces(state.actuator, command, q, v, dt)
-        tau = np.array(tau, dtype=float)
-        K = np.zeros((nv, nv)) if K is None else np.array(K, dtype=float)
-        D = np.zeros((nv, nv)) if D is None else np.array(D, dtype=float)
+        # reduced (independent-coordinate) generalised force and stiff-force Jacobians
+        f = At @ (np.asarray(tau, dtype=float)
+                  - pin.rnea(model, data, q, v, self._zero_nv)
+                  + counterweight_force(self.robot, q))
+        Kr = np.zeros((self.n, self.n)) if K is None else At @ K @ A
+        Dr = np.zeros((self.n, self.n)) if D is None else At @ D @ A
         feet = {}
+        radius = self.robot.travel_radius
         for side, fid in self.foot_ids.items():
             p = data.oMf[fid].translation
-            J = pin.getFrameJacobian(model, data, fid, LWA)[:3]
-            pv = J @ v
+            Jr = pin.getFrameJacobian(model, data, fid, LWA)[:3] @ A
+            pv = Jr @ vi
             x, _, _ = _angle_derivatives(p)
-            h = float(self.terrain.height(self.robot.travel_radius * x))
+            h = float(self.terrain.height(radius * x))
             cf = evaluate_contact(self.params.ground, state.contacts[side], p, pv, h, self.foot_radius)
             if cf.penetration > 0:
-                tau += J.T @ cf.force
-                K += J.T @ cf.dF_dp @ J
-                D += J.T @ cf.dF_dv @ J
+                f += Jr.T @ cf.force
+                Kr += Jr.T @ cf.dF_dp @ Jr
+                Dr += Jr.T @ cf.dF_dv @ Jr
             feet[side] = (cf, h, p.copy(), pv)
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        nle = pin.nonLinearEffects(model, data, q, v) - counterweight_force(self.robot, q)
-        f = A.T @ (tau - nle)
-        Mr = A.T @ M @ A
-        Kr = A.T @ K @ A
-        Dr = A.T @ D @ A
-        stop_tau, stop_k, stop_d, pen = self._stops(qi, vi)
-        C = self.stop_rows
-        f += C.T @ stop_tau
-        Kr += C.T @ (stop_k[:, None] * C)
-        Dr += C.T @ (stop_d[:, None] * C)
+        Mr = At @ pin.crba(model, data, q) @ A  # Pinocchio 4's crba returns the full symmetric M
+        pen = self._apply_stops(qi, vi, f, Kr, Dr)
         lhs = Mr - dt * Dr - dt * dt * Kr
-        rhs = dt * (f + dt * Kr @ vi)
-        dv = np.linalg.solve(lhs, rhs)
+        dv = np.linalg.solve(lhs, dt * (f + dt * (Kr @ vi)))
         self.actuators.advance(state.actuator, command, q, v, dt)
         vi += dv
         qi += dt * vi
         state.time += dt
         self.last = {"feet": feet, "stop_penetration": pen, "command": command}
-        if not (np.all(np.isfinite(qi)) and np.all(np.isfinite(vi))):
+        if not (np.isfinite(qi).all() and np.isfinite(vi).all()):
             raise PlantError(f"non-finite state at t = {state.time:.4f} s")
-        max_pen = np.radians(self.params.hard_stops.max_penetration_deg)
-        if np.any(pen > max_pen):
+        if pen is not None and pen.max() > self._max_pen:
             k = int(np.argmax(pen))
             raise PlantError(f"hard stop {self.stop_names[k]} penetrated {np.degrees(pen[k]):.2f} deg "
                              f"(> {self.params.hard_stops.max_penetration_deg} deg) at t = "
                              f"{state.time:.4f} s")
         return state
+
+    def _apply_stops(self, qi, vi, f, Kr, Dr):
+        """Add the hard-stop torques and Jacobians (in place); return the penetrations (or None)."""
+        c = self.stop_rows @ qi
+        if not ((c < self.stop_lower).any() or (c > self.stop_upper).any()):
+            return None
+        tau, kd, dd, pen = self._stops(qi, vi)
+        C = self.stop_rows
+        f += C.T @ tau
+        Kr += C.T @ (kd[:, None] * C)
+        Dr += C.T @ (dd[:, None] * C)
+        return pen
 
     # ----------------------------------------------------------------------------- outputs
     def energy(self, state: PlantState) -> float:

@@ -16,7 +16,8 @@ from ..interface import ACTUATORS, Command, Controller, Measurement
 from ..logs import RunWriter
 from ..model.robot import Robot
 from ..model.urdf import SIDES
-from ..model.wholebody import _angle_derivatives, com_state, standing_configuration
+from ..model.wholebody import (_angle_derivatives, com_state, robot_effective_point_mass,
+                               standing_configuration)
 from .params import SimParams, load_sim_params
 from .plant import IdealActuators, Plant, PlantError
 from .terrain import FlatTerrain, Terrain
@@ -148,6 +149,7 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
     step = params.step
     n_ticks = int(round(duration / step.control_dt))
     noise = params.sensors.noise_std
+    point_mass = robot_effective_point_mass(robot)
     meta = {
         "scenario": (metadata or {}).get("scenario", "custom"),
         "controller": getattr(controller, "name", type(controller).__name__),
@@ -155,7 +157,10 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
         "seed": int(seed),
         "duration_s": duration,
         "terrain": terrain.describe(),
-        "parameters": {"robot": dataclasses.asdict(robot.params), **params.to_dict()},
+        "parameters": {"robot": dataclasses.asdict(robot.params), **params.to_dict(),
+                       "smm": {"mass": point_mass.mass, "gravity": point_mass.gravity,
+                               "note": "effective point mass and gravity of the robot on the boom "
+                                       "(atrias_pin.model.effective_point_mass), for E"}},
         "travel_radius": robot.travel_radius,
     }
     for k, val in (metadata or {}).items():
