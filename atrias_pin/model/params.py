@@ -8,7 +8,7 @@ lengths; everything else (the controller's model, the simulator's plant, the vie
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -66,8 +66,10 @@ def _check_range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-class _Validated:
-    """Mixin: run per-field validation declared in ``_rules`` after construction."""
+class ValidatedSection:
+    """Base of the parameter dataclasses: per-field rules (field metadata ``rule``) run after
+    construction, and :meth:`from_mapping` builds a section from a preset table, refusing unknown and
+    missing keys. ``_prefix`` is the dotted table name used in error messages."""
 
     _prefix = ""
 
@@ -79,6 +81,33 @@ class _Validated:
             value = getattr(self, f.name)
             checked = rule(f"{self._prefix}{f.name}", value)
             object.__setattr__(self, f.name, checked)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], table: str | None = None):
+        """Validated instance from a preset table ``data``; ``table`` names it in errors."""
+        table = table if table is not None else cls._prefix.rstrip(".")
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"{table}: must be a table, got {data!r}")
+        expected = {f.name for f in fields(cls)}
+        unknown = set(data) - expected
+        if unknown:
+            raise ParameterError(f"{table}: unknown key(s) {sorted(unknown)}; allowed: {sorted(expected)}")
+        required = {f.name for f in fields(cls)
+                    if f.default is MISSING and f.default_factory is MISSING}
+        missing = required - set(data)
+        if missing:
+            raise ParameterError(f"{table}: missing key(s) {sorted(missing)}")
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_prefix", f"{table}.")  # one class can serve several tables
+        for f in fields(cls):
+            value = data[f.name] if f.name in data else (
+                f.default if f.default is not MISSING else f.default_factory())
+            object.__setattr__(obj, f.name, value)
+        obj.__post_init__()
+        return obj
+
+
+_Validated = ValidatedSection
 
 
 def _pos(**kw):
@@ -291,24 +320,7 @@ _SECTIONS: dict[str, type] = {
 
 
 def _build_section(name: str, cls: type, data: Mapping[str, Any]):
-    if not isinstance(data, Mapping):
-        raise ParameterError(f"robot.{name}: must be a table, got {data!r}")
-    expected = {f.name for f in fields(cls)}
-    unknown = set(data) - expected
-    if unknown:
-        raise ParameterError(
-            f"robot.{name}: unknown key(s) {sorted(unknown)}; allowed: {sorted(expected)}"
-        )
-    missing = expected - set(data)
-    if missing:
-        raise ParameterError(f"robot.{name}: missing key(s) {sorted(missing)}")
-    obj = cls.__new__(cls)
-    # segments share one class: give the error messages the right prefix
-    object.__setattr__(obj, "_prefix", f"robot.{name}.")
-    for k, v in data.items():
-        object.__setattr__(obj, k, v)
-    obj.__post_init__()
-    return obj
+    return cls.from_mapping(data, f"robot.{name}")
 
 
 def robot_params_from_dict(preset: Mapping[str, Any]) -> RobotParams:

@@ -6,42 +6,27 @@ They come from the same preset TOML as the robot (tables ``[ground]``, ``[hard_s
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..model.params import ParameterError, _check_finite, _check_positive, load_preset_dict
+from ..model.params import (ParameterError, ValidatedSection, _check_finite, _check_positive, _nonneg,
+                            _pos, load_preset_dict)
 
 
-def _pos(**kw):
-    return field(metadata={"rule": _check_positive}, **kw)
+class _Section(ValidatedSection):
+    """A simulator table: ``_table`` is its name in the preset (and in error messages)."""
 
-
-def _nonneg(**kw):
-    return field(metadata={"rule": lambda n, v: _check_positive(n, v, allow_zero=True)}, **kw)
-
-
-class _Section:
     _table = ""
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            rule = f.metadata.get("rule")
-            if rule is not None:
-                object.__setattr__(self, f.name, rule(f"{self._table}.{f.name}", getattr(self, f.name)))
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if "_table" in cls.__dict__:
+            cls._prefix = f"{cls._table}."
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any]):
-        if not isinstance(data, Mapping):
-            raise ParameterError(f"{cls._table}: must be a table, got {data!r}")
-        names = {f.name for f in fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ParameterError(f"{cls._table}: unknown key(s) {sorted(unknown)}; allowed: {sorted(names)}")
-        missing = names - set(data)
-        if missing:
-            raise ParameterError(f"{cls._table}: missing key(s) {sorted(missing)}")
-        return cls(**data)
+    def from_mapping(cls, data: Mapping[str, Any], table: str | None = None):
+        return super().from_mapping(data, table if table is not None else cls._table)
 
 
 @dataclass(frozen=True)
