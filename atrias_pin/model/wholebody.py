@@ -41,7 +41,7 @@ def sagittal_point(robot, p, dp=None, ddp=None):
     ``p``, ``dp``, ``ddp``: world position (m), velocity (m/s), acceleration (m/s^2). Returns
     ``(pos, vel, acc)`` as 2-vectors (``vel``/``acc`` None if not given).
     """
-    R = robot.travel_radius if hasattr(robot, "travel_radius") else 1.0
+    R = robot.travel_radius
     ang, grad, hess = _angle_derivatives(p)
     pos = np.array([R * ang, p[2]])
     vel = acc = None

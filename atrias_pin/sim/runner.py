@@ -131,14 +131,14 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
     if the robot falls (hip below ``fall_height`` above the ground under it, or trunk pitch beyond
     ``max_pitch_deg``) or diverges (non-finite state, a joint speed above ``max_speed``, a hard stop
     penetrated too far), or on Ctrl-C; every stop leaves a valid run directory with its status.
-    ``out_dir`` None runs without writing anything. ``progress(sim_time, wall_time)`` is called
+    ``out_dir`` None runs without writing anything. ``params`` default: the ``paper`` preset's
+    simulator tables. ``progress(sim_time, wall_time)`` is called
     about every 0.1 s of simulated time.
     """
     duration = _check_duration(duration)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
         raise SimulationInputError(f"seed = {seed!r}: must be a whole number")
-    params = params if params is not None else load_sim_params(robot.params.name
-                                                                if robot.params.name == "paper" else "paper")
+    params = params if params is not None else load_sim_params("paper")
     terrain = terrain if terrain is not None else FlatTerrain()
     actuators = actuators if actuators is not None else IdealActuators(robot)
     plant = Plant(robot, params, terrain, actuators)
