@@ -356,3 +356,30 @@ def test_unwritable_out_dir_is_refused_before_the_run(robot, tmp_path):
     blocker.write_text("")
     with pytest.raises(RunDirectoryError):
         simulate(robot, ZeroController(), duration=1.0, out_dir=blocker / "run")
+
+
+def test_hard_stop_law_and_its_jacobians(robot):
+    """The joint stops use the ground's law, tau = k d (1 + ddot / v_max) pushing out of the stop,
+    zero inside the range; their Jacobians (used implicitly) match finite differences (1e-6 rel)."""
+    plant = Plant(robot, PARAMS)
+    hs = PARAMS.hard_stops
+    q = plant.initial_state(standing_configuration(robot)).q.copy()
+    v = np.zeros_like(q)
+    tau, kd, dd, pen = plant._stops(q, v)
+    assert np.all(tau == 0) and np.all(pen == 0)
+    # push the left splay 0.02 rad below its lower limit (thigh_back - thigh_front = rho)
+    k = plant.stop_names.index("left_splay")
+    row = plant.stop_rows[k]
+    q2 = q + row / (row @ row) * (plant.stop_lower[k] - 0.02 - row @ q)
+    v2 = row / (row @ row) * (-0.005)  # still closing at 5 mrad/s
+    tau, kd, dd, pen = plant._stops(q2, v2)
+    assert pen[k] == pytest.approx(0.02, rel=1e-9)
+    assert tau[k] == pytest.approx(hs.stiffness * 0.02 * (1 + 0.005 / hs.vmax), rel=1e-9)
+    assert tau[k] > 0  # pushes the splay back up
+    h = 1e-7
+    t_p = plant._stops(q2 + h * row / (row @ row), v2)[0][k]
+    t_m = plant._stops(q2 - h * row / (row @ row), v2)[0][k]
+    assert kd[k] == pytest.approx((t_p - t_m) / (2 * h), rel=1e-6)
+    t_p = plant._stops(q2, v2 + h * row / (row @ row))[0][k]
+    t_m = plant._stops(q2, v2 - h * row / (row @ row))[0][k]
+    assert dd[k] == pytest.approx((t_p - t_m) / (2 * h), rel=1e-6)
