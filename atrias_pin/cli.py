@@ -132,7 +132,7 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
     if out_dir is None:
         out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     bar = None
-    if not quiet:
+    if not quiet and sys.stderr.isatty():  # a bar only on a terminal; logs stay clean
         from tqdm import tqdm
 
         bar = tqdm(total=round(duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} "
