@@ -97,7 +97,15 @@ def model_command(preset: str) -> None:
 @click.option("--no-html", is_flag=True, help="Do not write animation.html.")
 @click.option("--no-plot", is_flag=True, help="Do not write summary.png.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no_html, no_plot, quiet):
+@click.option("--actuators", "actuator_mode", default="sea", show_default=True,
+              type=click.Choice(["ideal", "sea"]),
+              help="sea: series-elastic actuators with motor electrics, friction and limits (ATRIAS); "
+                   "ideal: torque sources on the segments, no limits.")
+@click.option("--torque-limit", "torque_limit", default="paper-300", show_default=True,
+              help="Torque-limit preset of the sea actuators: paper-300, upgrade-700 (or code-60A, "
+                   "code-140A, sim-200A).")
+def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no_html, no_plot, quiet,
+                actuator_mode, torque_limit):
     """Simulate ATRIAS with the best controller available (today: standing) and write a run.
 
     \b
@@ -105,6 +113,7 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
       atrias run                              # paper's rough terrain, 10 s
       atrias run --terrain flat --duration 30 --out runs/flat30
       atrias run --terrain profile.csv --seed 3
+      atrias run --actuators sea --torque-limit upgrade-700
     """
     from .control import StandingController
     from .model import load_robot
@@ -146,9 +155,14 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
             bar.refresh()
 
     controller = StandingController(control_dt=params.step.control_dt)
+    from .sim.actuators import make_actuators
+
+    actuators = make_actuators(robot, actuator_mode, torque_limit=torque_limit, preset=preset)
     result = simulate(robot, controller, terrain, duration=duration, seed=seed, out_dir=out_dir,
-                      params=params, progress=progress,
-                      metadata={"scenario": f"standing on {terrain_spec}", "command": sys.argv})
+                      params=params, progress=progress, actuators=actuators,
+                      metadata={"scenario": f"standing on {terrain_spec}", "command": sys.argv,
+                                "torque_limit": torque_limit if actuator_mode == "sea" else None,
+                                "actuator_parameters": actuators.to_dict()})
     if bar is not None:
         bar.close()
     click.echo(f"status: {result.status}" + (f" ({result.reason})" if result.reason else ""))

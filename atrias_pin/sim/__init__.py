@@ -1,10 +1,16 @@
 """The simulator: plant (Pinocchio multibody with exact four-bar closures, ground, hard stops,
-actuators), terrain, sensors and the runner that writes run directories."""
+actuators: ideal sources or series-elastic actuators with motor electrics, friction and limits),
+terrain, sensors and the runner that writes run directories."""
 
 from .ground import ContactForce, FootContact, evaluate_contact
 from .params import (GroundParams, HardStopParams, SensorParams, SimParams, StepParams,
                      load_sim_params, sim_params_from_dict)
 from .plant import IdealActuators, Plant, PlantError, PlantState
+from .actuator_params import (ActuatorParameterError, ActuatorParams, AmplifierParams, CurrentLimitError,
+                              FrictionParams, MotorParams, SeaParams, TorqueLimit, TorqueLimitPresetError,
+                              actuator_params_from_dict, available_torque_limits, load_actuator_params)
+from .actuators import (ACTUATOR_MODES, ActuatorModeError, IdealSources, SeaActuators, drive_current,
+                        make_actuators)
 from .runner import RunResult, SimulationInputError, simulate
 from .terrain import (FlatTerrain, PiecewiseTerrain, Terrain, TerrainError, random_tiles,
                       terrain_from_csv)
