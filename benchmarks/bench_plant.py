@@ -2,7 +2,8 @@
 
 Run: python benchmarks/bench_plant.py [--seconds 2]
 
-Both simulate the robot standing on flat ground under the same standing controller at 1 kHz (the
+Both simulate the robot standing on flat ground under the same standing controller at 1 kHz, with
+ideal torque sources and with series-elastic actuators (the
 controller reads encoder angles from each simulator's state, without noise). Ours: the minimal-
 coordinate plant with the compliant stick-slip ground (linearly implicit Euler). MuJoCo: the MJCF
 export (`atrias_pin.model.to_mjcf`, closures as connect equalities) with MuJoCo's own soft contact,
@@ -20,12 +21,13 @@ import numpy as np
 from atrias_pin.control import StandingController
 from atrias_pin.interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
 from atrias_pin.model import load_robot, standing_configuration
-from atrias_pin.sim import Plant, load_sim_params
+from atrias_pin.model.robot import SEA_ACTUATORS
+from atrias_pin.sim import Plant, load_actuator_params, load_sim_params, make_actuators
 
 
-def run_ours(robot, dt, seconds):
+def run_ours(robot, dt, seconds, mode="ideal"):
     params = load_sim_params().with_step(dt=dt)
-    plant = Plant(robot, params)
+    plant = Plant(robot, params, actuators=make_actuators(robot, mode))
     st = plant.initial_state(standing_configuration(robot))
     ctrl = StandingController()
     ctrl.reset(Measurement(0.0, plant.encoders(st)))
@@ -39,19 +41,25 @@ def run_ours(robot, dt, seconds):
     return st.time / dt / wall, st.time / wall
 
 
-def run_mujoco(robot, dt, seconds):
+def run_mujoco(robot, dt, seconds, mode="ideal"):
     import mujoco
 
     from atrias_pin.model import apply_counterweight, load_mujoco_model, mujoco_joint_map, set_mujoco_state
 
-    m, d = load_mujoco_model(robot, timestep=dt, contact=True, integrator="Euler")
+    springs = None
+    if mode == "sea":
+        p = load_actuator_params("paper", "paper-300")
+        springs = {a: (p.sea.stiffness[a], p.sea.damping) for a in SEA_ACTUATORS}
+    m, d = load_mujoco_model(robot, timestep=dt, contact=True, integrator="Euler", sea_springs=springs)
     jmap = mujoco_joint_map(robot, m)
     set_mujoco_state(robot, m, d, standing_configuration(robot))
     qadr = np.array([jmap[c][0] for c in ENCODER_CHANNELS])
     act_dof = []
     for a in ACTUATORS:
         side, part = a.split("_")
-        joint = f"{side}_hip_abduction" if part == "abduction" else f"{side}_thigh_{part}"
+        # sea: the command drives the rotor joint (an ideal motor torque; no electrics in MuJoCo)
+        joint = f"{side}_hip_abduction" if part == "abduction" else \
+            f"{side}_{'motor' if mode == 'sea' else 'thigh'}_{part}"
         act_dof.append(jmap[joint][1])
     act_dof = np.array(act_dof)
     ctrl = StandingController()
@@ -75,19 +83,23 @@ def main() -> None:
     args = ap.parse_args()
     robot = load_robot()
     rows = []
-    for dt in (5e-4, 1e-3):
-        ours = run_ours(robot, dt, args.seconds)
-        try:
-            mj = run_mujoco(robot, dt, args.seconds)
-        except Exception as exc:  # noqa: BLE001 - reported in the table
-            mj = (float("nan"), float("nan"))
-            print(f"MuJoCo at dt = {dt}: {type(exc).__name__}: {exc}")
-        rows.append((dt, *ours, *mj))
+    for mode in ("ideal", "sea"):
+        for dt in (5e-4, 1e-3):
+            ours = run_ours(robot, dt, args.seconds, mode)
+            try:
+                mj = run_mujoco(robot, dt, args.seconds, mode)
+            except Exception as exc:  # noqa: BLE001 - reported in the table
+                mj = (float("nan"), float("nan"))
+                print(f"MuJoCo at dt = {dt}: {type(exc).__name__}: {exc}")
+            rows.append((mode, dt, *ours, *mj))
     print(f"standing on flat ground, standing controller at 1 kHz, {args.seconds:g} s simulated per case")
-    print(f"{'dt (ms)':>8} | {'ours steps/s':>12} | {'ours RTF':>8} | {'MuJoCo steps/s':>14} | "
-          f"{'MuJoCo RTF':>10} | {'RTF ratio':>9}")
-    for dt, s1, r1, s2, r2 in rows:
-        print(f"{dt * 1e3:8.2f} | {s1:12.0f} | {r1:8.2f} | {s2:14.0f} | {r2:10.2f} | {r1 / r2:9.2f}")
+    print("ideal: torque sources on the segments; sea: rotors + leaf springs (ours also motor electrics,")
+    print("current limits and gearbox friction; MuJoCo: springs as fixed tendons, ideal rotor torque)")
+    print(f"{'actuators':>9} | {'dt (ms)':>7} | {'ours steps/s':>12} | {'ours RTF':>8} | "
+          f"{'MuJoCo steps/s':>14} | {'MuJoCo RTF':>10} | {'RTF ratio':>9}")
+    for mode, dt, s1, r1, s2, r2 in rows:
+        print(f"{mode:>9} | {dt * 1e3:7.2f} | {s1:12.0f} | {r1:8.2f} | {s2:14.0f} | {r2:10.2f} | "
+              f"{r1 / r2:9.2f}")
 
 
 if __name__ == "__main__":

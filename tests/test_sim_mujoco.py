@@ -76,3 +76,25 @@ def test_drop_agrees_with_mujoco(robot):
     stand = com_state(robot, standing_configuration(robot)).z
     assert ours[-1] == pytest.approx(stand - np.mean(pen_ours), abs=0.01)
     assert mj[-1] == pytest.approx(stand - np.mean(pen_mj), abs=0.015)
+
+
+def test_sea_springs_as_mujoco_tendons(robot, rng):
+    """The leaf springs exported as fixed tendons: MuJoCo's passive force equals
+    +-(k (q_motor - q_segment) + b (v_motor - v_segment)) on the two joints (1e-9)."""
+    from atrias_pin.model import random_configuration
+    from atrias_pin.model.robot import SEA_ACTUATORS
+    from atrias_pin.model.wholebody import full_velocity
+
+    springs = {a: (4000.0 + 100 * i, 0.85) for i, a in enumerate(SEA_ACTUATORS)}
+    m, d = load_mujoco_model(robot, contact=False, sea_springs=springs)
+    q = random_configuration(robot, rng)
+    v = full_velocity(robot, rng.normal(size=13))
+    set_mujoco_state(robot, m, d, q, v)
+    mujoco.mj_forward(m, d)
+    jm = mujoco_joint_map(robot, m)
+    for act, (motor, segment) in SEA_ACTUATORS.items():
+        k, b = springs[act]
+        tau = k * (q[robot.q_index[motor]] - q[robot.q_index[segment]]) + \
+            b * (v[robot.v_index[motor]] - v[robot.v_index[segment]])
+        assert d.qfrc_passive[jm[motor][1]] == pytest.approx(-tau, abs=1e-9)
+        assert d.qfrc_passive[jm[segment][1]] == pytest.approx(tau, abs=1e-9)

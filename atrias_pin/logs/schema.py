@@ -179,13 +179,18 @@ class ColumnName(NamedTuple):
 
 
 _SCALARS = {TIME, COM_X, COM_Z, COM_VX, COM_VZ, TORSO_PITCH}
+#: Per-actuator signals of the simulator's actuator models (``<quantity>.<actuator>``).
+ACTUATOR_QUANTITIES = {"current": "A", "voltage": "V", "motor_torque": "N*m", "spring_torque": "N*m",
+                       "motor_angle": "rad", "motor_speed": "rad/s"}
 _PREFIXES = {
     Q_PREFIX: "q", V_PREFIX: "v", TAU_PREFIX: "tau", GRF_PREFIX: "grf",
     CONTACT_PREFIX: "contact", TERRAIN_HEIGHT_PREFIX: "terrain_height", CTRL_PREFIX: "ctrl",
+    **{f"{q}.": q for q in ACTUATOR_QUANTITIES}, "energy.": "energy",
 }
 _UNITS = {
     TIME: "s", COM_X: "m", COM_Z: "m", COM_VX: "m/s", COM_VZ: "m/s", TORSO_PITCH: "rad",
     "q": "rad", "v": "rad/s", "tau": "N*m", "grf": "N", "contact": "", "terrain_height": "m",
+    "energy": "J", **ACTUATOR_QUANTITIES,
 }
 
 

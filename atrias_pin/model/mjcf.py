@@ -187,7 +187,8 @@ def to_mjcf(robot, *, ground: bool = True, timestep: float = 0.0005, contact: bo
             joint_limits: bool = True, visuals: bool = True, integrator: str = "RK4",
             equality_solref: tuple[float, float] | None = None,
             equality_solimp: tuple[float, ...] = DEFAULT_EQUALITY_SOLIMP,
-            solver_tolerance: float = 1e-12, solver_iterations: int = 200) -> str:
+            solver_tolerance: float = 1e-12, solver_iterations: int = 200,
+            sea_springs: Mapping[str, tuple[float, float]] | None = None) -> str:
     """MuJoCo MJCF (XML text) of the robot's Pinocchio model (see the module docstring).
 
     Parameters
@@ -220,6 +221,10 @@ def to_mjcf(robot, *, ground: bool = True, timestep: float = 0.0005, contact: bo
         stiffest admissible impedance, so that the closures behave as nearly hard constraints.
     solver_tolerance, solver_iterations:
         MuJoCo constraint-solver tolerance (dimensionless) and iteration cap.
+    sea_springs:
+        SEA actuator name (``"left_front"``, ...) -> (stiffness N m/rad, damping N m s/rad): adds each
+        leaf spring as a fixed tendon of length q_motor - q_segment (rest length 0), the MuJoCo
+        equivalent of the simulator's ``sea`` actuators (motors and electrics not included).
     """
     model = robot.model
     if not (np.isfinite(timestep) and timestep > 0):
@@ -353,6 +358,24 @@ def to_mjcf(robot, *, ground: bool = True, timestep: float = 0.0005, contact: bo
                    f'body2={quoteattr(body_name[f2.parentJoint])} anchor="{_v(f1.placement.translation)}" '
                    f'solref="{solref}" solimp="{solimp}"/>')
     out.append("  </equality>")
+    if sea_springs:
+        from .robot import SEA_ACTUATORS
+
+        out.append("  <tendon>")
+        for act, (k, b) in sea_springs.items():
+            if act not in SEA_ACTUATORS:
+                raise MjcfExportError(f"sea_springs: unknown actuator {act!r}; allowed: "
+                                      f"{sorted(SEA_ACTUATORS)}")
+            if not (np.isfinite(k) and k > 0 and np.isfinite(b) and b >= 0):
+                raise MjcfExportError(f"sea_springs[{act!r}] = ({k}, {b}): need stiffness > 0, "
+                                      "damping >= 0")
+            motor, segment = SEA_ACTUATORS[act]
+            out.append(f'    <fixed name="spring_{act}" stiffness="{_f(k)}" damping="{_f(b)}" '
+                       f'springlength="0">')
+            out.append(f'      <joint joint="{motor}" coef="1"/>')
+            out.append(f'      <joint joint="{segment}" coef="-1"/>')
+            out.append("    </fixed>")
+        out.append("  </tendon>")
     out.append("</mujoco>")
     return "\n".join(out) + "\n"
 

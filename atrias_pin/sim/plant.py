@@ -239,9 +239,10 @@ class Plant:
 
     # ----------------------------------------------------------------------------- outputs
     def energy(self, state: PlantState) -> float:
-        """Mechanical energy (J) of the multibody system (kinetic + gravity, counterweight included)."""
+        """Mechanical energy (J): kinetic + gravity (counterweight included) + the actuators' springs."""
         q, v = self.full(state)
-        return mechanical_energy(self.robot, q, v)
+        spring = getattr(self.actuators, "spring_energy", None)
+        return mechanical_energy(self.robot, q, v) + (spring(q) if spring is not None else 0.0)
 
     def contact_modes(self, state: PlantState) -> dict[str, str]:
         return {s: c.mode for s, c in state.contacts.items()}

@@ -19,7 +19,8 @@ from ..model.urdf import SIDES
 from ..model.wholebody import (_angle_derivatives, com_state, robot_effective_point_mass,
                                standing_configuration)
 from .params import SimParams, load_sim_params
-from .plant import IdealActuators, Plant, PlantError
+from .actuators import make_actuators
+from .plant import Plant, PlantError
 from .terrain import FlatTerrain, Terrain
 
 
@@ -140,7 +141,7 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
         raise SimulationInputError(f"seed = {seed!r}: must be a whole number")
     params = params if params is not None else load_sim_params("paper")
     terrain = terrain if terrain is not None else FlatTerrain()
-    actuators = actuators if actuators is not None else IdealActuators(robot)
+    actuators = actuators if actuators is not None else make_actuators(robot, "sea")
     plant = Plant(robot, params, terrain, actuators)
     q0 = initial_configuration if initial_configuration is not None else \
         standing_configuration(robot, ground_height=float(terrain.height(0.0)))
@@ -154,6 +155,7 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
         "scenario": (metadata or {}).get("scenario", "custom"),
         "controller": getattr(controller, "name", type(controller).__name__),
         "actuators": getattr(actuators, "name", type(actuators).__name__),
+        "actuator_parameters": actuators.to_dict() if hasattr(actuators, "to_dict") else {},
         "seed": int(seed),
         "duration_s": duration,
         "terrain": terrain.describe(),
