@@ -146,14 +146,23 @@ def frame_sagittal(robot, q, v, frame: str):
 
 
 # ----------------------------------------------------------------------------------- gravity
-def counterweight_force(robot, q) -> np.ndarray:
+def counterweight_force(robot, q, data=None, jacobians_computed: bool = False) -> np.ndarray:
     """Generalised force (nv) of the counterweight's gravity in ``force`` mode (zero in ``body``
     mode, where the counterweight is a body of the model). Enters as tau_ext in M a + nle = tau +
-    tau_ext."""
+    tau_ext.
+
+    ``data``: the Pinocchio data to use (default ``robot.data``); ``jacobians_computed``: True if
+    ``computeJointJacobians`` and ``framesForwardKinematics`` were already run on ``data`` at ``q``
+    (the plant's step does), which saves a kinematics pass.
+    """
     if robot.counterweight_mode != "force" or robot.counterweight_mass == 0.0:
         return np.zeros(robot.model.nv)
+    data = robot.data if data is None else data
     fid = robot.counterweight_frame
-    jac = pin.computeFrameJacobian(robot.model, robot.data, q, fid, LWA)[:3]
+    if jacobians_computed:
+        jac = pin.getFrameJacobian(robot.model, data, fid, LWA)[:3]
+    else:
+        jac = pin.computeFrameJacobian(robot.model, data, q, fid, LWA)[:3]
     return jac.T @ np.array([0.0, 0.0, -robot.counterweight_mass * robot.gravity])
 
 

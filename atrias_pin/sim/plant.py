@@ -190,7 +190,7 @@ class Plant:
         # reduced (independent-coordinate) generalised force and stiff-force Jacobians
         f = At @ (np.asarray(tau, dtype=float)
                   - pin.rnea(model, data, q, v, self._zero_nv)
-                  + counterweight_force(self.robot, q))
+                  + counterweight_force(self.robot, q, data, jacobians_computed=True))
         Kr = np.zeros((self.n, self.n)) if K is None else At @ K @ A
         Dr = np.zeros((self.n, self.n)) if D is None else At @ D @ A
         feet = {}
