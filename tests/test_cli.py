@@ -38,3 +38,31 @@ def test_bad_inputs_exit_2_without_traceback(tmp_path):
         assert r.exit_code == 2, (args, r.output)
         assert "Traceback" not in r.output
         assert r.output.strip(), args
+
+
+def test_ctrl_c_on_the_command_line_leaves_an_interrupted_run(tmp_path):
+    """A real SIGINT to `atrias run`: exit code 130, and the run directory reads back with status
+    'interrupted' and the rows simulated so far."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "atrias_pin.cli", "run", "--duration", "60",
+                             "--terrain", "flat", "--out", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / "metadata.json").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)  # let it simulate a little
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["status"] == "interrupted"
+    from atrias_pin.logs import read_run
+
+    run = read_run(out)
+    assert run.status == "interrupted" and len(run.log) > 10
