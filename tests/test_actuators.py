@@ -22,7 +22,8 @@ from atrias_pin.sim import (ActuatorModeError, ActuatorParameterError, CurrentLi
                             IdealSources, Plant, PlantError, SeaActuators, TorqueLimitPresetError,
                             actuator_params_from_dict, available_torque_limits, drive_current,
                             load_actuator_params, load_sim_params, make_actuators, simulate)
-from atrias_pin.sim.plant import IdealActuators
+from atrias_pin.sim.plant import (IdealActuators, evaluation_point, position_update,
+                                   velocity_increment)
 
 PARAMS = load_actuator_params("paper", "paper-300")
 NO_FRICTION = PARAMS.with_(friction={"breakaway_torque": 0.0, "coulomb_torque": 0.0, "viscous": 0.0})
@@ -43,11 +44,11 @@ def inertias(robot):
 
 class Bench:
     """One sagittal actuator on a test stand: its rotor (J_m) and segment (J_l) with either clamped,
-    driven by :class:`SeaActuators` (forces, K, D, advance) through the plant's linearly implicit
-    Euler step (M - dt D - dt^2 K) dv = dt (f + dt K v)."""
+    driven by :class:`SeaActuators` (forces, K, D, advance) through the plant's own time-stepping
+    functions (``integrator``: the plant's schemes, default the plant default ``midpoint``)."""
 
     def __init__(self, robot, params, inertias, free=("rotor", "segment"), actuator="left_front",
-                 dt=5e-4):
+                 dt=5e-4, integrator="midpoint"):
         self.acts = SeaActuators(robot, params)
         self.n = ACTUATORS.index(actuator)
         a = self.acts
@@ -62,24 +63,27 @@ class Bench:
         self.v = np.zeros(robot.model.nv)
         self.state = a.initial_state(self.q)
         self.dt = dt
+        self.integrator = integrator
         self.t = 0.0
 
     def step(self, torque):
         c = np.zeros(len(ACTUATORS))
         c[self.n] = torque
         cmd = Command(c)
-        tau, K, D = self.acts.forces(self.state, cmd, self.q, self.v, self.dt)
+        dt, scheme = self.dt, self.integrator
+        q0 = self.q.copy()
+        if len(self.fv):
+            self.q[self.fq] = evaluation_point(scheme, q0[self.fq], self.v[self.fv], dt)
+        tau, K, D = self.acts.forces(self.state, cmd, self.q, self.v, dt)
         self.tau = tau
         if len(self.fv):
             Kf, Df = K[np.ix_(self.fv, self.fv)], D[np.ix_(self.fv, self.fv)]
-            dt = self.dt
-            dv = np.linalg.solve(self.M - dt * Df - dt * dt * Kf,
-                                 dt * (tau[self.fv] + dt * Kf @ self.v[self.fv]))
-        self.acts.advance(self.state, cmd, self.q, self.v, self.dt)
+            dv = velocity_increment(scheme, self.M, tau[self.fv], Kf, Df, self.v[self.fv], dt)
+        self.acts.advance(self.state, cmd, self.q, self.v, dt)
         if len(self.fv):
             self.v[self.fv] += dv
-            self.q[self.fq] += self.dt * self.v[self.fv]
-        self.t += self.dt
+            self.q[self.fq] = position_update(scheme, self.q[self.fq], self.v[self.fv], dt)
+        self.t += dt
 
     def spring(self):
         return float(self.acts.spring_torques(self.q, self.v)[self.n])
@@ -354,8 +358,13 @@ def test_friction_holds_below_breakaway_and_slips_above(robot, inertias, dt):
         w = np.array(w)
         if holds:
             assert np.all(np.abs(w) < 2 * f.linear_speed), (load, np.abs(w).max())
+            # steady creep: what is left of the start transient is the segment ringing against its
+            # leaf spring (25 Hz, physical damping ratio 0.016: decays as exp(-2.5 t)), measured
+            # 1.8e-5 rad/s peak to peak over the last half at 0.5 and 1 ms; chatter of the
+            # regularised law would swing at the scale of its linear zone, 8.7e-3 rad/s
             late = w[len(w) // 2:]
-            assert np.ptp(late) < 1e-3 * f.linear_speed  # steady creep, no oscillation
+            assert np.ptp(late) < 1e-2 * f.linear_speed
+            assert np.ptp(late[len(late) // 2:]) < np.ptp(late[:len(late) // 2])  # and it decays
         else:
             assert w[-1] > 1.0 and np.all(np.diff(w[len(w) // 4:]) > 0)
 
@@ -374,10 +383,13 @@ def test_friction_stops_a_spinning_rotor_without_chatter(robot, inertias):
     t_stop = stop * b.dt
     coast = 2.0 * (b.J["rotor"] + b.J["segment"]) / 20.0
     assert t_stop == pytest.approx(coast, rel=0.15)
-    # at rest: what is left is the rotor and segment ringing on the spring, < 1e-4 rad/s; chatter of the
-    # regularised law would oscillate at the scale of its linear zone (0.5 deg/s)
-    assert np.abs(w[-300:]).max() < 1e-2 * PARAMS.friction.linear_speed
-    assert np.abs(w[-100:]).max() < 0.5 * np.abs(w[-300:-200]).max()  # and it dies out
+    # at rest: what is left is the rotor and segment ringing on the spring (physical damping only:
+    # the plant's scheme does not damp it), measured 1.7e-4 rad/s; chatter of the regularised law
+    # would oscillate at the scale of its linear zone (8.7e-3 rad/s)
+    assert np.abs(w[-300:]).max() < 5e-2 * PARAMS.friction.linear_speed
+    # and it dies out at the spring's physical rate: the segment ring (25 Hz, damping ratio 0.016)
+    # decays by exp(-2.5 * 0.2) = 0.61 in 0.2 s (measured 0.53, friction adds a little)
+    assert np.abs(w[-100:]).max() < 0.8 * np.abs(w[-300:-200]).max()
 
 
 def test_friction_law_derivative():
@@ -420,13 +432,25 @@ def test_standing_30s_on_sea_with_paper_300(robot, tmp_path):
     assert late["com_z"].std() < 2e-3 and late["torso_pitch"].abs().max() < 0.05
 
 
-def test_sea_stable_at_one_millisecond(robot):
-    """The springs and the electrics do not shrink the stable plant step: the same standing run at
-    dt = 1 ms (one plant step per control tick)."""
+@pytest.mark.parametrize("terrain", ["flat", "tiles"])
+def test_sea_stands_30s_at_one_millisecond(robot, tmp_path, terrain):
+    """The springs, the electrics and the second-order scheme (which leaves the leaf springs their
+    ringing) do not shrink the stable plant step: 30 s of standing on SEA actuators at dt = 1 ms (one
+    plant step per control tick), on flat ground and on the paper's random tiles (+-20 % of l0; the
+    robot stands on the level start tile), recorded with the scheme in the metadata."""
+    from atrias_pin.sim import random_tiles
+
     params = load_sim_params().with_step(dt=1e-3)
-    res = simulate(robot, StandingController(), FlatTerrain(), duration=3.0, seed=1, params=params,
-                   actuators=SeaActuators(robot))
+    terr = FlatTerrain() if terrain == "flat" else random_tiles(robot.travel_radius, 1.037112, 0.2, seed=4)
+    res = simulate(robot, StandingController(), terr, duration=30.0, seed=1, params=params,
+                   actuators=SeaActuators(robot), out_dir=tmp_path / "run")
     assert res.status == "completed", res.reason
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
+    assert meta["parameters"]["sim"]["integrator"] == "midpoint" and meta["integrator"] == "midpoint"
+    assert meta["parameters"]["sim"]["rotor_model"] == "geared"
+    late = pd.read_parquet(tmp_path / "run" / "log.parquet", columns=["time", "com_z", "torso_pitch"])
+    late = late[late["time"] > 10.0]
+    assert late["com_z"].std() < 2e-3 and late["torso_pitch"].abs().max() < 0.05
 
 
 def test_ideal_mode_same_dynamics_and_same_log_columns(robot, tmp_path):

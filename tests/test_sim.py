@@ -42,8 +42,8 @@ def _held_high(robot):
     return full_configuration(robot, c)
 
 
-def _energy_drift(robot, dt, duration=0.4):
-    plant = Plant(robot, QUIET.with_step(dt=dt))
+def _energy_drift(robot, dt, duration=0.4, integrator="midpoint"):
+    plant = Plant(robot, QUIET.with_step(dt=dt, integrator=integrator))
     # no hard stops: the free legs would fold into them (a dissipative, stiff event)
     plant.stop_rows = np.zeros((0, 13))
     plant.stop_lower = plant.stop_upper = np.zeros(0)
@@ -58,34 +58,36 @@ def _energy_drift(robot, dt, duration=0.4):
     return worst, e0
 
 
-def test_passive_swing_energy_error_is_first_order_and_small(robot):
-    """No contact, no damping, no torque: the boom falls and the legs swing. The integrator is the
-    symplectic Euler method here, so the energy error stays bounded and scales with dt (order 1).
-    Measured: max |E - E0| over 0.4 s of fall (before the feet reach the ground) at 1 ms and 0.5 ms; order = log2 of their ratio in [0.8, 1.3]
-    (first order, with slack for the non-asymptotic regime), and below 2e-3 of |E0| at 0.5 ms."""
-    e1, e0 = _energy_drift(robot, 1e-3)
-    e2, _ = _energy_drift(robot, 5e-4)
+@pytest.mark.parametrize("integrator, order_range, bound", [("midpoint", (1.8, 2.3), 1e-6),
+                                                            ("euler", (0.8, 1.3), 2e-3)])
+def test_passive_fall_energy_error_order(robot, integrator, order_range, bound):
+    """No contact, no damping, no torque: the boom falls and the legs swing. Max |E - E0| over 0.4 s
+    of fall (before the feet reach the ground) at 1 ms and 0.5 ms; order = log2 of their ratio:
+    midpoint 2 (measured 8.5e-5 and 2.1e-5 J of |E0| = 1227 J: order 2.00), euler 1 (0.53 and 0.27 J);
+    and below ``bound`` of |E0| at 0.5 ms."""
+    e1, e0 = _energy_drift(robot, 1e-3, integrator=integrator)
+    e2, _ = _energy_drift(robot, 5e-4, integrator=integrator)
     order = math.log2(e1 / e2)
-    assert 0.8 < order < 1.3, (e1, e2, order)
-    assert e2 < 2e-3 * abs(e0)
+    assert order_range[0] < order < order_range[1], (e1, e2, order)
+    assert e2 < bound * abs(e0)
 
 
 def test_ground_law_normal_force_and_never_pulls():
     g = PARAMS.ground
     st = FootContact()
-    p = np.array([0.0, 0.0, 0.02 - 0.004])  # 4 mm penetration of a 2 cm sphere
-    cf = evaluate_contact(g, st, p, np.zeros(3), 0.0, 0.02)
+    p = np.array([0.0, 0.0, -0.004])  # the contact point (lowest point of the sphere) 4 mm deep
+    cf = evaluate_contact(g, st, p, np.zeros(3), 0.0)
     assert cf.force[2] == pytest.approx(g.normal_stiffness * 0.004, rel=1e-12)
     # moving up fast: the damping term would pull: clipped at zero
-    cf = evaluate_contact(g, st, p, np.array([0, 0, 0.1]), 0.0, 0.02)
+    cf = evaluate_contact(g, st, p, np.array([0, 0, 0.1]), 0.0)
     assert cf.force[2] == 0.0
     # derivative check of the normal law against finite differences
     st = FootContact()
     v = np.array([0, 0, -0.01])
-    cf = evaluate_contact(g, st, p, v, 0.0, 0.02)
+    cf = evaluate_contact(g, st, p, v, 0.0)
     h = 1e-8
-    fp = evaluate_contact(g, FootContact("stick", p[:2].copy()), p + [0, 0, h], v, 0.0, 0.02).force[2]
-    fm = evaluate_contact(g, FootContact("stick", p[:2].copy()), p - [0, 0, h], v, 0.0, 0.02).force[2]
+    fp = evaluate_contact(g, FootContact("stick", p[:2].copy()), p + [0, 0, h], v, 0.0).force[2]
+    fm = evaluate_contact(g, FootContact("stick", p[:2].copy()), p - [0, 0, h], v, 0.0).force[2]
     assert cf.dF_dp[2, 2] == pytest.approx((fp - fm) / (2 * h), rel=1e-6)
 
 
@@ -94,14 +96,13 @@ def test_ground_stick_then_slide():
     F_n (a spring anchored at touchdown), then slides with |F_t| = mu_slide F_n (both to 1e-9)."""
     g = PARAMS.ground
     st = FootContact()
-    r = 0.02
-    z = r - 0.005
+    z = -0.005
     fn = g.normal_stiffness * 0.005
     speed = 0.05  # above v_limit, so that a slipping foot keeps slipping
     modes, forces = [], []
     for k in range(2000):
         x = speed * k * 1e-4  # dragged at constant speed, sampled every 0.1 ms
-        cf = evaluate_contact(g, st, np.array([x, 0.0, z]), np.array([speed, 0.0, 0.0]), 0.0, r)
+        cf = evaluate_contact(g, st, np.array([x, 0.0, z]), np.array([speed, 0.0, 0.0]), 0.0)
         modes.append(st.mode)
         forces.append(cf.force.copy())
     forces = np.array(forces)
@@ -114,7 +115,7 @@ def test_ground_stick_then_slide():
     np.testing.assert_allclose(np.abs(forces[slip, 0]), g.mu_slide * fn, rtol=1e-9)
     assert np.all(forces[slip, 0] < 0)  # against the sliding direction
     # slowing below v_limit sticks again with the anchor at the current point
-    cf = evaluate_contact(g, st, np.array([1.0, 0.0, z]), np.array([0.001, 0, 0]), 0.0, r)
+    cf = evaluate_contact(g, st, np.array([1.0, 0.0, z]), np.array([0.001, 0, 0]), 0.0)
     assert st.mode == "stick" and np.allclose(st.anchor, [1.0, 0.0])
 
 
@@ -159,10 +160,11 @@ def test_standing_statics(robot):
 
 def test_drop_from_5cm_gains_no_energy(robot):
     """Dropped from 5 cm with the standing controller: the ground and the hard stops only
-    dissipate, so E(t) - E(0) never exceeds the work the actuators did. Tolerance 1 J: the
-    integrator's O(dt) energy error (0.27 J over 0.4 s of passive fall at dt = 0.5 ms, first order)
-    plus the O(dt) error of the trapezoidal work sum; an energy *gain* from the ground would be the
-    impact energy, about 30 J."""
+    dissipate, so E(t) - E(0) never exceeds the work the actuators did. Tolerance 1e-3 J: the
+    second-order scheme's energy error (2e-5 J over 0.4 s of passive fall at dt = 0.5 ms) and the
+    work sum with the step's average velocity, which is exact for the trapezoidal position update
+    (measured: max of E - E0 - W is -2.4e-7 J; with the first-order scheme -4e-4 J); an energy *gain*
+    from the ground would be the impact energy, about 30 J."""
     params = QUIET
     plant = Plant(robot, params)
     q0 = standing_configuration(robot, ground_height=0.05)
@@ -183,22 +185,23 @@ def test_drop_from_5cm_gains_no_energy(robot):
             v_after = plant.A @ st.v
             work += float((act @ cmd.torques) @ (0.5 * (v_before + v_after))) * params.step.dt
             touched |= any(c.mode != "none" for c in st.contacts.values())
-            assert plant.energy(st) - e0 <= work + 1.0
+            assert plant.energy(st) - e0 <= work + 1e-3
     assert touched
     q, v = plant.full(st)
     assert np.max(np.abs(v)) < 0.1  # settled
 
 
-def test_convergence_order_of_torso_height(robot):
-    """Torso (COM) height at t = 1 s versus dt, against dt = 1/16 ms, for the robot set down on the
-    ground (feet just touching) and settling under the standing controller: the error halves with
-    dt (first-order method): measured order between 0.7 and 1.5. (A drop with impacts and stick/slip
-    switches is not a smooth problem: there the error is not a clean power of dt.)"""
+def test_euler_convergence_order_of_torso_height(robot):
+    """The first-order scheme (``integrator = "euler"``, kept selectable): torso (COM) height at
+    t = 1 s versus dt, against dt = 1/16 ms, for the robot set down on the ground (feet just touching)
+    and settling under the standing controller: the error halves with dt (measured errors 1.1e-4,
+    1.6e-5, 8.4e-6 m; orders 2.8 (1 ms is outside the asymptotic range) and 0.92). The second-order
+    scheme's convergence is in tests/test_sim_numerics.py."""
     from atrias_pin.interface import Measurement
     from atrias_pin.model import com_state
 
     def height(dt):
-        plant = Plant(robot, QUIET.with_step(dt=dt))
+        plant = Plant(robot, QUIET.with_step(dt=dt, integrator="euler"))
         st = plant.initial_state(standing_configuration(robot, ground_height=0.0))
         ctrl = StandingController()
         ctrl.reset(Measurement(0.0, plant.encoders(st)))
@@ -213,8 +216,6 @@ def test_convergence_order_of_torso_height(robot):
     ref = height(1e-3 / 16)
     errs = [abs(height(dt) - ref) for dt in (1e-3, 5e-4, 2.5e-4)]
     orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
-    # measured: errors 1.1e-4, 1.6e-5, 8.4e-6 m; orders 2.8 (1 ms is outside the asymptotic range)
-    # and 0.92. The error must fall with dt and the finest pair must show first order.
     assert errs[0] > errs[1] > errs[2], errs
     assert 0.7 < orders[1] < 1.5, (errs, orders)
 

@@ -14,8 +14,8 @@ DT = 5e-4
 SECONDS = 1.0
 
 
-def _ours(robot, q0):
-    plant = Plant(robot, load_sim_params())
+def _ours(robot, q0, integrator="midpoint", rotor_model="geared"):
+    plant = Plant(robot, load_sim_params().with_step(integrator=integrator, rotor_model=rotor_model))
     st = plant.initial_state(q0)
     ctrl = StandingController()
     ctrl.reset(Measurement(0.0, plant.encoders(st)))
@@ -32,9 +32,10 @@ def _ours(robot, q0):
     return np.array(z), touch, pen
 
 
-def _mujoco(robot, q0):
-    # implicitfast without joint damping is the semi-implicit Euler step, as our plant's free flight
-    m, d = load_mujoco_model(robot, timestep=DT, contact=True, integrator="implicitfast")
+def _mujoco(robot, q0, integrator="implicitfast"):
+    # implicitfast without joint damping is the semi-implicit Euler step, as our euler scheme's free
+    # flight; RK4 is MuJoCo's accurate integrator
+    m, d = load_mujoco_model(robot, timestep=DT, contact=True, integrator=integrator)
     jm = mujoco_joint_map(robot, m)
     set_mujoco_state(robot, m, d, q0)
     qadr = np.array([jm[c][0] for c in ENCODER_CHANNELS])
@@ -59,18 +60,25 @@ def _mujoco(robot, q0):
 
 
 def test_drop_agrees_with_mujoco(robot):
-    """Before touchdown both integrate the same model with the same semi-implicit Euler step, so the
-    COM heights agree to round-off (1e-9 m). After landing the contact models differ: ours is the
-    Geyer-lab compliant ground (k_n = 1.14e5 N/m, stiction spring), MuJoCo's a soft constraint with
-    its default solref (0.02 s time constant) and pyramidal friction. Measured: the settled COM
-    heights differ by about 5 mm (MuJoCo's feet sink 1.6-3.5 mm, ours 1.4-1.7 mm, and the stance
-    settles to a slightly different width); the test allows 1 cm after 1 s, and each model's own
-    settled height must be within 1 cm of the pre-drop standing height minus its penetration."""
+    """Before touchdown: our ``euler`` scheme with ``armature`` rotors (the exported model's) and
+    MuJoCo's implicitfast integrate the same model with the same semi-implicit Euler step, so the COM
+    heights agree to round-off (1e-9 m); our default (``midpoint``, ``geared``) against MuJoCo's RK4
+    agrees to 1e-6 m over the 0.12 s of fall (measured 3.7e-7 m with either rotor model: our O(dt^2)
+    error; the rotors hardly turn in free fall, so the gear's coupling does not show). After landing the contact models differ:
+    ours is the Geyer-lab compliant ground (k_n = 1.14e5 N/m, stiction spring), MuJoCo's a soft
+    constraint with its default solref (0.02 s time constant) and pyramidal friction. Measured: the
+    settled COM heights differ by about 5 mm (MuJoCo's feet sink 1.6-3.5 mm, ours 1.4-1.7 mm, and the
+    stance settles to a slightly different width); the test allows 1 cm after 1 s, and each model's
+    own settled height must be within 1 cm of the pre-drop standing height minus its penetration."""
     q0 = standing_configuration(robot, ground_height=0.05)
+    euler, touch_euler, _ = _ours(robot, q0, "euler", "armature")
     ours, touch, pen_ours = _ours(robot, q0)
     mj, pen_mj = _mujoco(robot, q0)
+    mj_rk4, _ = _mujoco(robot, q0, "RK4")
     assert touch is not None and touch > 50  # about 0.1 s of free fall from 5 cm at g_eff
-    np.testing.assert_allclose(ours[: touch - 1], mj[: touch - 1], atol=1e-9)
+    assert touch_euler == touch
+    np.testing.assert_allclose(euler[: touch - 1], mj[: touch - 1], atol=1e-9)
+    np.testing.assert_allclose(ours[: touch - 1], mj_rk4[: touch - 1], atol=1e-6)
     assert abs(ours[-1] - mj[-1]) < 0.01
     assert 0 < max(pen_ours) < 0.005 and 0 < max(pen_mj) < 0.01
     stand = com_state(robot, standing_configuration(robot)).z

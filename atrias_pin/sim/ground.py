@@ -1,5 +1,8 @@
 """Compliant ground with stick-slip friction at a point foot (Geyer-lab form, sheet section 5).
 
+The law acts at the contact point: the lowest point of the foot sphere, with the velocity of the
+foot's material point there (rotation included).
+
 Normal force for penetration d >= 0 (rate ddot):  F_n = k_n d (1 + ddot / v_max), clipped at 0
 (the ground never pulls). Tangential (horizontal, world x and y):
 
@@ -45,14 +48,18 @@ _ZERO3 = np.zeros(3)
 _ZERO33 = np.zeros((3, 3))
 
 
-def evaluate_contact(params: GroundParams, state: FootContact, p: np.ndarray, v: np.ndarray,
-                     ground_height: float, foot_radius: float) -> ContactForce:
-    """Contact force on a foot sphere's lowest point; updates ``state`` (mode transitions, anchor).
+def evaluate_contact(params: GroundParams, state: FootContact, point: np.ndarray,
+                     velocity: np.ndarray, ground_height: float) -> ContactForce:
+    """Contact force at a foot's contact point; updates ``state`` (mode transitions, anchor).
 
-    ``p``, ``v``: world position (m) and velocity (m/s) of the foot centre; ``ground_height``: the
-    terrain height under the foot (m).
+    ``point``: world position (m) of the contact point (the lowest point of the foot sphere);
+    ``velocity``: the world velocity (m/s) of the foot's *material* point there (for a rolling
+    sphere its tangential part is the slip velocity, not the centre's velocity);
+    ``ground_height``: the terrain height under it (m). The stiction displacement is ``point``
+    minus ``state.anchor``; the plant moves the anchor with the rolling between evaluations.
     """
-    d = ground_height - (p[2] - foot_radius)
+    p, v = point, velocity
+    d = ground_height - p[2]
     if d <= 0.0:
         state.mode, state.anchor = NONE, None
         return ContactForce(_ZERO3, _ZERO33, _ZERO33, float(d))

@@ -67,10 +67,19 @@ class SensorParams(_Section):
     _table = "sensors"
 
 
+#: Time-stepping schemes of the plant (:mod:`atrias_pin.sim.plant`): ``midpoint`` (second order,
+#: the default) and ``euler`` (linearly implicit Euler, first order, the first simulator's scheme).
+INTEGRATORS: tuple[str, ...] = ("midpoint", "euler")
+#: Rotor models: ``geared`` (the rotor turns N times its output: exact gear kinematics) and
+#: ``armature`` (reflected inertia on the output joint only, as the robot model).
+ROTOR_MODELS: tuple[str, ...] = ("geared", "armature")
+
+
 @dataclass(frozen=True)
 class StepParams(_Section):
-    """Stepping: plant step ``dt`` and controller period ``control_dt`` (s), logging decimation and
-    stop conditions."""
+    """Stepping: plant step ``dt`` and controller period ``control_dt`` (s), logging decimation,
+    stop conditions, the time-stepping scheme ``integrator`` (:data:`INTEGRATORS`) and the
+    ``rotor_model`` (:data:`ROTOR_MODELS`)."""
 
     dt: float = _pos()
     control_dt: float = _pos()
@@ -78,6 +87,8 @@ class StepParams(_Section):
     max_pitch_deg: float = _pos()
     max_speed: float = _pos()
     log_every: int = 1
+    integrator: str = "midpoint"
+    rotor_model: str = "geared"
     _table = "sim"
 
     def __post_init__(self) -> None:
@@ -89,6 +100,12 @@ class StepParams(_Section):
                 f"number of plant steps (e.g. {self.control_dt / 2:g} or {self.control_dt:g})")
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
             raise ParameterError(f"sim.log_every = {self.log_every!r}: must be a whole number >= 1")
+        if self.integrator not in INTEGRATORS:
+            raise ParameterError(f"sim.integrator = {self.integrator!r}: unknown scheme; allowed: "
+                                 f"{list(INTEGRATORS)}")
+        if self.rotor_model not in ROTOR_MODELS:
+            raise ParameterError(f"sim.rotor_model = {self.rotor_model!r}: unknown rotor model; "
+                                 f"allowed: {list(ROTOR_MODELS)}")
 
     @property
     def substeps(self) -> int:
@@ -132,5 +149,5 @@ def load_sim_params(preset: str | Path = "paper") -> SimParams:
     return sim_params_from_dict(load_preset_dict(preset))
 
 
-__all__ = ["GroundParams", "HardStopParams", "SensorParams", "StepParams", "SimParams",
+__all__ = ["INTEGRATORS", "ROTOR_MODELS", "GroundParams", "HardStopParams", "SensorParams", "StepParams", "SimParams",
            "sim_params_from_dict", "load_sim_params", "_check_finite"]

@@ -5,17 +5,38 @@ Closures: the four-bar is a parallelogram, so the full configuration is a *linea
 (:attr:`atrias_pin.model.Robot.independent_matrix`). The plant integrates the minimal-coordinate
 dynamics
 
-    (A^T M(q) A) a_ind = A^T (tau - C(q, v) v - g(q) + sum_feet J_foot^T F_foot + tau_stops)
+    (A^T M(q) A) a_ind = A^T (tau - C(q, v) v - g(q) + sum_feet J_c^T F_c + tau_stops)
 
 so the closures hold exactly by construction: there is no constraint drift to correct.
 
-Integrator: linearly implicit (semi-implicit) Euler. The stiff forces (ground, hard stops, and the
-actuators' springs) enter with their Jacobians K = df/dq and D = df/dv:
+Geared rotors (``SimParams.step.rotor_model = "geared"``, the default): a sagittal rotor turns N = 50
+times its output angle relative to the hip shaft that carries it, so its kinetic energy
+J (omega_carrier + N thetadot)^2 / 2 couples the rotor to the carrier by J N (0.075 kg m^2), not J.
+The plant's own Pinocchio model turns the rotor body by N theta (the rows of A for the rotor joints
+are scaled by N, the rotor joints carry no armature); everything outside the plant (actuators,
+encoders, logs) keeps the output-side angle theta. ``"armature"`` is the approximation of
+:func:`atrias_pin.model.load_robot` (rotor body turning at theta plus the armature J (N^2 - 1)).
 
-    (M_r - dt D_r - dt^2 K_r) dv = dt (f(q, v) + dt K_r v),   v+ = v + dv,   q+ = q + dt v+
+Contact at the contact point: the ground acts at the lowest point of each foot sphere, with the
+penetration, its rate and the tangential (slip) velocity of that material point (rotation included),
+so a foot rolling on the ground does not read as slip: the stiction anchor follows the rolling.
 
-which is unconditionally stable for the linear spring-dampers and first-order accurate; without
-stiff forces it is the symplectic Euler method.
+Integrators (``SimParams.step.integrator``; docs/architecture.md gives the evidence):
+
+* ``"midpoint"`` (default), second order: a half drift q_m = q + dt/2 v, every force and its
+  Jacobians K = df/dq, D = df/dv evaluated once at (q_m, v) -- Coriolis and gravity through
+  Pinocchio's RNEA derivatives, the stiff forces (ground, hard stops, leaf springs, friction,
+  back-EMF) analytically -- then the trapezoidal velocity update
+
+      (M_r - dt/2 D_r - dt^2/4 K_r) dv = dt f(q_m, v),   v+ = v + dv,   q+ = q_m + dt/2 v+.
+
+  On a linear spring-damper this is exactly the trapezoidal rule: A-stable, and an undamped linear
+  spring keeps its energy to round-off. It is time-symmetric up to the linearisation error
+  (O(dt^3) per step), hence second order, with one force evaluation per step.
+* ``"euler"``: linearly implicit Euler, the first-order scheme of the first simulator version,
+  (M_r - dt D_r - dt^2 K_r) dv = dt (f(q, v) + dt K_r v), q+ = q + dt v+, with the stiff forces'
+  Jacobians only. Unconditionally stable, but it damps a linear spring at a ratio of about
+  omega dt / 2.
 """
 
 from __future__ import annotations
@@ -28,11 +49,15 @@ import pinocchio as pin
 from ..interface import ACTUATORS, ENCODER_CHANNELS, Command
 from ..model.robot import Robot
 from ..model.urdf import SIDES
-from ..model.wholebody import (LWA, _angle_derivatives, counterweight_force,
-                               independent_coordinates, mechanical_energy)
-from .ground import NONE, FootContact, evaluate_contact
+from ..model.robot import SEA_ACTUATORS
+from ..model.wholebody import LWA, _angle_derivatives, independent_coordinates
+from .ground import NONE, STICK, ContactForce, FootContact, evaluate_contact
 from .params import SimParams
 from .terrain import FlatTerrain, Terrain
+
+
+#: The rotor joints of the four series-elastic actuators.
+SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
 
 
 class PlantError(RuntimeError):
@@ -108,10 +133,44 @@ def _hard_stop_rows(robot: Robot):
     return tuple(names), np.array(rows), np.array(lower), np.array(upper)
 
 
+def evaluation_point(integrator: str, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+    """Configuration at which a step of ``integrator`` evaluates the forces: q + dt/2 v for
+    ``midpoint``, q for ``euler``."""
+    return q + (0.5 * dt) * v if integrator == "midpoint" else q
+
+
+def velocity_increment(integrator: str, M: np.ndarray, f: np.ndarray, K: np.ndarray | None,
+                       D: np.ndarray | None, v: np.ndarray, dt: float) -> np.ndarray:
+    """Velocity change of one step from the forces ``f`` and their Jacobians K = df/dq, D = df/dv,
+    all evaluated at :func:`evaluation_point` with the step's start velocity ``v``.
+
+    ``midpoint``: (M - dt/2 D - dt^2/4 K) dv = dt f (the trapezoidal rule on the linearised
+    forces); ``euler``: (M - dt D - dt^2 K) dv = dt (f + dt K v). Units: M in kg (m^2), f in N (m).
+    """
+    lhs = M.copy()
+    if integrator == "midpoint":
+        wd, wk, rhs = 0.5 * dt, 0.25 * dt * dt, dt * f
+    else:
+        wd, wk = dt, dt * dt
+        rhs = dt * f if K is None else dt * (f + dt * (K @ v))
+    if D is not None:
+        lhs -= wd * D
+    if K is not None:
+        lhs -= wk * K
+    return np.linalg.solve(lhs, rhs)
+
+
+def position_update(integrator: str, q_eval: np.ndarray, v_new: np.ndarray, dt: float) -> np.ndarray:
+    """End-of-step configuration: q_m + dt/2 v+ (``midpoint``) or q + dt v+ (``euler``), from the
+    evaluation point ``q_eval`` and the new velocity."""
+    return q_eval + ((0.5 if integrator == "midpoint" else 1.0) * dt) * v_new
+
+
 class Plant:
     """ATRIAS on its boom: multibody dynamics, ground, hard stops, actuators.
 
-    ``robot``: from :func:`atrias_pin.model.load_robot`; ``params``: :class:`SimParams`;
+    ``robot``: from :func:`atrias_pin.model.load_robot`; ``params``: :class:`SimParams` (its
+    ``step.integrator`` and ``step.rotor_model`` choose the scheme and the rotor model);
     ``terrain``: a :class:`Terrain`; ``actuators``: an actuator model (default
     :class:`IdealActuators`).
     """
@@ -122,17 +181,34 @@ class Plant:
         self.params = params
         self.terrain = terrain if terrain is not None else FlatTerrain()
         self.actuators = actuators if actuators is not None else IdealActuators(robot)
+        self.integrator = params.step.integrator
+        self.rotor_model = params.step.rotor_model
+        # A: the standard full map (output-side rotor angles) used by actuators, encoders and logs;
+        # Ap: the map into the plant's own Pinocchio model (rotor spin angles when geared)
         self.A = robot.independent_matrix
         self.At = np.ascontiguousarray(self.A.T)
+        self.model = pin.Model(robot.model)
+        self.Ap = self.A.copy()
+        if self.rotor_model == "geared":
+            for joint in SEA_JOINTS:
+                tr = robot.transmissions[joint]
+                iv = robot.v_index[joint]
+                self.Ap[robot.q_index[joint]] *= tr.reduction
+                self.model.armature[iv] = 0.0  # the rotor body's own J, spinning N times faster
+        self.Apt = np.ascontiguousarray(self.Ap.T)
+        self.data = self.model.createData()
+        self._edata = self.model.createData()
         self.n = self.A.shape[1]
         self._zero_nv = np.zeros(robot.model.nv)
+        self._zero_nn = np.zeros((self.n, self.n))
         self._max_pen = np.radians(params.hard_stops.max_penetration_deg)
-        self.model = robot.model
-        self.data = robot.model.createData()
         self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
         self.foot_radius = robot.params.geometry.foot_radius
         self.stop_names, self.stop_rows, self.stop_lower, self.stop_upper = _hard_stop_rows(robot)
         self.channel_index = np.array([robot.independent_joints.index(c) for c in ENCODER_CHANNELS])
+        cw = robot.counterweight_mode == "force" and robot.counterweight_mass != 0.0
+        self._cw_frame = robot.counterweight_frame if cw else None
+        self._cw_force = np.array([0.0, 0.0, -robot.counterweight_mass * robot.gravity])
         self.last: dict = {}
 
     # ----------------------------------------------------------------------------- state
@@ -148,7 +224,7 @@ class Plant:
                           self.actuators.initial_state(q_full))
 
     def full(self, state: PlantState):
-        """Full (q, v) of a state."""
+        """Full (q, v) of a state, rotor joints at their output-side angles (the robot model's)."""
         return self.A @ state.q, self.A @ state.v
 
     def encoders(self, state: PlantState) -> np.ndarray:
@@ -178,42 +254,87 @@ class Plant:
             pen = np.maximum(pen, np.where(active, d, 0.0))
         return tau, kd, dd, pen
 
+    def _rolling(self, Jw: np.ndarray, vi: np.ndarray) -> np.ndarray:
+        """Horizontal rate (m/s) at which a rolling foot's contact point moves over the ground
+        relative to the material point touching it: (p - r z) rate minus the material rate,
+        r (omega_y, -omega_x)."""
+        w = Jw @ vi
+        return self.foot_radius * np.array([w[1], -w[0]])
+
     def step(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
         """Advance ``state`` in place by one plant step ``dt`` (s) under ``command`` and return it."""
         dt = self.params.step.dt if dt is None else dt
-        model, data, A, At = self.model, self.data, self.A, self.At
+        midpoint = self.integrator == "midpoint"
+        model, data, A, At, Ap, Apt = self.model, self.data, self.A, self.At, self.Ap, self.Apt
         qi, vi = state.q, state.v
-        q, v = A @ qi, A @ vi
-        pin.computeJointJacobians(model, data, q)
-        pin.framesForwardKinematics(model, data, q)
+        # evaluation point: the half drift (midpoint) or the start of the step (euler)
+        share = 0.5 if midpoint else 0.0
+        qe = evaluation_point(self.integrator, qi, vi, dt)
+        qp, vp = Ap @ qe, Ap @ vi
+        if midpoint:
+            # tau = C v + g, M, d tau/dq, d tau/dv, joint Jacobians and placements in one pass
+            pin.computeRNEADerivatives(model, data, qp, vp, self._zero_nv)
+            pin.updateFramePlacements(model, data)
+            bias = data.tau
+            Mr = Apt @ data.M @ Ap
+            Kr = -(Apt @ data.dtau_dq @ Ap)
+            Dr = -(Apt @ data.dtau_dv @ Ap)
+        else:
+            pin.computeJointJacobians(model, data, qp)
+            pin.updateFramePlacements(model, data)
+            bias = pin.rnea(model, data, qp, vp, self._zero_nv)
+            Mr = Apt @ pin.crba(model, data, qp) @ Ap  # Pinocchio 4's crba: the full symmetric M
+            Kr = self._zero_nn.copy()
+            Dr = self._zero_nn.copy()
+        f = -(Apt @ bias)
+        if self._cw_frame is not None:
+            f += Apt @ (pin.getFrameJacobian(model, data, self._cw_frame, LWA)[:3].T @ self._cw_force)
+        q, v = A @ qe, A @ vi
         tau, K, D = self.actuators.forces(state.actuator, command, q, v, dt)
-        # reduced (independent-coordinate) generalised force and stiff-force Jacobians
-        f = At @ (np.asarray(tau, dtype=float)
-                  - pin.rnea(model, data, q, v, self._zero_nv)
-                  + counterweight_force(self.robot, q, data, jacobians_computed=True))
-        Kr = np.zeros((self.n, self.n)) if K is None else At @ K @ A
-        Dr = np.zeros((self.n, self.n)) if D is None else At @ D @ A
+        f += At @ np.asarray(tau, dtype=float)
+        if K is not None:
+            Kr += At @ K @ A
+        if D is not None:
+            Dr += At @ D @ A
         feet = {}
         radius = self.robot.travel_radius
+        r = self.foot_radius
         for side, fid in self.foot_ids.items():
-            p = data.oMf[fid].translation
-            Jr = pin.getFrameJacobian(model, data, fid, LWA)[:3] @ A
-            pv = Jr @ vi
-            x, _, _ = _angle_derivatives(p)
+            centre = data.oMf[fid].translation
+            J6 = pin.getFrameJacobian(model, data, fid, LWA)
+            Jw = J6[3:] @ Ap
+            Jc = J6[:3] @ Ap  # the contact point's material Jacobian: v_c = v_p + omega x (-r z)
+            Jc[0] -= r * Jw[1]
+            Jc[1] += r * Jw[0]
+            point = centre - np.array([0.0, 0.0, r])
+            vc = Jc @ vi
+            x, _, _ = _angle_derivatives(point)
             h = float(self.terrain.height(radius * x))
-            cf = evaluate_contact(self.params.ground, state.contacts[side], p, pv, h, self.foot_radius)
+            contact = state.contacts[side]
+            if contact.mode == STICK and share:
+                contact.anchor += (share * dt) * self._rolling(Jw, vi)  # the anchor at q_m
+            cf = evaluate_contact(self.params.ground, contact, point, vc, h)
             if cf.penetration > 0:
-                f += Jr.T @ cf.force
-                Kr += Jr.T @ cf.dF_dp @ Jr
-                Dr += Jr.T @ cf.dF_dv @ Jr
-            feet[side] = (cf, h, p.copy(), pv)
-        Mr = At @ pin.crba(model, data, q) @ A  # Pinocchio 4's crba returns the full symmetric M
-        pen = self._apply_stops(qi, vi, f, Kr, Dr)
-        lhs = Mr - dt * Dr - dt * dt * Kr
-        dv = np.linalg.solve(lhs, dt * (f + dt * (Kr @ vi)))
+                f += Jc.T @ cf.force
+                Kr += Jc.T @ cf.dF_dp @ Jc
+                Dr += Jc.T @ cf.dF_dv @ Jc
+            feet[side] = (cf, h, point, vc, Jw, Jc)
+        pen = self._apply_stops(qe, vi, f, Kr, Dr)
+        dv = velocity_increment(self.integrator, Mr, f, Kr, Dr, vi, dt)
         self.actuators.advance(state.actuator, command, q, v, dt)
+        # the contact force the step applied: the law linearised at the scheme's averaging point
+        # (midpoint: the trapezoidal average of the step; euler: its end), as reported in the log
+        dq_share, dv_share = ((0.25 * dt) * dv, 0.5 * dv) if midpoint else (dt * (vi + dv), dv)
         vi += dv
-        qi += dt * vi
+        qi[:] = position_update(self.integrator, qe, vi, dt)
+        for side, (cf, h, point, vc, Jw, Jc) in feet.items():
+            contact = state.contacts[side]
+            if contact.mode == STICK:  # the anchor follows the rolling over the rest of the step
+                contact.anchor += ((1.0 - share) * dt) * self._rolling(Jw, vi)
+            if cf.penetration > 0:
+                applied = cf.force + cf.dF_dp @ (Jc @ dq_share) + cf.dF_dv @ (Jc @ dv_share)
+                cf = ContactForce(applied, cf.dF_dp, cf.dF_dv, cf.penetration)
+            feet[side] = (cf, h, point, vc)
         state.time += dt
         self.last = {"feet": feet, "stop_penetration": pen, "command": command}
         if not (np.isfinite(qi).all() and np.isfinite(vi).all()):
@@ -239,10 +360,21 @@ class Plant:
 
     # ----------------------------------------------------------------------------- outputs
     def energy(self, state: PlantState) -> float:
-        """Mechanical energy (J): kinetic + gravity (counterweight included) + the actuators' springs."""
-        q, v = self.full(state)
+        """Mechanical energy (J) of the plant's own model: kinetic (geared rotors or armature) +
+        gravity (counterweight included) + the actuators' springs."""
+        model, data = self.model, self._edata
+        qp, vp = self.Ap @ state.q, self.Ap @ state.v
+        # v^T M v from CRBA (armature included): Pinocchio 4.1's computeKineticEnergy leaves out the
+        # armature of one joint (right_hip_abduction), so it is not used here
+        kinetic = 0.5 * float(vp @ pin.crba(model, data, qp) @ vp)
+        e = kinetic + pin.computePotentialEnergy(model, data, qp)
+        if self._cw_frame is not None:
+            pin.updateFramePlacement(model, data, self._cw_frame)
+            e -= float(self._cw_force @ data.oMf[self._cw_frame].translation)
         spring = getattr(self.actuators, "spring_energy", None)
-        return mechanical_energy(self.robot, q, v) + (spring(q) if spring is not None else 0.0)
+        if spring is not None:
+            e += spring(self.A @ state.q)
+        return float(e)
 
     def contact_modes(self, state: PlantState) -> dict[str, str]:
         return {s: c.mode for s, c in state.contacts.items()}

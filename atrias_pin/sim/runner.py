@@ -112,7 +112,7 @@ class _Recorder:
             self.prev_vz = None
 
     def hip_height(self, state) -> float:
-        q, _ = self.plant.full(state)
+        q = self.plant.Ap @ state.q  # the plant's own model (rotor spin angles when geared)
         pin.forwardKinematics(self.plant.model, self.plant.data, q)
         p = self.plant.data.oMi[self.hip_joint].translation
         x, _, _ = _angle_derivatives(p)
@@ -158,6 +158,8 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
         "actuator_parameters": actuators.to_dict() if hasattr(actuators, "to_dict") else {},
         "seed": int(seed),
         "duration_s": duration,
+        "integrator": params.step.integrator,
+        "rotor_model": params.step.rotor_model,
         "terrain": terrain.describe(),
         "parameters": {"robot": dataclasses.asdict(robot.params), **params.to_dict(),
                        "smm": {"mass": point_mass.mass, "gravity": point_mass.gravity,
