@@ -139,6 +139,12 @@ def evaluation_point(integrator: str, q: np.ndarray, v: np.ndarray, dt: float) -
     return q + (0.5 * dt) * v if integrator == "midpoint" else q
 
 
+def step_weights(integrator: str, dt: float) -> tuple[float, float]:
+    """(w_D, w_K): the weights of D = df/dv and K = df/dq in the step matrix M - w_D D - w_K K:
+    (dt/2, dt^2/4) for ``midpoint`` (the trapezoidal rule), (dt, dt^2) for ``euler``."""
+    return (0.5 * dt, 0.25 * dt * dt) if integrator == "midpoint" else (dt, dt * dt)
+
+
 def velocity_increment(integrator: str, M: np.ndarray, f: np.ndarray, K: np.ndarray | None,
                        D: np.ndarray | None, v: np.ndarray, dt: float) -> np.ndarray:
     """Velocity change of one step from the forces ``f`` and their Jacobians K = df/dq, D = df/dv,
@@ -147,16 +153,15 @@ def velocity_increment(integrator: str, M: np.ndarray, f: np.ndarray, K: np.ndar
     ``midpoint``: (M - dt/2 D - dt^2/4 K) dv = dt f (the trapezoidal rule on the linearised
     forces); ``euler``: (M - dt D - dt^2 K) dv = dt (f + dt K v). Units: M in kg (m^2), f in N (m).
     """
+    wd, wk = step_weights(integrator, dt)
     lhs = M.copy()
-    if integrator == "midpoint":
-        wd, wk, rhs = 0.5 * dt, 0.25 * dt * dt, dt * f
-    else:
-        wd, wk = dt, dt * dt
-        rhs = dt * f if K is None else dt * (f + dt * (K @ v))
+    rhs = dt * f
     if D is not None:
         lhs -= wd * D
     if K is not None:
         lhs -= wk * K
+        if integrator != "midpoint":
+            rhs = rhs + (dt * dt) * (K @ v)
     return np.linalg.solve(lhs, rhs)
 
 
@@ -186,7 +191,6 @@ class Plant:
         # A: the standard full map (output-side rotor angles) used by actuators, encoders and logs;
         # Ap: the map into the plant's own Pinocchio model (rotor spin angles when geared)
         self.A = robot.independent_matrix
-        self.At = np.ascontiguousarray(self.A.T)
         self.model = pin.Model(robot.model)
         self.Ap = self.A.copy()
         if self.rotor_model == "geared":
@@ -196,11 +200,16 @@ class Plant:
                 self.Ap[robot.q_index[joint]] *= tr.reduction
                 self.model.armature[iv] = 0.0  # the rotor body's own J, spinning N times faster
         self.Apt = np.ascontiguousarray(self.Ap.T)
+        # S^-1 of A = S^-1 A_p, per full coordinate (1/N on geared rotor joints, 1 elsewhere)
+        self._unscale = np.ones(robot.model.nv)
+        if self.rotor_model == "geared":
+            for joint in SEA_JOINTS:
+                self._unscale[robot.v_index[joint]] = 1.0 / robot.transmissions[joint].reduction
+        self._unscale2 = np.outer(self._unscale, self._unscale)
         self.data = self.model.createData()
         self._edata = self.model.createData()
         self.n = self.A.shape[1]
         self._zero_nv = np.zeros(robot.model.nv)
-        self._zero_nn = np.zeros((self.n, self.n))
         self._max_pen = np.radians(params.hard_stops.max_penetration_deg)
         self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
         self.foot_radius = robot.params.geometry.foot_radius
@@ -254,83 +263,99 @@ class Plant:
             pen = np.maximum(pen, np.where(active, d, 0.0))
         return tau, kd, dd, pen
 
-    def _rolling(self, Jw: np.ndarray, vi: np.ndarray) -> np.ndarray:
+    def _rolling(self, Jw: np.ndarray, vp: np.ndarray) -> np.ndarray:
         """Horizontal rate (m/s) at which a rolling foot's contact point moves over the ground
         relative to the material point touching it: (p - r z) rate minus the material rate,
-        r (omega_y, -omega_x)."""
-        w = Jw @ vi
+        r (omega_y, -omega_x); ``Jw`` the foot's angular Jacobian, ``vp`` the plant model's v."""
+        w = Jw @ vp
         return self.foot_radius * np.array([w[1], -w[0]])
 
     def step(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
-        """Advance ``state`` in place by one plant step ``dt`` (s) under ``command`` and return it."""
+        """Advance ``state`` in place by one plant step ``dt`` (s) under ``command`` and return it.
+
+        Every force and Jacobian is summed in the plant model's full coordinates (17) and projected
+        once onto the 13 independent ones: A_p^T (M - w_D D - w_K K) A_p.
+        """
         dt = self.params.step.dt if dt is None else dt
-        midpoint = self.integrator == "midpoint"
-        model, data, A, At, Ap, Apt = self.model, self.data, self.A, self.At, self.Ap, self.Apt
+        scheme = self.integrator
+        midpoint = scheme == "midpoint"
+        model, data, Ap, Apt = self.model, self.data, self.Ap, self.Apt
         qi, vi = state.q, state.v
         # evaluation point: the half drift (midpoint) or the start of the step (euler)
         share = 0.5 if midpoint else 0.0
-        qe = evaluation_point(self.integrator, qi, vi, dt)
+        qe = evaluation_point(scheme, qi, vi, dt)
         qp, vp = Ap @ qe, Ap @ vi
+        wd, wk = step_weights(scheme, dt)
         if midpoint:
             # tau = C v + g, M, d tau/dq, d tau/dv, joint Jacobians and placements in one pass
             pin.computeRNEADerivatives(model, data, qp, vp, self._zero_nv)
             pin.updateFramePlacements(model, data)
-            bias = data.tau
-            Mr = Apt @ data.M @ Ap
-            Kr = -(Apt @ data.dtau_dq @ Ap)
-            Dr = -(Apt @ data.dtau_dv @ Ap)
+            f = -data.tau
+            lhs = data.M + wd * data.dtau_dv + wk * data.dtau_dq  # - w_D D - w_K K with D, K = -dtau
+            Kf = None
         else:
             pin.computeJointJacobians(model, data, qp)
             pin.updateFramePlacements(model, data)
-            bias = pin.rnea(model, data, qp, vp, self._zero_nv)
-            Mr = Apt @ pin.crba(model, data, qp) @ Ap  # Pinocchio 4's crba: the full symmetric M
-            Kr = self._zero_nn.copy()
-            Dr = self._zero_nn.copy()
-        f = -(Apt @ bias)
+            f = -pin.rnea(model, data, qp, vp, self._zero_nv)
+            lhs = pin.crba(model, data, qp).copy()  # Pinocchio 4's crba: the full symmetric M
+            Kf = np.zeros_like(lhs)  # euler's right-hand side needs K v
         if self._cw_frame is not None:
-            f += Apt @ (pin.getFrameJacobian(model, data, self._cw_frame, LWA)[:3].T @ self._cw_force)
-        q, v = A @ qe, A @ vi
+            f += pin.getFrameJacobian(model, data, self._cw_frame, LWA)[:3].T @ self._cw_force
+        # actuators work in the standard coordinates (output-side rotor angles): q = A q_ind with
+        # A = S^-1 A_p, so their forces enter as S^-1 tau and S^-1 K S^-1 (S: the gear scaling)
+        q, v = self.A @ qe, self.A @ vi
         tau, K, D = self.actuators.forces(state.actuator, command, q, v, dt)
-        f += At @ np.asarray(tau, dtype=float)
-        if K is not None:
-            Kr += At @ K @ A
+        f += self._unscale * np.asarray(tau, dtype=float)
         if D is not None:
-            Dr += At @ D @ A
+            lhs -= wd * (self._unscale2 * D)
+        if K is not None:
+            Ks = self._unscale2 * K
+            lhs -= wk * Ks
+            if Kf is not None:
+                Kf += Ks
         feet = {}
         radius = self.robot.travel_radius
         r = self.foot_radius
         for side, fid in self.foot_ids.items():
             centre = data.oMf[fid].translation
             J6 = pin.getFrameJacobian(model, data, fid, LWA)
-            Jw = J6[3:] @ Ap
-            Jc = J6[:3] @ Ap  # the contact point's material Jacobian: v_c = v_p + omega x (-r z)
+            Jw = J6[3:]
+            Jc = J6[:3].copy()  # the contact point's material Jacobian: v_c = v_p + omega x (-r z)
             Jc[0] -= r * Jw[1]
             Jc[1] += r * Jw[0]
             point = centre - np.array([0.0, 0.0, r])
-            vc = Jc @ vi
+            vc = Jc @ vp
             x, _, _ = _angle_derivatives(point)
             h = float(self.terrain.height(radius * x))
             contact = state.contacts[side]
             if contact.mode == STICK and share:
-                contact.anchor += (share * dt) * self._rolling(Jw, vi)  # the anchor at q_m
+                contact.anchor += (share * dt) * self._rolling(Jw, vp)  # the anchor at q_m
             cf = evaluate_contact(self.params.ground, contact, point, vc, h)
             if cf.penetration > 0:
                 f += Jc.T @ cf.force
-                Kr += Jc.T @ cf.dF_dp @ Jc
-                Dr += Jc.T @ cf.dF_dv @ Jc
+                JtK = Jc.T @ cf.dF_dp
+                lhs -= wk * (JtK @ Jc) + wd * (Jc.T @ cf.dF_dv @ Jc)
+                if Kf is not None:
+                    Kf += JtK @ Jc
             feet[side] = (cf, h, point, vc, Jw, Jc)
-        pen = self._apply_stops(qe, vi, f, Kr, Dr)
-        dv = velocity_increment(self.integrator, Mr, f, Kr, Dr, vi, dt)
+        lhs_r = Apt @ lhs @ Ap
+        rhs = dt * (Apt @ f)
+        if Kf is not None:
+            rhs += (dt * dt) * (Apt @ (Kf @ vp))
+        pen = self._apply_stops(qe, vi, rhs, lhs_r, dt, wd, wk, midpoint)
+        dv = np.linalg.solve(lhs_r, rhs)
         self.actuators.advance(state.actuator, command, q, v, dt)
         # the contact force the step applied: the law linearised at the scheme's averaging point
         # (midpoint: the trapezoidal average of the step; euler: its end), as reported in the log
-        dq_share, dv_share = ((0.25 * dt) * dv, 0.5 * dv) if midpoint else (dt * (vi + dv), dv)
+        dvp = Ap @ dv
+        dq_share, dv_share = ((0.25 * dt) * dvp, 0.5 * dvp) if midpoint else (dt * (vp + dvp), dvp)
         vi += dv
-        qi[:] = position_update(self.integrator, qe, vi, dt)
+        qi[:] = position_update(scheme, qe, vi, dt)
+        vp_new = vp + dvp
         for side, (cf, h, point, vc, Jw, Jc) in feet.items():
             contact = state.contacts[side]
             if contact.mode == STICK:  # the anchor follows the rolling over the rest of the step
-                contact.anchor += ((1.0 - share) * dt) * self._rolling(Jw, vi)
+                contact.anchor += ((1.0 - share) * dt) * self._rolling(Jw, vp_new)
             if cf.penetration > 0:
                 applied = cf.force + cf.dF_dp @ (Jc @ dq_share) + cf.dF_dv @ (Jc @ dv_share)
                 cf = ContactForce(applied, cf.dF_dp, cf.dF_dv, cf.penetration)
@@ -346,16 +371,19 @@ class Plant:
                              f"{state.time:.4f} s")
         return state
 
-    def _apply_stops(self, qi, vi, f, Kr, Dr):
-        """Add the hard-stop torques and Jacobians (in place); return the penetrations (or None)."""
+    def _apply_stops(self, qi, vi, rhs, lhs, dt, wd, wk, midpoint):
+        """Add the hard stops (in place) to the step's right-hand side and matrix, in independent
+        coordinates; return the penetrations (or None when no stop is touched)."""
         c = self.stop_rows @ qi
         if not ((c < self.stop_lower).any() or (c > self.stop_upper).any()):
             return None
         tau, kd, dd, pen = self._stops(qi, vi)
         C = self.stop_rows
-        f += C.T @ tau
-        Kr += C.T @ (kd[:, None] * C)
-        Dr += C.T @ (dd[:, None] * C)
+        Ks = C.T @ (kd[:, None] * C)
+        rhs += dt * (C.T @ tau)
+        if not midpoint:
+            rhs += (dt * dt) * (Ks @ vi)
+        lhs -= wk * Ks + wd * (C.T @ (dd[:, None] * C))
         return pen
 
     # ----------------------------------------------------------------------------- outputs
