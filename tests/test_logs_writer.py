@@ -131,14 +131,18 @@ def test_append_many_matches_append(tmp_path):
 @given(chunks=st.lists(st.integers(min_value=0, max_value=23), max_size=8),
        flush_every=st.integers(min_value=1, max_value=30))
 def test_any_mix_of_appends_and_flushes_keeps_order(tmp_path_factory, chunks, flush_every):
+    """Any sequence of row appends, column blocks (empty ones included: ``{}`` and columns of
+    length 0 are documented no-ops) and flushes gives the rows in order."""
     run_dir = tmp_path_factory.mktemp("prop") / "run"
     n = 0
     columns = {name: "string" if isinstance(value, str) else "float64" for name, value in tick(0).items()}
     with RunWriter(run_dir, metadata={}, flush_every=flush_every, columns=columns) as writer:
         for k, size in enumerate(chunks):
             if k % 2:
-                block = expected_frame(n + size).iloc[n:]
-                writer.append_many({c: block[c].tolist() for c in block.columns})
+                block = {c: [tick(i)[c] for i in range(n, n + size)] for c in columns}
+                if size == 0 and k % 4 == 3:
+                    block = {}  # an empty mapping: no rows at all
+                writer.append_many(block)
             else:
                 for i in range(n, n + size):
                     writer.append(tick(i))
@@ -148,6 +152,29 @@ def test_any_mix_of_appends_and_flushes_keeps_order(tmp_path_factory, chunks, fl
     run = read_run(run_dir)
     assert run.metadata["n_ticks"] == n
     assert_log_equal(run.log, expected_frame(n) if n else run.log.iloc[:0])
+
+
+def test_empty_blocks_append_nothing(tmp_path):
+    """append_many of zero rows is a no-op: ``{}`` always, zero-length columns once the columns
+    are fixed (names still checked) and, before that, without fixing them."""
+    run_dir = tmp_path / "run"
+    with RunWriter(run_dir, metadata={}) as writer:
+        writer.append_many({})
+        writer.append_many(pd.DataFrame())
+        writer.append_many({"time": [], "ctrl.phase": []})  # zero rows: the columns stay open
+        assert writer.columns is None and writer.n_ticks == 0
+        writer.append({"time": 0.0, "ctrl.phase": "stance"})  # so a string column is still possible
+        writer.append_many({})
+        writer.append_many({"time": np.zeros(0), "ctrl.phase": []})
+        assert writer.n_ticks == 1
+        with pytest.raises(LogSchemaError, match=r"unknown columns \['com_z'\]"):
+            writer.append_many({"time": [], "com_z": []})
+        with pytest.raises(LogSchemaError, match="append_many: columns must be a dict"):
+            writer.append_many([("time", [0.0])])
+        with pytest.raises(LogSchemaError, match="row must be a non-empty dict"):
+            RunWriter(tmp_path / "other", metadata={}).append({})  # a row is one tick: never empty
+    run = read_run(run_dir)
+    assert run.metadata["n_ticks"] == 1 and run.log["ctrl.phase"].tolist() == ["stance"]
 
 
 def test_columns_given_up_front_and_empty_run(tmp_path):

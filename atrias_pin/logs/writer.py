@@ -659,15 +659,29 @@ class RunWriter:
         (float64 columns) or str/None (string columns). Faster than :meth:`append` for data
         already in arrays.
 
-        The first block fixes the columns unless ``columns=`` was given to the writer.
+        The first block with rows fixes the columns unless ``columns=`` was given to the writer.
         The block is validated at once; on error nothing of it is kept.
+
+        A block of zero rows appends nothing (a streaming producer may have nothing new):
+
+        * an empty mapping ``{}`` (or a DataFrame without columns) is a no-op, whether or not the
+          columns are fixed;
+        * columns that are all of length 0 are checked against the run's columns when those are
+          fixed (wrong names still raise :class:`LogSchemaError`) and then append nothing; before
+          the columns are fixed they do not fix them (there is no value to take a dtype from).
         """
         self._check_open("append_many")
         if not isinstance(columns, Mapping) and hasattr(columns, "columns") and hasattr(columns, "items"):
             columns = dict(columns.items())  # a pandas DataFrame
-        if not isinstance(columns, Mapping) or not columns:
-            raise LogSchemaError(f"append_many: columns must be a non-empty dict name -> array, got {columns!r}")
+        if not isinstance(columns, Mapping):
+            raise LogSchemaError(f"append_many: columns must be a dict name -> array (or a pandas "
+                                 f"DataFrame), got {type(columns).__name__} {columns!r}")
+        if not columns:
+            return  # zero rows: nothing to append (documented no-op)
         if self._getter is None:
+            if all(hasattr(v, "__len__") and not isinstance(v, (str, bytes)) and len(v) == 0
+                   for v in columns.values()):
+                return  # zero rows and no columns yet: nothing to infer the dtypes from
             inferred = {}
             for name, values in columns.items():
                 first = next(iter(values), None) if hasattr(values, "__iter__") else None
