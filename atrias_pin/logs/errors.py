@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-__all__ = ["RunDirectoryError", "LogSchemaError"]
+from ..errors import AtriasRuntimeError, AtriasTypeError, AtriasValueError
+
+__all__ = ["RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError"]
 
 
-class RunDirectoryError(ValueError):
+class RunDirectoryError(AtriasValueError):
     """A run directory cannot be created, written or read.
 
     The message always names the path and says why (for example "is not writable",
@@ -13,8 +15,24 @@ class RunDirectoryError(ValueError):
     """
 
 
-class LogSchemaError(ValueError):
+class LogSchemaError(AtriasValueError):
     """A logged row, column block or event does not fit the run's columns.
 
     The message names the column (or event field), the offending value and what is allowed.
     """
+
+
+class LogArgumentError(AtriasValueError):
+    """A bad value of an argument of the writer, the readers or the metrics (``flush_every``,
+    ``compression``, ``status``, reserved metadata keys, ``method``, ``skip_steps``, a log without
+    the columns a metric needs, ...). The message names the argument, the value and what is allowed.
+    """
+
+
+class LogTypeError(AtriasTypeError):
+    """An argument of the wrong type: a run directory that is not a str or path, metadata that is
+    not a dict or holds a value JSON cannot store, a log that is not a pandas DataFrame."""
+
+
+class RunClosedError(AtriasRuntimeError):
+    """A RunWriter was used after it was closed."""

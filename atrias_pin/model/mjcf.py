@@ -54,6 +54,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
+from ..errors import AtriasValueError
 from .urdf import SIDES
 
 #: Prefix of the custom numeric fields that record the angle (rad) of each welded joint.
@@ -67,7 +68,7 @@ DEFAULT_EQUALITY_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 COUNTERWEIGHT_POINT_INERTIA = 1e-9
 
 
-class MjcfExportError(ValueError):
+class MjcfExportError(AtriasValueError):
     """The Pinocchio model or an export option cannot be expressed in the requested MJCF."""
 
 

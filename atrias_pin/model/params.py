@@ -18,15 +18,17 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
+from ..errors import AtriasValueError
 
-class ParameterError(ValueError):
+
+class ParameterError(AtriasValueError):
     """A parameter is missing, non-finite or outside its physical range.
 
     The message names the parameter (dotted path in the preset), the value and what is allowed.
     """
 
 
-class PresetError(ValueError):
+class PresetError(AtriasValueError):
     """An unknown preset name or an unreadable preset file."""
 
 

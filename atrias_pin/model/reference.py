@@ -23,10 +23,11 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 from scipy.linalg import cho_factor, cho_solve
 
+from ..errors import AtriasRuntimeError
 from .wholebody import counterweight_force
 
 
-class ReferenceIntegrationError(RuntimeError):
+class ReferenceIntegrationError(AtriasRuntimeError):
     """solve_ivp failed (message included)."""
 
 

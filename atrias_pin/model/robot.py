@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..errors import AtriasValueError
 from .params import RobotParams, load_robot_params, robot_params_from_dict
 from .urdf import SIDES, generate_urdf
 
@@ -30,7 +31,7 @@ SEA_ACTUATORS: dict[str, tuple[str, str]] = {
 }
 
 
-class ClosureError(ValueError):
+class ClosureError(AtriasValueError):
     """The URDF's loop-closure frames are missing, unpaired or attached to the same body."""
 
 

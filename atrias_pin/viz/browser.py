@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import AtriasRuntimeError
+
 __all__ = ["CHROMIUM", "chromium_path", "Capture", "capture_replay", "BrowserError",
            "CHROMIUM_FLAGS"]
 
@@ -36,7 +38,7 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-back
                   "--mute-audio", "--hide-scrollbars")
 
 
-class BrowserError(RuntimeError):
+class BrowserError(AtriasRuntimeError):
     """Chromium could not be started, or the page did not load or play in time."""
 
 

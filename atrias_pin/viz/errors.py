@@ -5,11 +5,13 @@ Every message names the parameter or path, the value and what is allowed, in one
 
 from __future__ import annotations
 
+from ..errors import AtriasValueError
+
 __all__ = ["VizError", "RunNotFoundError", "NotARunError", "OutputPathError", "PortInUseError",
            "LogContentError"]
 
 
-class VizError(ValueError):
+class VizError(AtriasValueError):
     """Base class of the viewer's errors."""
 
 
