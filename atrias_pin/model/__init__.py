@@ -1,5 +1,6 @@
 """The ATRIAS model: URDF, Pinocchio loading with loop closures, four-bar kinematics, eq. (4) terms."""
 
+from .errors import ModelInputError
 from .fourbar import (force_moment_arm, foot_in_hip_frame, leg_force_and_hip_torque,
                       leg_length_and_angle, leg_length_rate, segment_angles, segment_torques,
                       swing_leg_targets, virtual_leg)

@@ -34,9 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .urdf import SIDES
-from .wholebody import (LWA, counterweight_force, robot_com_world, robot_root_joint,
-                        sagittal_jacobian, sagittal_point)
+from .._validate import as_vector, instance_of
+from .errors import ModelInputError
+from .wholebody import (LWA, _sagittal_point, check_q, check_robot, check_side, check_v,
+                        counterweight_force, robot_com_world, robot_root_joint, sagittal_jacobian)
 
 STANCE_COORDINATES = ("com_x", "com_z", "leg_length", "leg_angle_global", "torso_pitch")
 
@@ -71,8 +72,7 @@ class StanceTerms:
 
 def stance_joints(side: str) -> tuple[str, ...]:
     """The five joints p of the stance reduction for ``side``."""
-    if side not in SIDES:
-        raise ValueError(f"side = {side!r}: must be one of {SIDES}")
+    check_side(side)
     return ("boom_yaw", "boom_roll", "torso_pitch", f"{side}_thigh_front", f"{side}_thigh_back")
 
 
@@ -85,10 +85,16 @@ def reduction_matrix(robot, side: str) -> np.ndarray:
 def stance_terms(robot, q, v, side: str) -> StanceTerms:
     """M, h, J, Jdot*v and S of eq. (4) for the ``side`` leg in stance, from the full model.
 
-    ``q``, ``v``: full configuration and velocity (closure-consistent). The held DOF (swing leg,
-    abduction, rotors) are taken at their configuration in ``q`` with zero velocity; the velocities
-    of the five stance joints are read from ``v``. See the module docstring for the reduction.
+    ``q``, ``v``: full configuration and velocity (closure-consistent): any array-like of nq = nv =
+    17 finite numbers (lists are converted). The held DOF (swing leg, abduction, rotors) are taken
+    at their configuration in ``q`` with zero velocity; the velocities of the five stance joints are
+    read from ``v``. See the module docstring for the reduction.
+
+    Raises :class:`~atrias_pin.model.errors.ModelInputError` (a ``ValueError``) for a ``q`` or ``v``
+    of another length or with NaN / inf, or a ``side`` other than "left" / "right".
     """
+    check_robot(robot)
+    q, v = check_q(robot, q), check_v(robot, v)
     model, data = robot.model, robot.data
     joints = stance_joints(side)
     A = reduction_matrix(robot, side)
@@ -114,14 +120,14 @@ def stance_terms(robot, q, v, side: str) -> StanceTerms:
     pin.computeJointJacobians(model, data, q)
     jac_foot = pin.getFrameJacobian(model, data, fid, LWA)[:3]
     J_p = sagittal_jacobian(robot, foot, jac_foot) @ A
-    _, _, foot_acc = sagittal_point(robot, foot, foot_v, foot_a)
+    _, _, foot_acc = _sagittal_point(robot, foot, foot_v, foot_a)
     Jdot_p_v = foot_acc
 
     # change of coordinates y(p), T = dy/dp, drift Tdot pdot
     root = robot_root_joint(robot)
     com, vcom, acom = robot_com_world(robot, q, v_red, np.zeros(model.nv))
     jac_com = pin.jacobianSubtreeCenterOfMass(model, data, q, root)
-    com_pos, com_vel, com_acc = sagittal_point(robot, com, vcom, acom)
+    com_pos, com_vel, com_acc = _sagittal_point(robot, com, vcom, acom)
     J_com = sagittal_jacobian(robot, com, jac_com) @ A
 
     tf, tb = q[robot.q_index[joints[3]]], q[robot.q_index[joints[4]]]
@@ -185,17 +191,19 @@ def solve_stance_inverse_dynamics(terms: StanceTerms, force) -> StanceSolution:
     """Solve eq. (4) as written for the GRF ``force`` = [F_x, F_z] (N, sagittal frame, on the foot).
 
     Returns the accelerations and the two segment (spring) torques that produce that GRF with the foot
-    held still. Raises ``ValueError`` for a non-finite force or a singular system (the leg straight:
-    splay 0 makes the leg force's moment arm vanish).
+    held still. Raises :class:`~atrias_pin.model.errors.ModelInputError` (a ``ValueError``) for a
+    force that is not two finite numbers or a singular system (the leg straight: splay 0 makes the
+    leg force's moment arm vanish), and :class:`~atrias_pin.errors.AtriasTypeError` if ``terms`` is
+    not a :class:`StanceTerms`.
     """
-    F = np.asarray(force, dtype=float).reshape(-1)
-    if F.shape != (2,) or not np.all(np.isfinite(F)):
-        raise ValueError(f"force = {force!r}: must be two finite numbers [F_x, F_z] in N")
+    instance_of("terms", terms, StanceTerms, "the StanceTerms of stance_terms(robot, q, v, side)")
+    F = as_vector("force", force, 2, labels=("F_x", "F_z"), error=ModelInputError,
+                  hint=" [F_x, F_z] in N")
     K, rhs0, B = stance_kkt(terms)
     rhs = rhs0 + B @ F
     cond = np.linalg.cond(K)
     if not np.isfinite(cond) or cond > 1e12:
-        raise ValueError(f"eq. (4) is singular here (condition number {cond:.3g}): the stance leg is "
+        raise ModelInputError(f"terms: eq. (4) is singular here (condition number {cond:.3g}): the stance leg is "
                          "at a four-bar singularity")
     z = np.linalg.solve(K, rhs)
     res = float(np.max(np.abs(K @ z - rhs)))

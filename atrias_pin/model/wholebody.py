@@ -10,16 +10,59 @@ shafts, legs and rotors; the boom parts are not part of the robot's COM but are 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import brentq
 
+from .._validate import as_vector, finite_number, instance_of, one_of, short_repr
+from ..errors import AtriasTypeError
+from .errors import ModelInputError
 from .fourbar import segment_angles
 from .urdf import SIDES
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+# ----------------------------------------------------------------------------------- argument checks
+def check_robot(robot):
+    """``robot`` if it is an ATRIAS :class:`~atrias_pin.model.robot.Robot` (``load_robot()``),
+    else :class:`~atrias_pin.errors.AtriasTypeError`."""
+    if not (isinstance(robot, pin.RobotWrapper) and hasattr(robot, "independent_matrix")):
+        raise AtriasTypeError(f"robot = {short_repr(robot)} ({type(robot).__name__}): must be an "
+                              "ATRIAS Robot (atrias_pin.load_robot())")
+    return robot
+
+
+def _joint_labels(robot) -> tuple[str, ...]:
+    labels = getattr(robot, "_q_labels", None)
+    if labels is None:
+        labels = tuple(sorted(robot.q_index, key=robot.q_index.get))
+        robot._q_labels = labels
+    return labels
+
+
+def check_q(robot, q, name: str = "q") -> np.ndarray:
+    """Full configuration ``q`` (nq = 17 finite angles, rad; any array-like) as a float64 array,
+    else :class:`~atrias_pin.model.errors.ModelInputError` naming ``name``."""
+    return as_vector(name, q, robot.model.nq, labels=_joint_labels(robot), error=ModelInputError,
+                     hint="; the full configuration in joint order (robot.q_index); build it from "
+                          "the 13 independent coordinates with full_configuration")
+
+
+def check_v(robot, v, name: str = "v") -> np.ndarray:
+    """Full velocity ``v`` (nv = 17 finite rates, rad/s) as a float64 array, else
+    :class:`~atrias_pin.model.errors.ModelInputError` naming ``name``."""
+    return as_vector(name, v, robot.model.nv, labels=_joint_labels(robot), error=ModelInputError,
+                     hint="; the full velocity in joint order (robot.v_index); build it from the "
+                          "13 independent velocities with full_velocity")
+
+
+def check_side(side, name: str = "side") -> str:
+    """``side`` if it is "left" or "right", else :class:`ModelInputError`."""
+    return one_of(name, side, SIDES, error=ModelInputError)
 
 
 # ----------------------------------------------------------------------------------- sagittal map
@@ -38,9 +81,21 @@ def _angle_derivatives(p):
 def sagittal_point(robot, p, dp=None, ddp=None):
     """Sagittal (x, z) of a world point, and optionally its rate and acceleration.
 
-    ``p``, ``dp``, ``ddp``: world position (m), velocity (m/s), acceleration (m/s^2). Returns
-    ``(pos, vel, acc)`` as 2-vectors (``vel``/``acc`` None if not given).
+    ``p``, ``dp``, ``ddp``: world position (m), velocity (m/s), acceleration (m/s^2), 3 finite
+    numbers each (``p`` not on the boom post's axis). Returns ``(pos, vel, acc)`` as 2-vectors
+    (``vel``/``acc`` None if not given).
     """
+    check_robot(robot)
+    p = as_vector("p", p, 3, error=ModelInputError)
+    if p[0] == 0.0 and p[1] == 0.0:
+        raise ModelInputError(f"p = {short_repr(p)}: lies on the boom post's axis (x = y = 0), "
+                              "where the travel angle is undefined")
+    dp = None if dp is None else as_vector("dp", dp, 3, error=ModelInputError)
+    ddp = None if ddp is None or dp is None else as_vector("ddp", ddp, 3, error=ModelInputError)
+    return _sagittal_point(robot, p, dp, ddp)
+
+
+def _sagittal_point(robot, p, dp=None, ddp=None):
     R = robot.travel_radius
     ang, grad, hess = _angle_derivatives(p)
     pos = np.array([R * ang, p[2]])
@@ -118,10 +173,13 @@ def robot_com_world(robot, q, v=None, a=None):
 
 def com_state(robot, q, v=None) -> ComState:
     """COM of the robot (torso subtree) in the sagittal frame, with its velocity if ``v`` is given."""
+    check_robot(robot)
+    q = check_q(robot, q)
+    v = None if v is None else check_v(robot, v)
     j = robot_root_joint(robot)
     jac = pin.jacobianSubtreeCenterOfMass(robot.model, robot.data, q, j)
     p = robot.data.com[j]
-    pos, vel, _ = sagittal_point(robot, p, None if v is None else jac @ v)
+    pos, vel, _ = _sagittal_point(robot, p, None if v is None else jac @ v)
     if vel is None:
         return ComState(float(pos[0]), float(pos[1]), float("nan"), float("nan"))
     return ComState(float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
@@ -129,6 +187,7 @@ def com_state(robot, q, v=None) -> ComState:
 
 def com_jacobian(robot, q) -> np.ndarray:
     """2 x nv sagittal Jacobian of the robot COM."""
+    q = check_q(check_robot(robot), q)
     j = robot_root_joint(robot)
     jac = pin.jacobianSubtreeCenterOfMass(robot.model, robot.data, q, j)
     return sagittal_jacobian(robot, robot.data.com[j], jac)
@@ -136,12 +195,17 @@ def com_jacobian(robot, q) -> np.ndarray:
 
 def frame_sagittal(robot, q, v, frame: str):
     """Sagittal position and velocity of a frame's origin (e.g. ``left_foot``)."""
+    check_robot(robot)
+    q, v = check_q(robot, q), check_v(robot, v)
+    if not isinstance(frame, str) or frame not in robot.frame_id:
+        raise ModelInputError(f"frame = {short_repr(frame)}: not a frame of the model; allowed: a name "
+                              f"of robot.frame_id, e.g. 'left_foot', 'right_foot'")
     fid = robot.frame_id[frame]
     pin.forwardKinematics(robot.model, robot.data, q, v)
     pin.updateFramePlacement(robot.model, robot.data, fid)
     p = robot.data.oMf[fid].translation
     dp = pin.getFrameVelocity(robot.model, robot.data, fid, LWA).linear
-    pos, vel, _ = sagittal_point(robot, p, dp)
+    pos, vel, _ = _sagittal_point(robot, p, dp)
     return pos, vel
 
 
@@ -155,6 +219,8 @@ def counterweight_force(robot, q, data=None, jacobians_computed: bool = False) -
     ``computeJointJacobians`` and ``framesForwardKinematics`` were already run on ``data`` at ``q``
     (the plant's step does), which saves a kinematics pass.
     """
+    if not jacobians_computed:  # the plant's per-step call (jacobians_computed=True) is not re-checked
+        q = check_q(check_robot(robot), q)
     if robot.counterweight_mode != "force" or robot.counterweight_mass == 0.0:
         return np.zeros(robot.model.nv)
     data = robot.data if data is None else data
@@ -168,16 +234,19 @@ def counterweight_force(robot, q, data=None, jacobians_computed: bool = False) -
 
 def generalized_gravity(robot, q) -> np.ndarray:
     """Gravity term g(q) (N m per joint) of M a + C v + g = tau, counterweight included."""
+    q = check_q(check_robot(robot), q)
     return pin.computeGeneralizedGravity(robot.model, robot.data, q) - counterweight_force(robot, q)
 
 
 def nonlinear_effects(robot, q, v) -> np.ndarray:
     """C(q, v) v + g(q), counterweight included."""
+    q, v = check_q(check_robot(robot), q), check_v(robot, v)
     return pin.nonLinearEffects(robot.model, robot.data, q, v) - counterweight_force(robot, q)
 
 
 def potential_energy(robot, q) -> float:
     """Gravitational potential energy (J) of the whole model (robot, boom, counterweight)."""
+    q = check_q(check_robot(robot), q)
     e = pin.computePotentialEnergy(robot.model, robot.data, q)
     if robot.counterweight_mode == "force":
         pin.framesForwardKinematics(robot.model, robot.data, q)
@@ -188,6 +257,7 @@ def potential_energy(robot, q) -> float:
 
 def mechanical_energy(robot, q, v) -> float:
     """Kinetic (rotor armature included) plus potential energy (J) of the whole model."""
+    q, v = check_q(check_robot(robot), q), check_v(robot, v)
     m = pin.crba(robot.model, robot.data, q)
     m = np.triu(m) + np.triu(m, 1).T
     return 0.5 * float(v @ m @ v) + potential_energy(robot, q)
@@ -200,37 +270,41 @@ def full_configuration(robot, independent) -> np.ndarray:
     ``independent``: an array in ``robot.independent_joints`` order, or a mapping joint -> value
     (missing joints are 0). The lower-leg and four-bar-link joints are +-(theta_back - theta_front).
     """
-    return robot.independent_matrix @ _independent_vector(robot, independent)
+    return robot.independent_matrix @ _independent_vector(check_robot(robot), independent, "independent")
 
 
 def full_velocity(robot, independent_velocity) -> np.ndarray:
     """Full v (nv = 17) from the 13 independent velocities (the map is linear: v = A v_ind)."""
-    return robot.independent_matrix @ _independent_vector(robot, independent_velocity)
+    return robot.independent_matrix @ _independent_vector(check_robot(robot), independent_velocity,
+                                                          "independent_velocity")
 
 
 def independent_coordinates(robot, q) -> np.ndarray:
-    """The 13 independent coordinates of a full configuration (inverse of full_configuration)."""
+    """The 13 independent coordinates of a full configuration (inverse of full_configuration).
+
+    Also maps a full velocity v to the 13 independent velocities (the map is the same)."""
+    q = check_q(check_robot(robot), q)
     return np.array([q[robot.q_index[n]] for n in robot.independent_joints])
 
 
-def _independent_vector(robot, x) -> np.ndarray:
+def _independent_vector(robot, x, name: str) -> np.ndarray:
     names = robot.independent_joints
-    if isinstance(x, dict):
-        unknown = set(x) - set(names)
+    if isinstance(x, Mapping):
+        unknown = sorted(map(str, set(x) - set(names)))
         if unknown:
-            raise ValueError(f"independent coordinates: unknown joint(s) {sorted(unknown)}; "
-                             f"allowed: {list(names)}")
-        return np.array([float(x.get(n, 0.0)) for n in names])
-    arr = np.asarray(x, dtype=float).reshape(-1)
-    if arr.shape != (len(names),):
-        raise ValueError(f"independent coordinates: expected {len(names)} values "
-                         f"({', '.join(names)}), got shape {np.shape(x)}")
-    return arr
+            raise ModelInputError(f"{name}: unknown joint(s) {unknown}; allowed: {list(names)}")
+        return np.array([finite_number(f"{name}[{n!r}]", x[n], unit="rad or rad/s",
+                                       error=ModelInputError) if n in x else 0.0 for n in names])
+    return as_vector(name, x, len(names), labels=names, error=ModelInputError,
+                     hint=f" in the order of robot.independent_joints ({', '.join(names)}), or a "
+                          "mapping joint -> value")
 
 
 def leg_configuration(robot, side: str, leg_length: float, leg_angle: float = np.pi,
                       abduction: float = 0.0) -> dict[str, float]:
     """Independent coordinates of one leg (segments, and motors at zero spring deflection)."""
+    check_side(side)
+    abduction = finite_number("abduction", abduction, unit="rad", error=ModelInputError)
     tf, tb = segment_angles(leg_length, leg_angle, robot.params.geometry.segment_length)
     return {f"{side}_hip_abduction": abduction, f"{side}_thigh_front": float(tf),
             f"{side}_thigh_back": float(tb), f"{side}_motor_front": float(tf),
@@ -239,6 +313,7 @@ def leg_configuration(robot, side: str, leg_length: float, leg_angle: float = np
 
 def foot_bottom_heights(robot, q) -> dict[str, float]:
     """Height (m) of the lowest point of each foot sphere."""
+    q = check_q(check_robot(robot), q)
     pin.framesForwardKinematics(robot.model, robot.data, q)
     r = robot.params.geometry.foot_radius
     return {s: float(robot.data.oMf[robot.frame_id[f"{s}_foot"]].translation[2] - r) for s in SIDES}
@@ -259,10 +334,29 @@ def standing_configuration(robot, leg_length: float = 0.9, ground_height: float 
     Legs at ``leg_length`` (m; the ``swing_side`` leg at ``swing_leg_length`` if given) and at
     ``leg_angles`` (rad, relative to the torso; default :data:`STANDING_LEG_ANGLES`), motors at zero
     spring deflection; the boom roll is solved so the lowest foot point is at the ground.
+    ``leg_angles`` may give one side only (the other keeps its default).
+
+    Raises :class:`~atrias_pin.model.errors.ModelInputError` (a ``ValueError``) for a non-finite
+    argument, a leg length outside [0, 2 l_s], an unknown side, or a ground the boom cannot reach.
     """
-    if swing_side not in SIDES:
-        raise ValueError(f"swing_side = {swing_side!r}: must be one of {SIDES}")
-    angles = dict(STANDING_LEG_ANGLES if leg_angles is None else leg_angles)
+    check_robot(robot)
+    check_side(swing_side, "swing_side")
+    ls = robot.params.geometry.segment_length
+    for name, value in (("leg_length", leg_length), ("swing_leg_length", swing_leg_length)):
+        if value is not None:
+            finite_number(name, value, minimum=0.0, maximum=2 * ls, unit="m", error=ModelInputError)
+    ground_height = finite_number("ground_height", ground_height, unit="m", error=ModelInputError)
+    torso_pitch = finite_number("torso_pitch", torso_pitch, unit="rad", error=ModelInputError)
+    boom_yaw = finite_number("boom_yaw", boom_yaw, unit="rad", error=ModelInputError)
+    angles = dict(STANDING_LEG_ANGLES)
+    if leg_angles is not None:
+        if not isinstance(leg_angles, Mapping):
+            raise ModelInputError(f"leg_angles = {short_repr(leg_angles)}: must be a mapping side -> "
+                                  f"leg angle (rad), sides {SIDES}")
+        for side, angle in leg_angles.items():
+            check_side(side, "leg_angles key")
+            angles[side] = finite_number(f"leg_angles[{side!r}]", angle, unit="rad",
+                                         error=ModelInputError)
     coords: dict[str, float] = {"boom_yaw": boom_yaw, "torso_pitch": torso_pitch}
     for side in SIDES:
         L = swing_leg_length if (side == swing_side and swing_leg_length is not None) else leg_length
@@ -275,7 +369,7 @@ def standing_configuration(robot, leg_length: float = 0.9, ground_height: float 
     lo, hi = robot.model.lowerPositionLimit[robot.q_index["boom_roll"]], \
         robot.model.upperPositionLimit[robot.q_index["boom_roll"]]
     if gap(lo) > 0 or gap(hi) < 0:
-        raise ValueError(f"ground_height = {ground_height} m with leg_length = {leg_length} m: "
+        raise ModelInputError(f"ground_height = {ground_height} m with leg_length = {leg_length} m: "
                          "the boom cannot bring the foot to that height")
     coords["boom_roll"] = brentq(gap, lo, hi, xtol=1e-14)
     return full_configuration(robot, coords)
@@ -309,8 +403,8 @@ class EffectivePointMass:
 
 def effective_point_mass(robot, q=None) -> EffectivePointMass:
     """Effective mass, weight and gravity of the robot on the boom (default: standing config)."""
-    if q is None:
-        q = standing_configuration(robot)
+    check_robot(robot)
+    q = standing_configuration(robot) if q is None else check_q(robot, q)
     i = robot.v_index["boom_roll"]
     m = pin.crba(robot.model, robot.data, q)
     dz = com_jacobian(robot, q)[1, i]
@@ -327,6 +421,9 @@ def smm_energy(robot, q, v, point_mass: EffectivePointMass | None = None,
     m and g_eff are the robot's effective point mass on the boom (:func:`effective_point_mass`,
     standing configuration unless given); x, z are the COM's sagittal coordinates (paper III-D2).
     """
+    if point_mass is not None:
+        instance_of("point_mass", point_mass, EffectivePointMass, "an EffectivePointMass or None")
+    ground_height = finite_number("ground_height", ground_height, unit="m", error=ModelInputError)
     pm = point_mass if point_mass is not None else robot_effective_point_mass(robot)
     c = com_state(robot, q, v)
     return 0.5 * pm.mass * (c.vx**2 + c.vz**2) + pm.mass * pm.gravity * (c.z - ground_height)
@@ -349,6 +446,11 @@ def random_configuration(robot, rng: np.random.Generator, max_pitch: float = 0.5
     their ranges (rejection sampling), abduction inside its limits, motors within
     ``max_spring_deflection`` (rad) of their segment.
     """
+    check_robot(robot)
+    instance_of("rng", rng, np.random.Generator, "a numpy Generator (numpy.random.default_rng(seed))")
+    max_pitch = finite_number("max_pitch", max_pitch, minimum=0.0, unit="rad", error=ModelInputError)
+    max_spring_deflection = finite_number("max_spring_deflection", max_spring_deflection, minimum=0.0,
+                                          unit="rad", error=ModelInputError)
     lim = robot.params.limits
     coords: dict[str, float] = {
         "boom_yaw": rng.uniform(-np.pi, np.pi),
