@@ -54,33 +54,9 @@ def model_command(preset: str) -> None:
     Example:
       atrias model --preset paper
     """
-    import numpy as np
+    from .model import load_robot
 
-    from .model import effective_point_mass, load_robot, robot_mass, standing_configuration
-
-    robot = load_robot(preset)
-    p = robot.params
-    m = robot.model
-    s = np.linalg.svd(robot.closure_jacobian(standing_configuration(robot)), compute_uv=False)
-    rank = int(np.sum(s > 1e-9))
-    pm = effective_point_mass(robot)
-    click.echo(f"ATRIAS on boom, preset '{p.name}': {p.description}")
-    click.echo(f"URDF: {robot.urdf_path or '(generated from the preset)'}")
-    click.echo(f"DOF: tree nq = {m.nq}, nv = {m.nv}; {len(robot.closures)} loop closures "
-               f"(rank {rank}) -> {m.nv - rank} independent DOF")
-    click.echo("closures: " + ", ".join(f"{c.name} ({c.frame1} = {c.frame2})" for c in robot.closures))
-    click.echo("independent coordinates: " + ", ".join(robot.independent_joints))
-    click.echo(f"masses: robot {robot_mass(robot):.4f} kg (torso {p.torso.mass}, hip shafts 2 x "
-               f"{p.hip_shaft.mass}, legs 2 x {p.leg_mass:.4f}); boom tube {p.boom.tube_mass}, yaw shaft "
-               f"{p.boom.yaw_shaft_mass}, counterweight {p.boom.counterweight_mass} kg "
-               f"({p.boom.counterweight_mode})")
-    click.echo(f"reflected rotor inertia: sagittal {p.transmission.sagittal_reflected_inertia:.4f} kg m^2 "
-               f"(gear {p.transmission.sagittal_gear_ratio:g}:1), abduction "
-               f"{p.transmission.abduction_reflected_inertia:.4f} kg m^2")
-    click.echo(f"on the boom, standing: effective mass {pm.mass:.3f} kg, effective gravity "
-               f"{pm.gravity:.4f} m/s^2 (authors' lumped values: {p.lumped.total_mass_measured} kg, "
-               f"{p.lumped.reduced_gravity} m/s^2); travel radius {robot.travel_radius:.4f} m")
-    click.echo("parameter sources: see the comments of atrias_pin/presets/" + f"{p.name}.toml and docs/model.md")
+    click.echo(load_robot(preset).summary())
 
 
 @main.command("run")

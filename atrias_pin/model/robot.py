@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import AtriasValueError
+from .errors import ModelInputError
 from .params import RobotParams, load_robot_params, robot_params_from_dict
 from .urdf import SIDES, generate_urdf
 
@@ -144,6 +145,9 @@ class Robot(pin.RobotWrapper):
     * ``independent_joints``: the 13 independent coordinates; ``independent_matrix`` (17 x 13) maps
       them to the full q (and v) exactly: q = A q_ind;
     * ``counterweight_mass`` / ``counterweight_frame`` / ``counterweight_mode``.
+
+    ``str(robot)`` is :meth:`summary` (what ``atrias model`` prints); ``repr(robot)`` one line,
+    e.g. ``Robot(preset='paper', nv=17, independent DOF=13, mass=58.19 kg)``.
     """
 
     def __init__(self, params: RobotParams, urdf_text: str, urdf_path: Path | None = None):
@@ -200,10 +204,19 @@ class Robot(pin.RobotWrapper):
 
     def joint_q(self, q: np.ndarray, joint: str) -> float:
         """Value of one joint's coordinate in q (rad)."""
+        from .wholebody import check_q
+
+        q = check_q(self, q)
+        if not isinstance(joint, str) or joint not in self.q_index:
+            raise ModelInputError(f"joint = {joint!r}: not a joint of the model; allowed: "
+                                  f"{', '.join(self.q_index)}")
         return float(q[self.q_index[joint]])
 
     def closure_residuals(self, q: np.ndarray) -> np.ndarray:
         """Distances (m) between the two frames of each closure at configuration q."""
+        from .wholebody import check_q
+
+        q = check_q(self, q)
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.array([
             np.linalg.norm(self.data.oMf[c.frame1_id].translation
@@ -213,6 +226,9 @@ class Robot(pin.RobotWrapper):
 
     def closure_jacobian(self, q: np.ndarray) -> np.ndarray:
         """Stacked 3-D closure Jacobians (3 per closure x nv), world-aligned frame differences."""
+        from .wholebody import check_q
+
+        q = check_q(self, q)
         rows = []
         pin.computeJointJacobians(self.model, self.data, q)
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -223,6 +239,50 @@ class Robot(pin.RobotWrapper):
                                       pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
             rows.append(j1 - j2)
         return np.vstack(rows)
+
+    # ------------------------------------------------------------------ description
+    def _robot_mass(self) -> float:
+        """Mass (kg) of the torso subtree, from the model's inertias (no data touched)."""
+        root = self.model.getJointId("torso_pitch")
+        return float(sum(self.model.inertias[i].mass for i in self.model.subtrees[root]))
+
+    def __repr__(self) -> str:
+        return (f"Robot(preset={self.params.name!r}, nv={self.model.nv}, independent DOF="
+                f"{self.nv_independent}, mass={self._robot_mass():.2f} kg)")
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    def summary(self) -> str:
+        """The model described in a few lines: DOF and closures, independent coordinates, masses,
+        reflected rotor inertia, the effective point mass on the boom, parameter sources (the text
+        ``atrias model`` prints). Uses ``self.data`` for the kinematics."""
+        from .wholebody import effective_point_mass, robot_mass, standing_configuration
+
+        p = self.params
+        m = self.model
+        s = np.linalg.svd(self.closure_jacobian(standing_configuration(self)), compute_uv=False)
+        rank = int(np.sum(s > 1e-9))
+        pm = effective_point_mass(self)
+        return "\n".join([
+            f"ATRIAS on boom, preset '{p.name}': {p.description}",
+            f"URDF: {self.urdf_path or '(generated from the preset)'}",
+            f"DOF: tree nq = {m.nq}, nv = {m.nv}; {len(self.closures)} loop closures "
+            f"(rank {rank}) -> {m.nv - rank} independent DOF",
+            "closures: " + ", ".join(f"{c.name} ({c.frame1} = {c.frame2})" for c in self.closures),
+            "independent coordinates: " + ", ".join(self.independent_joints),
+            f"masses: robot {robot_mass(self):.4f} kg (torso {p.torso.mass}, hip shafts 2 x "
+            f"{p.hip_shaft.mass}, legs 2 x {p.leg_mass:.4f}); boom tube {p.boom.tube_mass}, yaw shaft "
+            f"{p.boom.yaw_shaft_mass}, counterweight {p.boom.counterweight_mass} kg "
+            f"({p.boom.counterweight_mode})",
+            f"reflected rotor inertia: sagittal {p.transmission.sagittal_reflected_inertia:.4f} kg m^2 "
+            f"(gear {p.transmission.sagittal_gear_ratio:g}:1), abduction "
+            f"{p.transmission.abduction_reflected_inertia:.4f} kg m^2",
+            f"on the boom, standing: effective mass {pm.mass:.3f} kg, effective gravity "
+            f"{pm.gravity:.4f} m/s^2 (authors' lumped values: {p.lumped.total_mass_measured} kg, "
+            f"{p.lumped.reduced_gravity} m/s^2); travel radius {self.travel_radius:.4f} m",
+            f"parameter sources: see the comments of atrias_pin/presets/{p.name}.toml and docs/model.md",
+        ])
 
 
 @lru_cache(maxsize=None)
