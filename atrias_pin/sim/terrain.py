@@ -12,12 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import finite_number, integer, short_repr
+from ..errors import AtriasValueError
+
 
 #: The paper's spring-mass rest length l0 (m): terrain amplitudes are fractions of it (+-20 % of l0).
 PAPER_REST_LENGTH = 1.037112
 
 
-class TerrainError(ValueError):
+class TerrainError(AtriasValueError):
     """Bad terrain parameters or a malformed terrain CSV (the message names the line)."""
 
 
@@ -33,9 +36,13 @@ class Terrain:
 
 @dataclass(frozen=True)
 class FlatTerrain(Terrain):
-    """Level ground at ``height`` (m)."""
+    """Level ground at ``height_m`` (m, a finite number; :class:`TerrainError` otherwise)."""
 
     height_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "height_m", finite_number("height_m", self.height_m, unit="m",
+                                                           error=TerrainError))
 
     def height(self, x):
         return np.zeros_like(np.asarray(x, dtype=float)) + self.height_m if np.ndim(x) else self.height_m
@@ -60,19 +67,32 @@ class PiecewiseTerrain(Terrain):
     source: str = ""
 
     def __post_init__(self) -> None:
-        xs = np.asarray(self.x_starts, dtype=float)
-        hs = np.asarray(self.heights, dtype=float)
+        arrays = []
+        for name in ("x_starts", "heights"):
+            value = getattr(self, name)
+            try:
+                if isinstance(value, (str, bytes)):
+                    raise TypeError
+                arrays.append(np.asarray(value, dtype=float))
+            except (TypeError, ValueError):
+                raise TerrainError(f"{name} = {short_repr(value)}: must be a list of finite numbers "
+                                   "(m)") from None
+        xs, hs = arrays
         if xs.ndim != 1 or xs.size == 0 or xs.shape != hs.shape:
-            raise TerrainError("x_starts and heights must be non-empty lists of equal length")
-        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(hs))):
-            raise TerrainError("x_starts and heights must be finite")
+            raise TerrainError(f"x_starts (shape {xs.shape}) and heights (shape {hs.shape}) must be "
+                               "non-empty lists of equal length")
+        for name, arr in (("x_starts", xs), ("heights", hs)):
+            if not np.all(np.isfinite(arr)):
+                i = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise TerrainError(f"{name}[{i}] = {arr[i]}: x_starts and heights must be finite (m)")
         if np.any(np.diff(xs) <= 0):
             i = int(np.argmax(np.diff(xs) <= 0))
             raise TerrainError(f"x_starts must increase strictly: x_starts[{i + 1}] = {xs[i + 1]} "
                                f"after {xs[i]}")
-        if self.period is not None and not (self.period > xs[-1] - xs[0]):
-            raise TerrainError(f"period = {self.period}: must exceed the profile length "
-                               f"{xs[-1] - xs[0]} m")
+        if self.period is not None:
+            period = finite_number("period", self.period, minimum=xs[-1] - xs[0], min_inclusive=False,
+                                   unit="m", error=TerrainError)
+            object.__setattr__(self, "period", period)
         object.__setattr__(self, "_xs", xs)
         object.__setattr__(self, "_hs", hs)
 
@@ -100,16 +120,17 @@ def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2
     so a run can start on flat ground with its feet on either side of x = 0. The profile repeats
     every lap (``laps`` laps of independent tiles).
     """
-    for name, val in (("travel_radius", travel_radius), ("leg_length", leg_length),
-                      ("tile_angle_deg", tile_angle_deg)):
-        if not (math.isfinite(val) and val > 0):
-            raise TerrainError(f"{name} = {val!r}: must be finite and > 0")
-    if not (math.isfinite(amplitude) and 0 <= amplitude < 1):
-        raise TerrainError(f"amplitude = {amplitude!r}: must be a fraction of the leg length in [0, 1)")
-    if not (math.isfinite(flat_start) and flat_start >= 0):
-        raise TerrainError(f"flat_start = {flat_start!r}: must be >= 0 m")
-    if int(laps) != laps or laps < 1:
-        raise TerrainError(f"laps = {laps!r}: must be a whole number >= 1")
+    travel_radius = finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False,
+                                  unit="m", error=TerrainError)
+    leg_length = finite_number("leg_length", leg_length, minimum=0.0, min_inclusive=False, unit="m",
+                               error=TerrainError)
+    tile_angle_deg = finite_number("tile_angle_deg", tile_angle_deg, minimum=0.0, min_inclusive=False,
+                                   maximum=360.0, unit="deg", error=TerrainError)
+    amplitude = finite_number("amplitude", amplitude, minimum=0.0, maximum=1.0, max_inclusive=False,
+                              unit="fraction of the leg length", error=TerrainError)
+    flat_start = finite_number("flat_start", flat_start, minimum=0.0, unit="m", error=TerrainError)
+    laps = integer("laps", laps, minimum=1, error=TerrainError)
+    seed = integer("seed", seed, minimum=0, error=TerrainError)
     rng = np.random.default_rng(seed)
     tile = travel_radius * math.radians(tile_angle_deg)
     lap = 2 * math.pi * travel_radius
@@ -133,6 +154,9 @@ def terrain_from_csv(path: str | Path) -> PiecewiseTerrain:
     Raises :class:`TerrainError` naming the file and line for a bad header, a non-numeric or
     non-finite cell, or an unsorted / duplicate ``x_start``.
     """
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise TerrainError(f"path = {short_repr(path)} ({type(path).__name__}): must be a path to a "
+                           "CSV file (str or pathlib.Path)")
     p = Path(path)
     if not p.is_file():
         raise TerrainError(f"terrain file {str(p)!r}: no such file")
