@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import LogTypeError
+
 __all__ = ["to_jsonable"]
 
 
@@ -39,7 +41,7 @@ def _key(key: Any, where: str) -> str:
         return os.fspath(key)
     if isinstance(key, (bool, int, float)):
         return str(key)
-    raise TypeError(
+    raise LogTypeError(
         f"{where}: dict key {key!r} of type {type(key).__name__} cannot be a JSON key; "
         "allowed: str, int, float, bool, enum, path"
     )
@@ -77,14 +79,14 @@ def to_jsonable(value: Any, where: str = "metadata") -> Any:
             return to_jsonable(value.item(), where)
         if isinstance(value, np.datetime64):
             return str(value)
-        raise TypeError(f"{where}: numpy value {value!r} of type {type(value).__name__} "
-                        "is not supported in metadata")
+        raise LogTypeError(f"{where}: numpy value {value!r} of type {type(value).__name__} "
+                           "is not supported in metadata")
     if isinstance(value, np.ndarray):
         if value.dtype.kind not in "biufcUSM":
             if value.dtype.kind == "O":
                 return [to_jsonable(item, f"{where}[{i}]") for i, item in enumerate(value.tolist())]
-            raise TypeError(f"{where}: numpy array of dtype {value.dtype} is not supported "
-                            "in metadata; allowed: bool, int, float, complex, str arrays")
+            raise LogTypeError(f"{where}: numpy array of dtype {value.dtype} is not supported "
+                               "in metadata; allowed: bool, int, float, complex, str arrays")
         return to_jsonable(value.tolist(), where)
     if isinstance(value, enum.Enum):
         return to_jsonable(value.value, where)
@@ -100,8 +102,8 @@ def to_jsonable(value: Any, where: str = "metadata") -> Any:
         for key, item in value.items():
             skey = _key(key, where)
             if skey in out:
-                raise TypeError(f"{where}: keys {key!r} and another key both become "
-                                f"the JSON key {skey!r}")
+                raise LogTypeError(f"{where}: keys {key!r} and another key both become "
+                                   f"the JSON key {skey!r}")
             out[skey] = to_jsonable(item, f"{where}[{skey!r}]")
         return out
     if isinstance(value, (list, tuple)):
@@ -122,8 +124,8 @@ def to_jsonable(value: Any, where: str = "metadata") -> Any:
         try:
             return bytes(value).decode("utf-8")
         except UnicodeDecodeError:
-            raise TypeError(f"{where}: bytes value is not UTF-8 text; store text or numbers") from None
-    raise TypeError(
+            raise LogTypeError(f"{where}: bytes value is not UTF-8 text; store text or numbers") from None
+    raise LogTypeError(
         f"{where}: value {value!r} of type {type(value).__name__} cannot be stored in "
         "metadata.json; allowed: None, bool, int, float, str, numpy scalars and arrays, "
         "dataclasses, dicts, lists, tuples, sets, paths, enums, dates"

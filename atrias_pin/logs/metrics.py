@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from . import schema
+from .errors import LogArgumentError, LogTypeError
 
 __all__ = ["flight_phases", "apex_table", "summary_stats", "APEX_COLUMNS"]
 
@@ -32,12 +33,12 @@ _METHODS = ("auto", "events", "contact", "maxima")
 
 def _require(frame: pd.DataFrame, columns: tuple[str, ...], what: str) -> None:
     if not isinstance(frame, pd.DataFrame):
-        raise TypeError(f"{what} must be a pandas DataFrame, got {type(frame).__name__}")
+        raise LogTypeError(f"{what} must be a pandas DataFrame, got {type(frame).__name__}")
     missing = [c for c in columns if c not in frame.columns]
     if missing:
         shown = list(frame.columns[:12]) + (["..."] if len(frame.columns) > 12 else [])
-        raise ValueError(f"{what} is missing columns {missing} (needed for gait metrics); "
-                         f"it has {shown}")
+        raise LogArgumentError(f"{what} is missing columns {missing} (needed for gait metrics); "
+                               f"it has {shown}")
 
 
 def flight_phases(events: pd.DataFrame) -> pd.DataFrame:
@@ -180,14 +181,14 @@ def apex_table(
     """
     _require(log, (schema.TIME, schema.COM_Z, schema.COM_VX), "log")
     if method not in _METHODS:
-        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+        raise LogArgumentError(f"method must be one of {_METHODS}, got {method!r}")
     if not (isinstance(min_prominence, (int, float)) and min_prominence > 0):
-        raise ValueError(f"min_prominence must be a number > 0 (m), got {min_prominence!r}")
+        raise LogArgumentError(f"min_prominence must be a number > 0 (m), got {min_prominence!r}")
     time = log[schema.TIME].to_numpy(dtype=float)
     if len(time) > 1 and not np.all(np.diff(time) >= 0):
         first = int(np.flatnonzero(np.diff(time) < 0)[0])
-        raise ValueError(f"log column 'time' must be non-decreasing; it goes from "
-                         f"{time[first]!r} to {time[first + 1]!r} s at row {first}")
+        raise LogArgumentError(f"log column 'time' must be non-decreasing; it goes from "
+                               f"{time[first]!r} to {time[first + 1]!r} s at row {first}")
     z = log[schema.COM_Z].to_numpy(dtype=float)
 
     has_contact_events = (
@@ -197,9 +198,9 @@ def apex_table(
     if method == "auto":
         method = "events" if has_contact_events else ("contact" if has_contact_columns else "maxima")
     if method == "events" and events is None:
-        raise ValueError("method='events' needs the events table (events=None given)")
+        raise LogArgumentError("method='events' needs the events table (events=None given)")
     if method == "contact" and not has_contact_columns:
-        raise ValueError("method='contact' needs contact.<side> columns in the log; it has none")
+        raise LogArgumentError("method='contact' needs contact.<side> columns in the log; it has none")
 
     # (apex sample index, window lo, window hi, takeoff time, touchdown time, landing side)
     candidates: list[tuple[int, int, int, float, float, str]] = []
@@ -297,7 +298,7 @@ def summary_stats(
     None without events).
     """
     if isinstance(skip_steps, bool) or not isinstance(skip_steps, (int, np.integer)) or skip_steps < 0:
-        raise ValueError(f"skip_steps must be an int >= 0, got {skip_steps!r}")
+        raise LogArgumentError(f"skip_steps must be an int >= 0, got {skip_steps!r}")
     if apex is None:
         apex = apex_table(log, events, method=method, min_prominence=min_prominence)
     else:

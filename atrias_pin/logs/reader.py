@@ -12,11 +12,21 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from . import schema
-from .errors import RunDirectoryError
+from .errors import LogTypeError, RunDirectoryError
 
 __all__ = ["RunDirectory", "read_run", "is_run_directory", "find_runs"]
 
 _ARROW_TYPES = {"float64": pa.float64(), "string": pa.string()}
+
+
+def _as_path(name: str, path: Any) -> Path:
+    """``path`` (str or os.PathLike) as a Path, else :class:`LogTypeError` naming ``name``."""
+    if not isinstance(path, (str, os.PathLike)) or not isinstance(os.fspath(path), str):
+        raise LogTypeError(f"{name} = {path!r} ({type(path).__name__}): must be a run directory "
+                           "path (str or pathlib.Path)")
+    if not os.fspath(path):
+        raise RunDirectoryError(f"{name} = {path!r}: must be a non-empty path")
+    return Path(path)
 
 
 def _load_metadata(path: Path) -> dict[str, Any]:
@@ -41,7 +51,7 @@ def _load_metadata(path: Path) -> dict[str, Any]:
 def is_run_directory(path: str | os.PathLike) -> bool:
     """True if ``path`` is a directory with an atrias-pin ``metadata.json`` (any status)."""
     try:
-        _load_metadata(Path(path))
+        _load_metadata(_as_path("path", path))
     except (RunDirectoryError, OSError):
         return False
     return True
@@ -49,7 +59,7 @@ def is_run_directory(path: str | os.PathLike) -> bool:
 
 def find_runs(root: str | os.PathLike) -> list[Path]:
     """Run directories at or below ``root``, sorted by path (does not look inside runs)."""
-    root = Path(root)
+    root = _as_path("root", root)
     if not root.is_dir():
         raise RunDirectoryError(f"find_runs: root {str(root)!r} is not a directory")
     found: list[Path] = []
@@ -77,7 +87,7 @@ class RunDirectory:
     """
 
     def __init__(self, path: str | os.PathLike) -> None:
-        path = Path(path)
+        path = _as_path("path", path)
         if not path.exists():
             raise RunDirectoryError(f"run directory {str(path)!r} does not exist")
         if not path.is_dir():
@@ -138,7 +148,13 @@ class RunDirectory:
         """Read the per-tick log (or only ``columns``) as a DataFrame, one row per tick,
         with a RangeIndex; not cached (see :attr:`log`)."""
         if columns is not None:
+            if isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__"):
+                raise LogTypeError(f"columns = {columns!r}: must be None or a list of column names "
+                                   "(e.g. ['time', 'com_z'])")
             columns = list(columns)
+            bad = [c for c in columns if not isinstance(c, str)]
+            if bad:
+                raise LogTypeError(f"columns: {bad[0]!r} is not a column name (str)")
         merged = self.path / schema.LOG_FILE
         for attempt in range(2):
             try:

@@ -26,6 +26,8 @@ from __future__ import annotations
 import re
 from typing import NamedTuple
 
+from .errors import LogArgumentError
+
 __all__ = [
     # files
     "FORMAT_NAME", "FORMAT_VERSION", "METADATA_FILE", "LOG_FILE", "LOG_PARTS_DIR",
@@ -70,7 +72,7 @@ def part_file_name(index: int) -> str:
     pyarrow (and so ``pandas.read_parquet`` on the directory) reads them in.
     """
     if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < 10**8:
-        raise ValueError(f"part index must be an int in [0, 1e8), got {index!r}")
+        raise LogArgumentError(f"part index must be an int in [0, 1e8), got {index!r}")
     return f"{PART_PREFIX}{index:08d}{PART_SUFFIX}"
 
 
@@ -116,16 +118,16 @@ _CTRL_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-.]*$")
 
 def _check_part(kind: str, value: str, pattern: re.Pattern = _NAME_RE) -> str:
     if not isinstance(value, str) or not pattern.match(value):
-        raise ValueError(
-            f"{kind} must be a non-empty name of letters, digits, '_' or '-' "
-            f"(ctrl names may also contain '.'), got {value!r}"
+        raise LogArgumentError(
+                               f"{kind} must be a non-empty name of letters, digits, '_' or '-' "
+                               f"(ctrl names may also contain '.'), got {value!r}"
         )
     return value
 
 
 def _check_side(side: str) -> str:
     if side not in SIDES:
-        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+        raise LogArgumentError(f"side must be one of {SIDES}, got {side!r}")
     return side
 
 
@@ -151,7 +153,7 @@ def grf(side: str, axis: str) -> str:
     """
     _check_side(side)
     if axis not in GRF_AXES:
-        raise ValueError(f"axis must be one of {GRF_AXES}, got {axis!r}")
+        raise LogArgumentError(f"axis must be one of {GRF_AXES}, got {axis!r}")
     return f"{GRF_PREFIX}{side}.{axis}"
 
 

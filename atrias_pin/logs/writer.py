@@ -43,7 +43,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from . import schema
-from .errors import LogSchemaError, RunDirectoryError
+from .errors import LogArgumentError, LogSchemaError, LogTypeError, RunClosedError, RunDirectoryError
 from .jsonable import to_jsonable
 
 __all__ = ["RunWriter", "package_versions", "platform_info"]
@@ -331,8 +331,8 @@ def _normalise_columns(columns: Any) -> dict[str, str] | None:
     if isinstance(columns, Mapping):
         items = list(columns.items())
     elif isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__"):
-        raise TypeError(f"columns must be None, a sequence of column names or a mapping "
-                        f"name -> dtype, got {columns!r}")
+        raise LogTypeError(f"columns must be None, a sequence of column names or a mapping "
+                           f"name -> dtype, got {columns!r}")
     else:
         items = [(name, schema.default_dtype(name) if isinstance(name, str) else None)
                  for name in columns]
@@ -450,28 +450,31 @@ class RunWriter:
         compression: str = "zstd",
     ) -> None:
         # 1. pure argument checks (no side effects yet)
-        if not isinstance(run_dir, (str, os.PathLike)) or not os.fspath(run_dir):
-            raise TypeError(f"run_dir must be a non-empty str or path, got {run_dir!r}")
+        if not isinstance(run_dir, (str, os.PathLike)) or not isinstance(os.fspath(run_dir), str):
+            raise LogTypeError(f"run_dir must be a non-empty str or path, got {run_dir!r} "
+                               f"({type(run_dir).__name__})")
+        if not os.fspath(run_dir):
+            raise RunDirectoryError(f"run_dir must be a non-empty str or path, got {run_dir!r}")
         if isinstance(flush_every, bool) or not isinstance(flush_every, (int, np.integer)) or flush_every < 1:
-            raise ValueError(f"flush_every must be an int >= 1 (rows), got {flush_every!r}")
+            raise LogArgumentError(f"flush_every must be an int >= 1 (rows), got {flush_every!r}")
         if flush_interval_s is not None and not (
-                isinstance(flush_interval_s, (int, float)) and flush_interval_s > 0
-                and math.isfinite(flush_interval_s)):
-            raise ValueError(f"flush_interval_s must be None or a finite number > 0 (s), "
-                             f"got {flush_interval_s!r}")
+                isinstance(flush_interval_s, (int, float)) and not isinstance(flush_interval_s, bool)
+                and flush_interval_s > 0 and math.isfinite(flush_interval_s)):
+            raise LogArgumentError(f"flush_interval_s must be None or a finite number > 0 (s), "
+                                   f"got {flush_interval_s!r}")
         if not isinstance(metadata, Mapping):
-            raise TypeError(f"metadata must be a dict (parameters, seed, terrain, controller, ...), "
-                            f"got {type(metadata).__name__}")
+            raise LogTypeError(f"metadata must be a dict (parameters, seed, terrain, controller, ...), "
+                               f"got {type(metadata).__name__}")
         reserved = sorted(set(map(str, metadata)) & set(RESERVED_METADATA_KEYS))
         if reserved:
-            raise ValueError(f"metadata keys {reserved} are reserved for the writer; "
-                             f"reserved keys: {list(RESERVED_METADATA_KEYS)}")
+            raise LogArgumentError(f"metadata keys {reserved} are reserved for the writer; "
+                                   f"reserved keys: {list(RESERVED_METADATA_KEYS)}")
         user_metadata = to_jsonable(metadata, "metadata")
         try:
             pa.Codec(compression) if compression not in (None, "none", "NONE") else None
         except (ValueError, pa.ArrowException, TypeError) as exc:
-            raise ValueError(f"compression {compression!r} is not a Parquet codec pyarrow "
-                             f"supports here ({exc}); try 'zstd', 'snappy' or 'none'") from None
+            raise LogArgumentError(f"compression {compression!r} is not a Parquet codec pyarrow "
+                                   f"supports here ({exc}); try 'zstd', 'snappy' or 'none'") from None
         column_types = _normalise_columns(columns)
 
         self._path = Path(os.fspath(run_dir)).expanduser().absolute()
@@ -616,8 +619,8 @@ class RunWriter:
 
     def _check_open(self, what: str) -> None:
         if self._closed:
-            raise RuntimeError(f"RunWriter.{what}: the run {str(self._path)!r} is already closed "
-                               f"(status {self.status!r})")
+            raise RunClosedError(f"RunWriter.{what}: the run {str(self._path)!r} is already closed "
+                                 f"(status {self.status!r})")
 
     # ------------------------------------------------------------------ appending
 
@@ -641,6 +644,9 @@ class RunWriter:
         elif self._closed:
             self._check_open("append")
         if len(row) != len(self._names):
+            if not isinstance(row, Mapping):
+                raise LogSchemaError(f"append: row must be a dict column -> value, got "
+                                     f"{type(row).__name__}")
             raise self._key_error(row.keys())
         try:
             values = getter(row)
@@ -1008,9 +1014,9 @@ class RunWriter:
 
 def _check_status(status: Any, reason: Any) -> tuple[str, str]:
     if status not in schema.FINAL_STATUSES:
-        raise ValueError(f"status must be one of {schema.FINAL_STATUSES}, got {status!r}")
+        raise LogArgumentError(f"status must be one of {schema.FINAL_STATUSES}, got {status!r}")
     if not isinstance(reason, str):
-        raise TypeError(f"reason must be a str, got {type(reason).__name__}")
+        raise LogTypeError(f"reason must be a str, got {type(reason).__name__}")
     return status, reason
 
 
