@@ -18,10 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_array, finite_number, integer
 from .batch import APEX, stride_batch
 from .dynamics import check_energy_reference
-from .errors import SMMParameterError
-from .params import SMMParams
+from .errors import SMMParameterError, SMMStateError
+from .params import SMMParams, check_params
 from .policies import as_policy
 
 __all__ = [
@@ -72,11 +73,18 @@ def return_map(
     Returns:
         :class:`ReturnMap`.
     """
+    check_params(params)
     check_energy_reference(energy_reference)
-    ys = np.atleast_1d(np.asarray(apex_heights, dtype=float))
-    hs = np.atleast_1d(np.asarray(ground_heights, dtype=float))
+    ys = np.atleast_1d(np.asarray(finite_array("apex_heights", apex_heights, unit="m", error=SMMStateError),
+                                  dtype=float)).ravel()
+    hs = np.atleast_1d(np.asarray(finite_array("ground_heights", ground_heights, unit="m",
+                                               error=SMMStateError), dtype=float)).ravel()
     if (apex_speed is None) == (system_energy is None):
         raise SMMParameterError("give exactly one of apex_speed= or system_energy= to return_map")
+    if apex_speed is not None:
+        apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
+    else:
+        system_energy = finite_number("system_energy", system_energy, unit="J", error=SMMStateError)
     Y, H = np.meshgrid(ys, hs, indexing="ij")
     if system_energy is not None:
         kin = system_energy / params.mass - params.gravity * Y
@@ -114,20 +122,32 @@ def apex_sequence(
     ``grounds``: landing ground height of each stride [m] (default flat, 0).  The first apex has
     ``apex_speed`` or, with ``system_energy`` [J] in the conserved model, the speed of that energy.
     """
+    check_params(params)
+    n_strides = integer("n_strides", n_strides, minimum=1, error=SMMParameterError)
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
     if grounds is None:
         grounds = np.zeros(n_strides)
-    grounds = np.asarray(grounds, dtype=float)
+    grounds = np.asarray(finite_array("grounds", grounds, unit="m", error=SMMStateError), dtype=float)
+    if grounds.shape != (n_strides,):
+        raise SMMStateError(f"grounds has shape {grounds.shape}; it must hold one ground height [m] per "
+                            f"stride, shape ({n_strides},) for n_strides={n_strides}")
     if apex_speed is None:
         if system_energy is None:
             raise SMMParameterError("give apex_speed= or system_energy=")
+        system_energy = finite_number("system_energy", system_energy, unit="J", error=SMMStateError)
         apex_speed = params.apex_speed_for_energy(system_energy, apex_height)
+    else:
+        apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
     run = _terrain_batch(params, policy, apex_height, apex_speed, grounds[None, :], energy_reference)
     return run[0][0]
 
 
 def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference):
     """Run rows of ground sequences (M, n) in lockstep.  Returns (apex heights (M, n+1), speeds, n_ok)."""
+    check_params(params)
     check_energy_reference(energy_reference)
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
     policy = as_policy(policy)
     grounds = np.asarray(grounds, dtype=float)
     M, n = grounds.shape
@@ -165,9 +185,13 @@ def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_refe
 
 def terrain_sequence(amplitude: float, n_strides: int, seed: int, rest_length: float, n_sequences: int = 1):
     """Ground heights [m], shape (n_sequences, n_strides): A l0 u with u ~ U(-1, 1) from ``default_rng(seed)``."""
-    amplitude = float(amplitude)
-    if not math.isfinite(amplitude) or amplitude < 0:
-        raise SMMParameterError(f"amplitude={amplitude!r} is not allowed; it must be a finite fraction of l0 >= 0")
+    amplitude = finite_number("amplitude", amplitude, minimum=0.0, unit="fraction of l0",
+                              error=SMMParameterError)
+    n_strides = integer("n_strides", n_strides, minimum=1, error=SMMParameterError)
+    n_sequences = integer("n_sequences", n_sequences, minimum=1, error=SMMParameterError)
+    seed = integer("seed", seed, minimum=0, error=SMMParameterError)
+    rest_length = finite_number("rest_length", rest_length, minimum=0.0, min_inclusive=False, unit="m",
+                                error=SMMParameterError)
     u = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n_sequences, n_strides))
     return amplitude * rest_length * u
 
@@ -213,9 +237,28 @@ def terrain_run(
     Returns:
         :class:`TerrainRun` with the survival per sequence.
     """
+    check_params(params)
     grounds = terrain_sequence(amplitude, n_strides, seed, params.rest_length, n_sequences)
     ys, vs, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
     return TerrainRun(float(amplitude), int(seed), grounds, ys, vs, n_ok)
+
+
+def _check_search(bracket, tol, points_per_round):
+    """Validated (low, high, tol, points_per_round) of a tolerated-disturbance search."""
+    try:
+        lo, hi = (finite_number(f"bracket[{i}]", b, minimum=0.0, unit="fraction of l0",
+                                error=SMMParameterError) for i, b in enumerate(bracket))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, SMMParameterError):
+            raise
+        raise SMMParameterError(f"bracket={bracket!r} is not a pair (low, high) of fractions of l0") from None
+    if not lo < hi:
+        raise SMMParameterError(f"bracket={bracket!r} is empty or inverted; it must be (low, high) with "
+                                "0 <= low < high (fractions of l0)")
+    tol = finite_number("tol", tol, minimum=0.0, min_inclusive=False, unit="fraction of l0",
+                        error=SMMParameterError)
+    points = integer("points_per_round", points_per_round, minimum=1, error=SMMParameterError)
+    return lo, hi, tol, points
 
 
 def _ksection(survives, lo, hi, tol, points):
@@ -262,14 +305,19 @@ def tolerated_amplitude(
     survives.  With ``return_bracket=True`` returns (tolerated, first failing amplitude found) (the
     second is NaN if the bracket's top survives).
     """
+    check_params(params)
+    lo0, hi0, tol, points_per_round = _check_search(bracket, tol, points_per_round)
     base = terrain_sequence(1.0, n_strides, seed, params.rest_length, n_sequences)
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
+    check_energy_reference(energy_reference)
 
     def survives(amps):
         grounds = (amps[:, None, None] * base[None, :, :]).reshape(-1, n_strides)
         _, _, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
         return np.all(n_ok.reshape(amps.size, n_sequences) == n_strides, axis=1)
 
-    lo, hi = _ksection(survives, float(bracket[0]), float(bracket[1]), tol, points_per_round)
+    lo, hi = _ksection(survives, lo0, hi0, tol, points_per_round)
     return (float(lo), float(hi)) if return_bracket else float(lo)
 
 
@@ -292,8 +340,14 @@ def tolerated_step(
     From the apex over ground 0 the model lands on ground ``direction * s * l0`` and keeps running on it
     for ``n_after`` more strides; s is found as in :func:`tolerated_amplitude` (``return_bracket`` too).
     """
-    if direction not in (-1, 1):
+    check_params(params)
+    if isinstance(direction, bool) or direction not in (-1, 1):
         raise SMMParameterError(f"direction={direction!r} must be -1 (down) or +1 (up)")
+    n_after = integer("n_after", n_after, minimum=0, error=SMMParameterError)
+    lo0, hi0, tol, points_per_round = _check_search(bracket, tol, points_per_round)
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
+    check_energy_reference(energy_reference)
     l0 = params.rest_length
 
     def survives(steps):
@@ -301,7 +355,7 @@ def tolerated_step(
         _, _, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
         return n_ok == n_after + 1
 
-    lo, hi = _ksection(survives, float(bracket[0]), float(bracket[1]), tol, points_per_round)
+    lo, hi = _ksection(survives, lo0, hi0, tol, points_per_round)
     return (float(lo), float(hi)) if return_bracket else float(lo)
 
 
@@ -321,7 +375,10 @@ def apex_error_over_ground(
     Returns:
         (error [m], next apex height [m], outcome codes) arrays.
     """
-    hs = np.atleast_1d(np.asarray(ground_heights, dtype=float))
+    check_params(params)
+    hs = np.atleast_1d(np.asarray(finite_array("ground_heights", ground_heights, unit="m",
+                                               error=SMMStateError), dtype=float))
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
     r = stride_batch(params, apex_height, apex_speed, hs, as_policy(policy), energy_reference=energy_reference)
     target = apex_height + (hs if energy_reference == "ground" else 0.0)
     return r.apex_height - target, r.apex_height, r.outcome
@@ -332,7 +389,15 @@ def strides_to_converge(apex_heights, tolerance: float) -> int | None:
 
     ``None`` if the sequence failed (contains NaN).
     """
-    ys = np.asarray(apex_heights, dtype=float)
+    tolerance = finite_number("tolerance", tolerance, minimum=0.0, min_inclusive=False, unit="m",
+                              error=SMMParameterError)
+    try:
+        ys = np.asarray(apex_heights, dtype=float)
+    except (TypeError, ValueError):
+        raise SMMStateError(f"apex_heights={apex_heights!r:.80} is not an array of heights [m]") from None
+    if ys.ndim != 1 or ys.size == 0:
+        raise SMMStateError(f"apex_heights has shape {ys.shape}; it must be a non-empty 1-D sequence of "
+                            "apex heights [m]")
     if not np.all(np.isfinite(ys)):
         return None
     dev = np.abs(ys - ys[-1]) < tolerance

@@ -22,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_array, integer
 from .dynamics import OUTCOMES, check_energy_reference
 from .errors import SMMParameterError, SMMPolicyError, SMMStateError
 from .flight import TD_NO_TOUCHDOWN, TD_PAST_VERTICAL, TD_TRIPPED, touchdown_search
-from .params import SMMParams
+from .params import SMMParams, check_params
 from .policies import as_policy
 
 __all__ = [
@@ -196,23 +197,30 @@ def stride_batch(
         SMMStateError: non-finite heights or speeds, a negative speed.
         SMMPolicyError: the policy returns a non-finite angle.
     """
+    check_params(params)
     check_energy_reference(energy_reference)
     if (policy is None) == (touchdown_angle is None):
         raise SMMParameterError("give exactly one of policy= or touchdown_angle= to stride_batch")
+    steps_per_half_period = integer("steps_per_half_period", steps_per_half_period, minimum=1,
+                                    error=SMMParameterError)
     m, k0, l0, g = params.mass, params.stiffness, params.rest_length, params.gravity
-    arrays = [apex_height, apex_speed, ground_height]
+    named = [("apex_height", apex_height, SMMStateError), ("apex_speed", apex_speed, SMMStateError),
+             ("ground_height", ground_height, SMMStateError)]
     if touchdown_angle is not None:
-        arrays.append(touchdown_angle)
+        named.append(("touchdown_angle", touchdown_angle, SMMPolicyError))
     if system_energy is not None:
         if energy_reference != "ground":
             raise SMMParameterError("system_energy is only used with energy_reference='ground'")
-        arrays.append(system_energy)
-    arrays = [np.atleast_1d(np.asarray(a, dtype=float)) for a in arrays]
-    arrays = [a.ravel() for a in np.broadcast_arrays(*arrays)]
+        named.append(("system_energy", system_energy, SMMStateError))
+    arrays = [np.atleast_1d(np.asarray(finite_array(name, a, error=err), dtype=float))
+              for name, a, err in named]
+    try:
+        arrays = [a.ravel() for a in np.broadcast_arrays(*arrays)]
+    except ValueError:
+        shapes = ", ".join(f"{name} {a.shape}" for (name, _, _), a in zip(named, arrays))
+        raise SMMStateError(f"the inputs do not broadcast to one shape ({shapes}); give numbers or "
+                            "arrays of one common length") from None
     y0, v0, h = arrays[0], arrays[1], arrays[2]
-    for name, a in (("apex_height", y0), ("apex_speed", v0), ("ground_height", h)):
-        if not np.all(np.isfinite(a)):
-            raise SMMStateError(f"{name} must be finite; got non-finite values")
     if np.any(v0 < 0):
         raise SMMStateError(f"apex_speed={float(v0.min())!r} m/s is not allowed; it must be >= 0 m/s")
     n = y0.size
@@ -225,8 +233,6 @@ def stride_batch(
     # --- flight and touchdown
     if touchdown_angle is not None:
         a_td = arrays[3].copy()
-        if not np.all(np.isfinite(a_td)):
-            raise SMMPolicyError("touchdown_angle must be finite")
         drop = y0 - h - l0 * np.sin(a_td)
         tripped = drop <= 0.0
         past = (~tripped) & (a_td >= 0.5 * math.pi)

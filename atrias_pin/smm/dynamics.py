@@ -60,7 +60,7 @@ from scipy.integrate import solve_ivp
 
 from .errors import SMMParameterError, SMMStateError
 from .flight import TD_NO_TOUCHDOWN, TD_OK, TD_PAST_VERTICAL, TD_TRIPPED, _eval_policy, touchdown_search
-from .params import SMMParams
+from .params import SMMParams, check_params
 from .policies import as_policy
 
 __all__ = [
@@ -145,10 +145,12 @@ def check_energy_reference(energy_reference: str) -> str:
 
 
 def _finite(name: str, value, unit: str) -> float:
+    if isinstance(value, (str, bytes, bool)) or value is None:
+        raise SMMStateError(f"{name}={value!r} is not a number [{unit}]; it must be a finite number")
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise SMMStateError(f"{name}={value!r} is not a number [{unit}]") from None
+        raise SMMStateError(f"{name}={value!r} is not a number [{unit}]; it must be a finite number") from None
     if not math.isfinite(v):
         raise SMMStateError(f"{name}={value!r} {unit} is not allowed; it must be finite")
     return v
@@ -296,7 +298,11 @@ def stride(
         SMMPolicyError: if the policy returns a non-finite angle or an angle outside (0, pi).
         SMMParameterError: unknown ``energy_reference`` or a ``system_energy`` given with "conserved".
     """
+    check_params(params)
     check_energy_reference(energy_reference)
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise SMMParameterError(f"samples={samples!r} is not allowed; it must be a whole number >= 2 "
+                                "(trajectory samples per phase)")
     policy = as_policy(policy)
     m, k0, l0, g = params.mass, params.stiffness, params.rest_length, params.gravity
     y0 = _finite("apex_height", apex_height, "m")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from .errors import SMMParameterError
 
-__all__ = ["SMMParams", "PAPER_PARAMS", "SEYFARTH_2003_PARAMS"]
+__all__ = ["SMMParams", "PAPER_PARAMS", "SEYFARTH_2003_PARAMS", "check_params"]
 
 
 def _check_positive_finite(name: str, value: object, unit: str) -> float:
@@ -22,6 +22,14 @@ def _check_positive_finite(name: str, value: object, unit: str) -> float:
     if not math.isfinite(value) or value <= 0.0:
         raise SMMParameterError(f"{name}={value!r} {unit} is non-physical; {name} must be finite and > 0 {unit}")
     return value
+
+
+def check_params(params: object, name: str = "params") -> "SMMParams":
+    """``params`` if it is an :class:`SMMParams`, else :class:`SMMParameterError`."""
+    if not isinstance(params, SMMParams):
+        raise SMMParameterError(f"{name}={params!r:.80} ({type(params).__name__}) is not an SMMParams; "
+                                f"{name} must be an SMMParams (e.g. atrias_pin.smm.PAPER_PARAMS)")
+    return params
 
 
 @dataclass(frozen=True)

@@ -40,10 +40,11 @@ import math
 
 import numpy as np
 
+from .._validate import finite_array, finite_number, integer
 from .batch import APEX, stride_batch
 from .dynamics import check_energy_reference
 from .errors import SMMGroundRangeError, SMMParameterError, SMMStateError, SMMSynthesisError
-from .params import SMMParams
+from .params import SMMParams, check_params
 from .policies import SplinePolicy
 
 __all__ = ["DeadbeatPolicy", "deadbeat_policy", "apex_deadbeat_policy", "deadbeat_angles", "check_ground_range"]
@@ -251,13 +252,23 @@ def deadbeat_angles(
     Returns:
         (alpha [rad], touchdown time [s], apex residual [m]) arrays, NaN where no angle exists.
     """
+    check_params(params)
     check_energy_reference(energy_reference)
     _check_branch(branch)
-    hs = np.atleast_1d(np.asarray(ground_heights, dtype=float))
-    y0s = np.full(hs.shape, float(apex_height))
-    v0s = np.full(hs.shape, float(apex_speed))
-    targets = _targets(float(apex_height), hs, energy_reference)
-    ref = 0.0 if reference_ground is None else float(reference_ground)
+    hs = np.atleast_1d(np.asarray(finite_array("ground_heights", ground_heights, unit="m",
+                                               error=SMMStateError), dtype=float)).ravel()
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
+    n_angles = integer("n_angles", n_angles, minimum=4, error=SMMParameterError)
+    steps_per_half_period = integer("steps_per_half_period", steps_per_half_period, minimum=1,
+                                    error=SMMParameterError)
+    apex_tolerance = finite_number("apex_tolerance", apex_tolerance, minimum=0.0, min_inclusive=False,
+                                   unit="m", error=SMMParameterError)
+    y0s = np.full(hs.shape, apex_height)
+    v0s = np.full(hs.shape, apex_speed)
+    targets = _targets(apex_height, hs, energy_reference)
+    ref = 0.0 if reference_ground is None else finite_number("reference_ground", reference_ground,
+                                                             unit="m", error=SMMStateError)
     return _solve_angles(
         params, y0s, v0s, hs, targets, hs, ref, energy_reference, branch, n_angles, steps_per_half_period,
         apex_tolerance,
@@ -289,9 +300,9 @@ def _covered_run(ok, t, ref_i, decreasing):
 
 
 def _check_apex_target(apex_height, apex_speed):
-    y0 = float(apex_height)
-    v0 = float(apex_speed)
-    if not (math.isfinite(y0) and math.isfinite(v0)):
+    y0 = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    v0 = finite_number("apex_speed", apex_speed, unit="m/s", error=SMMStateError)
+    if not (math.isfinite(y0) and math.isfinite(v0)):  # pragma: no cover - finite_number refused them
         raise SMMStateError(f"apex_height={apex_height!r} m and apex_speed={apex_speed!r} m/s must be finite")
     if v0 <= 0.0:
         raise SMMStateError(f"apex_speed={v0!r} m/s is not allowed; a running apex needs apex_speed > 0 m/s")
@@ -335,6 +346,7 @@ def deadbeat_policy(
         SMMStateError: apex not above the highest ground, or non-positive / non-finite apex speed.
         SMMSynthesisError: no deadbeat angle for fewer than 2 ground heights.
     """
+    check_params(params)
     check_energy_reference(energy_reference)
     _check_branch(branch)
     lo, hi = check_ground_range(ground_range)
@@ -344,7 +356,7 @@ def deadbeat_policy(
             f"apex_height={y0!r} m is below the leg's touchdown height over the highest ground "
             f"(ground_range high={hi!r} m): the model cannot fly onto that ground; apex_height must exceed it"
         )
-    n_ground = int(n_ground)
+    n_ground = integer("n_ground", n_ground, error=SMMParameterError)
     if n_ground < 4:
         raise SMMParameterError(f"n_ground={n_ground!r} is too small; use at least 4 ground heights")
     nodes = np.linspace(lo, hi, n_ground)
@@ -424,6 +436,7 @@ def apex_deadbeat_policy(
         SMMGroundRangeError: empty, inverted or non-finite ``apex_range`` (a range of heights).
         SMMStateError: bad target; SMMSynthesisError: fewer than 2 solvable apex heights.
     """
+    check_params(params)
     _check_branch(branch)
     y_des, v_des = _check_apex_target(apex_height, apex_speed)
     lo, hi = check_ground_range(apex_range)
@@ -436,7 +449,8 @@ def apex_deadbeat_policy(
             f"apex_range high={hi!r} m reaches the height {y_max:.6g} m where the energy E_sys = {e_sys:.6g} J "
             "leaves no forward speed; the range must stay below it"
         )
-    n_nodes = int(n_nodes)
+    n_angles = integer("n_angles", n_angles, minimum=4, error=SMMParameterError)
+    n_nodes = integer("n_nodes", n_nodes, error=SMMParameterError)
     if n_nodes < 4:
         raise SMMParameterError(f"n_nodes={n_nodes!r} is too small; use at least 4 apex heights")
     nodes = np.linspace(lo, hi, n_nodes)
