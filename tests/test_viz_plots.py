@@ -131,3 +131,64 @@ def test_save_summary_writes_a_png(run, tmp_path):
         save_summary(tmp_path, tmp_path / "t.png")
     with pytest.raises(OutputPathError, match="is a file, not a directory"):
         save_summary(run.path, path / "t.png")
+
+
+# --------------------------------------------------------------------------- limits of real runs
+
+@pytest.fixture(scope="module")
+def simulated_runs(tmp_path_factory, robot):
+    """Three short simulator runs: SEA actuators with the paper-300 and upgrade-700 torque-limit
+    presets, and ideal torque sources (metadata as `atrias run` writes it)."""
+    from atrias_pin.control import StandingController
+    from atrias_pin.sim import FlatTerrain, simulate
+    from atrias_pin.sim.actuators import make_actuators
+
+    root = tmp_path_factory.mktemp("viz_limits")
+    runs = {}
+    for name, mode, preset in (("paper-300", "sea", "paper-300"), ("upgrade-700", "sea", "upgrade-700"),
+                               ("ideal", "ideal", "paper-300")):
+        acts = make_actuators(robot, mode, torque_limit=preset)
+        simulate(robot, StandingController(), FlatTerrain(), duration=0.02, out_dir=root / name,
+                 actuators=acts, metadata={"torque_limit": preset if mode == "sea" else None,
+                                           "actuator_parameters": acts.to_dict()})
+        runs[name] = open_run(root / name)
+    return runs
+
+
+@pytest.mark.parametrize("preset, sagittal, abduction", [("paper-300", 300.0, 60 * 0.184 * 57 * 0.9),
+                                                         ("upgrade-700", 700.0, 566.352)])
+def test_limit_lines_are_the_run_actuator_preset(simulated_runs, preset, sagittal, abduction):
+    run = simulated_runs[preset]
+    ax = _axes(plot_run(run.log, run.events, run.metadata))["motor_torque"]
+    assert _line(ax, "limit").get_ydata()[0] == pytest.approx(sagittal)
+    assert _line(ax, "-limit").get_ydata()[0] == pytest.approx(-sagittal)
+    assert _line(ax, "abduction_limit").get_ydata()[0] == pytest.approx(abduction)
+    assert _line(ax, "-abduction_limit").get_ydata()[0] == pytest.approx(-abduction)
+    # not the model's robot.limits (300 / 86 N m), which the metadata also holds
+    assert run.metadata["parameters"]["robot"]["limits"]["abduction_torque"] == 86.0
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert f"limit ±{sagittal:.4g} N·m ({preset})" in labels
+    assert not [ln for ln in ax.get_lines() if ln.get_gid() == "no_limit"]
+
+
+def test_ideal_actuators_have_no_limit_lines(simulated_runs):
+    run = simulated_runs["ideal"]
+    fig = plot_run(run.log, run.events, run.metadata)
+    ax = _axes(fig)["motor_torque"]
+    gids = [ln.get_gid() for ln in ax.get_lines()]
+    assert not {"limit", "-limit", "abduction_limit", "-abduction_limit"} & set(gids)
+    assert "no limit (ideal actuators)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "no limit" in _texts(_axes(fig)["summary"])
+
+
+def test_torque_limit_sources():
+    from atrias_pin.viz.plots import torque_limit, torque_limits
+
+    assert torque_limits({"actuators": "ideal"}).limited is False
+    assert torque_limit({"actuator_parameters": {"mode": "ideal"}}) is None
+    named = torque_limits({"torque_limit": "upgrade-700", "actuator_parameters": {"mode": "sea"}})
+    assert (named.sagittal, named.source) == (pytest.approx(700.0), "upgrade-700")
+    assert named.abduction == pytest.approx(566.352)
+    legacy = {"parameters": {"robot": {"limits": {"sagittal_torque": 300.0, "abduction_torque": 86.0}}}}
+    assert torque_limits(legacy) == torque_limits(legacy).__class__(300.0, 86.0, "robot.limits")
+    assert torque_limits({}).sagittal == 300.0 and torque_limits({}).abduction is None

@@ -22,9 +22,15 @@ columns or the COM maxima), or, without the logs layer, from the events table's 
 
 Metadata looked up (dotted paths from the top, bare names at any depth; first found wins):
 
-* torque limit (N m): ``parameters.robot.limits.sagittal_torque``, ``sagittal_torque``,
-  ``torque_limit``, ``motor_torque_limit``; default 300 N m (the paper's current amplifiers).
-  Actuators with "abduction" in their name use ``abduction_torque`` (no line if absent).
+* torque limits (N m), from the run's actuators (:func:`torque_limits`): ``actuator_parameters``
+  written by the simulator: ``mode`` "ideal" (or ``actuators`` "ideal") means torque sources without
+  limits (no limit lines; the legend says "no limit"); otherwise ``actuator_parameters.derived``
+  ``sagittal_torque_limit`` / ``abduction_torque_limit`` (the current limit of the run's
+  ``torque_limit`` preset, e.g. 700 / 566 N m for ``upgrade-700``), or, without them, the limits of
+  the named ``torque_limit`` preset. Only for a log without actuator information: a numeric
+  top-level ``torque_limit`` / ``sagittal_torque`` / ``motor_torque_limit``, then the model's
+  ``parameters.robot.limits.sagittal_torque`` / ``abduction_torque``; default 300 N m (the paper's
+  amplifiers) and no abduction line.
 * SMM mass m (kg) and effective gravity g_eff (m/s^2) for E: ``parameters.smm.mass`` /
   ``smm.mass`` / ``effective_mass`` and ``parameters.smm.gravity`` / ``smm.gravity`` /
   ``effective_gravity`` / ``g_eff``; defaults 60 kg and 9.81 m/s^2 (the paper's SMM), said in the
@@ -37,6 +43,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -48,7 +55,8 @@ from matplotlib.figure import Figure
 from .runs import find_in_metadata, metadata_number, open_run
 
 __all__ = ["plot_run", "save_summary", "PANELS", "apex_steps", "energy_series", "torque_limit",
-           "DEFAULT_TORQUE_LIMIT", "DEFAULT_SMM_MASS", "DEFAULT_SMM_GRAVITY"]
+           "torque_limits", "TorqueLimits", "DEFAULT_TORQUE_LIMIT", "DEFAULT_SMM_MASS",
+           "DEFAULT_SMM_GRAVITY"]
 
 PANELS = ("apex_height", "forward_speed", "terrain", "leg_angle", "grf_z", "motor_torque",
           "energy", "summary")
@@ -100,16 +108,87 @@ def _mean_std(values: np.ndarray) -> tuple[float, float]:
     return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else math.nan
 
 
+@dataclass(frozen=True)
+class TorqueLimits:
+    """The motor torque limits of a run (N m; None: no limit) and where they come from
+    (``source``: e.g. "upgrade-700", "ideal actuators", "robot.limits", "default")."""
+
+    sagittal: float | None
+    abduction: float | None
+    source: str
+
+    @property
+    def limited(self) -> bool:
+        """False for ideal actuators (torque sources without limits)."""
+        return self.sagittal is not None or self.abduction is not None
+
+
+def _positive(value: Any) -> float | None:
+    if isinstance(value, bool) or value is None:
+        return None
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) and x > 0 else None
+
+
+def _preset_limits(name: str) -> tuple[float, float] | None:
+    """Sagittal and abduction limits (N m) of a torque-limit preset of the paper preset, or None."""
+    try:
+        from atrias_pin.sim.actuator_params import load_actuator_params
+
+        params = load_actuator_params("paper", name)
+    except (ImportError, ValueError, OSError):
+        return None
+    return float(params.sagittal_torque_limit), float(params.abduction_torque_limit)
+
+
+def torque_limits(metadata: Mapping | None) -> TorqueLimits:
+    """The torque limits the run's actuators had, from its metadata (module docstring)."""
+    metadata = metadata if isinstance(metadata, Mapping) else {}
+    actuators = metadata.get("actuator_parameters")
+    actuators = actuators if isinstance(actuators, Mapping) else {}
+    mode = actuators.get("mode", metadata.get("actuators"))
+    preset = metadata.get("torque_limit")
+    limit = actuators.get("limit")
+    name = limit.get("name") if isinstance(limit, Mapping) else None
+    name = name if isinstance(name, str) else preset if isinstance(preset, str) else None
+    if mode == "ideal":
+        return TorqueLimits(None, None, "ideal actuators")
+    derived = actuators.get("derived")
+    if isinstance(derived, Mapping):
+        sag = _positive(derived.get("sagittal_torque_limit"))
+        abd = _positive(derived.get("abduction_torque_limit"))
+        if sag is not None:
+            return TorqueLimits(sag, abd, name or "actuator_parameters")
+    if name is not None:
+        found = _preset_limits(name)
+        if found is not None:
+            return TorqueLimits(found[0], found[1], name)
+    if mode is None and not actuators:  # a log without actuator information
+        sag = next((x for k in ("torque_limit", "sagittal_torque", "motor_torque_limit")
+                    if (x := _positive(metadata.get(k))) is not None), None)
+        source = "metadata"
+        if sag is None:
+            sag = metadata_number(metadata, "parameters.robot.limits.sagittal_torque",
+                                  "parameters.limits.sagittal_torque")
+            source = "robot.limits"
+        abd = _positive(metadata.get("abduction_torque"))
+        if abd is None:
+            abd = metadata_number(metadata, "parameters.robot.limits.abduction_torque",
+                                  "parameters.limits.abduction_torque")
+        if sag is not None:
+            return TorqueLimits(sag, abd, source)
+    return TorqueLimits(DEFAULT_TORQUE_LIMIT, None, "default")
+
+
 def torque_limit(metadata: Mapping, abduction: bool = False) -> float | None:
-    """Torque limit (N m) of the sagittal motors (default 300 N m) or, with ``abduction``, of the
-    abduction motors (None when the metadata has none); see the module docstring for the keys."""
-    if abduction:
-        return metadata_number(metadata, "parameters.robot.limits.abduction_torque",
-                               "abduction_torque")
-    found = metadata_number(metadata, "parameters.robot.limits.sagittal_torque",
-                            "parameters.limits.sagittal_torque", "sagittal_torque", "torque_limit",
-                            "motor_torque_limit")
-    return DEFAULT_TORQUE_LIMIT if found is None else found
+    """Torque limit (N m) of the sagittal motors or, with ``abduction``, of the abduction motors:
+    None for ideal actuators (no limit) and for an unknown abduction limit; see
+    :func:`torque_limits` and the module docstring."""
+    limits = torque_limits(metadata)
+    return limits.abduction if abduction else limits.sagittal
 
 
 def energy_series(log: pd.DataFrame, metadata: Mapping) -> tuple[np.ndarray | None, str, str]:
@@ -252,8 +331,8 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
 
     ax = panels["motor_torque"]
     cols = [c for c in log.columns if str(c).startswith("tau.")]
-    limit = torque_limit(metadata)
-    abd_limit = torque_limit(metadata, abduction=True)
+    limits = torque_limits(metadata)
+    limit, abd_limit = limits.sagittal, limits.abduction
     peaks = []
     for i, c in enumerate(cols):
         abd = "abduction" in c
@@ -264,13 +343,18 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
         if not abd and np.isfinite(values).any():
             peaks.append(float(np.nanmax(values)))
     peak = max(peaks) if peaks else math.nan
+    source = f" ({limits.source})" if limits.source not in ("default", "metadata") else ""
     for sign in (1, -1):
-        ax.axhline(sign * limit, color="r", ls="--", lw=1.2,
-                   label=f"limit ±{limit:g} N·m" if sign > 0 else None).set_gid(
-            "limit" if sign > 0 else "-limit")
+        if limit is not None:
+            ax.axhline(sign * limit, color="r", ls="--", lw=1.2,
+                       label=f"limit ±{limit:.4g} N·m{source}" if sign > 0 else None).set_gid(
+                "limit" if sign > 0 else "-limit")
         if abd_limit is not None and any("abduction" in c for c in cols):
             ax.axhline(sign * abd_limit, color="0.4", ls=":", lw=1,
-                       label=f"abduction limit ±{abd_limit:g} N·m" if sign > 0 else None)
+                       label=f"abduction limit ±{abd_limit:.4g} N·m" if sign > 0 else None).set_gid(
+                "abduction_limit" if sign > 0 else "-abduction_limit")
+    if not limits.limited:
+        ax.plot([], [], ls="none", label=f"no limit ({limits.source})")[0].set_gid("no_limit")
     if cols:
         ax.legend(fontsize=6, ncol=2, loc="upper right")
     else:
@@ -314,7 +398,8 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
              f"steps (flight phases): {len(steps)}",
              f"apex height: {_pm(height, 'm')}",
              f"forward speed: {_pm(speed, 'm/s')}",
-             f"peak sagittal torque: {'n/a' if math.isnan(peak) else f'{peak:.0f}'} / {limit:g} N·m",
+             f"peak sagittal torque: {'n/a' if math.isnan(peak) else f'{peak:.0f}'} / "
+             + (f"{limit:.4g} N·m" if limit is not None else f"no limit ({limits.source})"),
              f"terrain: {kind}", f"seed: {metadata.get('seed', '?')}"]
     ax.text(0.02, 0.95, "\n".join(lines), transform=ax.transAxes, va="top", family="monospace",
             fontsize=9)
