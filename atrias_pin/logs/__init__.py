@@ -23,7 +23,7 @@ version when it is importable).
 """
 
 from . import metrics, schema
-from .errors import LogSchemaError, RunDirectoryError
+from .errors import LogArgumentError, LogSchemaError, LogTypeError, RunClosedError, RunDirectoryError
 from .jsonable import to_jsonable
 from .metrics import apex_table, flight_phases, summary_stats
 from .reader import RunDirectory, find_runs, is_run_directory, read_run
@@ -31,7 +31,8 @@ from .writer import RESERVED_METADATA_KEYS, RunWriter, package_versions, platfor
 
 __all__ = [
     "RunWriter", "RunDirectory", "read_run", "is_run_directory", "find_runs",
-    "RunDirectoryError", "LogSchemaError", "RESERVED_METADATA_KEYS",
+    "RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError",
+    "RESERVED_METADATA_KEYS",
     "apex_table", "flight_phases", "summary_stats", "to_jsonable",
     "package_versions", "platform_info", "schema", "metrics",
 ]

@@ -636,7 +636,8 @@ class RunWriter:
         if getter is None:
             self._check_open("append")
             if not isinstance(row, Mapping) or not row:
-                raise LogSchemaError(f"append: row must be a non-empty dict column -> value, got {row!r}")
+                raise LogSchemaError(f"append: row must be a non-empty dict column -> value, got "
+                                     f"{row!r:.80} ({type(row).__name__})")
             self._set_columns(_normalise_columns(
                 {name: _infer_dtype(name, value) for name, value in row.items()}))
             self._after_columns_fixed()

@@ -34,7 +34,7 @@ _EXPORTS = {
     "open_run": "runs", "ViewedRun": "runs",
     "terrain_segments": "terrain", "TerrainSegments": "terrain",
     "write_synthetic_run": "synthetic",
-    "VizError": "errors", "RunNotFoundError": "errors", "NotARunError": "errors",
+    "VizError": "errors", "VizTypeError": "errors", "RunNotFoundError": "errors", "NotARunError": "errors",
     "OutputPathError": "errors", "PortInUseError": "errors", "LogContentError": "errors",
 }
 

@@ -6,7 +6,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import OutputPathError
+from .errors import OutputPathError, check_path
 
 __all__ = ["check_output_path", "write_atomic"]
 
@@ -14,7 +14,7 @@ __all__ = ["check_output_path", "write_atomic"]
 def check_output_path(path: str | os.PathLike, what: str = "output") -> Path:
     """Check that a file can be created at ``path`` (its directory exists and is writable, the path
     is not a directory); returns it as a Path, else raises :class:`OutputPathError`."""
-    p = Path(os.fspath(path)).expanduser()
+    p = Path(os.fspath(check_path(what, path))).expanduser()
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
         raise OutputPathError(f"{what} {str(p)!r} is a directory; give a file name")

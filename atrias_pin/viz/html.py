@@ -21,6 +21,7 @@ from pathlib import Path
 
 import umsgpack
 
+from .errors import VizError
 from .files import check_output_path, write_atomic
 from .replay import DEFAULT_MAX_FRAMES, RecordedAnimation, build_animation
 from .runs import open_run
@@ -176,6 +177,8 @@ def export_html(run_dir: str | os.PathLike, html_path: str | os.PathLike | None 
 
     The page needs no server and no network; it autoplays.
     """
+    if not isinstance(loop, bool):
+        raise VizError(f"loop = {loop!r}: must be True (replay in a loop) or False")
     run = open_run(run_dir)
     out = check_output_path(html_path if html_path is not None else run.path / "animation.html",
                             "html_path")

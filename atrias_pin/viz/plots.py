@@ -259,10 +259,21 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
     ``log``: per-tick DataFrame (``time`` in s, columns of the gait log); ``events``: events table
     (``time``, ``event``, ``side``...) or None; ``metadata``: the run's metadata dict or None.
     """
+    from .errors import LogContentError, VizTypeError
+
+    if not isinstance(log, pd.DataFrame):
+        raise VizTypeError(f"log = {log!r:.60} ({type(log).__name__}): must be a pandas DataFrame "
+                           "(the run's per-tick log, e.g. open_run(path).log)")
+    if events is not None and not isinstance(events, pd.DataFrame):
+        raise VizTypeError(f"events = {events!r:.60} ({type(events).__name__}): must be None or a "
+                           "pandas DataFrame (the run's events table)")
+    if metadata is not None and not isinstance(metadata, Mapping):
+        raise VizTypeError(f"metadata = {metadata!r:.60} ({type(metadata).__name__}): must be None or "
+                           "a dict (the run's metadata.json)")
+    if title is not None and not isinstance(title, str):
+        raise VizTypeError(f"title = {title!r:.60} ({type(title).__name__}): must be None or a str")
     metadata = dict(metadata or {})
     if "time" not in log.columns:
-        from .errors import LogContentError
-
         raise LogContentError(f"log has no 'time' column (columns: {list(log.columns)[:10]})")
     fig = Figure(figsize=(12, 12), layout="constrained")
     FigureCanvasAgg(fig)
@@ -415,8 +426,11 @@ def save_summary(run_dir: str | os.PathLike, png_path: str | os.PathLike | None 
     unwritable path."""
     import io
 
+    from .errors import VizError
     from .files import check_output_path, write_atomic
 
+    if isinstance(dpi, bool) or not isinstance(dpi, (int, np.integer)) or not 10 <= dpi <= 1200:
+        raise VizError(f"dpi = {dpi!r}: must be a whole number in [10, 1200] (dots per inch)")
     run = open_run(run_dir)
     out = check_output_path(png_path if png_path is not None else run.path / "summary.png",
                             "png_path")

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .errors import LogContentError, VizError
+from .errors import LogContentError, VizError, check_robot
 from .runs import ViewedRun, open_run
 from .scene import SIDES, RobotScene
 
@@ -25,6 +25,9 @@ __all__ = ["RunFrames", "sample_frames", "check_playback", "frame_times", "log_c
 
 #: Highest animation frame rate (frames per second of playback).
 MAX_FPS = 60.0
+#: Keyword options of :class:`~atrias_pin.viz.scene.RobotScene` that replays pass through.
+SCENE_OPTIONS = ("grf", "virtual_leg", "com", "grf_scale", "camera", "tile_width", "follow_height")
+
 #: Default cap on the number of frames (10 minutes of playback at 15 fps, 5 at 30 fps).
 DEFAULT_MAX_FRAMES = 9000
 
@@ -142,6 +145,8 @@ def sample_frames(log: pd.DataFrame, robot, fps: float = 30.0, speed: float = 1.
     shorter window).
     """
     fps, speed = check_playback(fps, speed)
+    if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1:
+        raise VizError(f"max_frames = {max_frames!r}: must be a whole number >= 1 (frames)")
     time, q = log_configurations(log, robot)
     t0 = float(time[0]) if start is None else float(start)
     t1 = float(time[-1]) if end is None else float(end)
@@ -200,10 +205,15 @@ def build_animation(run: str | os.PathLike | ViewedRun, robot=None, *, fps: floa
     :class:`~atrias_pin.viz.scene.RobotScene` (``grf``, ``virtual_leg``, ``camera``, ...). The
     terrain comes from ``metadata["terrain"]``.
     """
+    unknown = sorted(set(scene_options) - set(SCENE_OPTIONS))
+    if unknown:
+        raise VizError(f"{', '.join(unknown)}: unknown scene option(s); allowed: "
+                       f"{', '.join(SCENE_OPTIONS)}")
     if not isinstance(run, ViewedRun):
         run = open_run(run)
     if robot is None:
         robot = robot_for_run(run)
+    check_robot(robot)
     frames = sample_frames(run.log, robot, fps=fps, speed=speed, start=start, end=end,
                            max_frames=max_frames)
     yaw = frames.q[:, robot.q_index["boom_yaw"]]

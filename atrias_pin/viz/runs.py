@@ -16,7 +16,7 @@ from typing import Any
 
 import pandas as pd
 
-from .errors import NotARunError, RunNotFoundError
+from .errors import NotARunError, RunNotFoundError, check_path
 
 __all__ = ["ViewedRun", "open_run", "metadata_number", "find_in_metadata"]
 
@@ -83,7 +83,7 @@ def open_run(path: str | os.PathLike) -> ViewedRun:
     :class:`~atrias_pin.viz.errors.NotARunError` if it is not a run directory (no or invalid
     ``metadata.json``) or its files cannot be read.
     """
-    path = Path(os.fspath(path)).expanduser()
+    path = Path(os.fspath(check_path("run_dir", path))).expanduser()
     _check_directory(path)
     try:
         from atrias_pin.logs import RunDirectoryError, read_run
