@@ -28,6 +28,7 @@ __all__ = ["short_repr", "finite_number", "as_vector", "finite_array", "one_of",
            "integer"]
 
 _REPR_LIMIT = 80
+_FLOAT64 = np.dtype(np.float64)
 
 
 def short_repr(value: Any, limit: int = _REPR_LIMIT) -> str:
@@ -133,7 +134,7 @@ def as_vector(name: str, value: Any, length: int, *, labels: Sequence[str] | Non
 
     Fast path: a float64 numpy vector of the right length is returned as is (no copy).
     """
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (length,):
+    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == (length,):
         arr = value
     else:
         what = f"{length} finite numbers (a 1-D array-like of length {length}){hint}"
