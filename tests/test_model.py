@@ -239,3 +239,19 @@ def test_unknown_parameter_key():
     preset["robot"]["torso"]["colour"] = "red"
     with pytest.raises(ParameterError, match=r"robot\.torso: unknown key\(s\) \['colour'\]"):
         robot_from_dict(preset)
+
+
+def test_repr_is_one_line_and_str_is_the_atrias_model_summary(robot):
+    from click.testing import CliRunner
+
+    from atrias_pin.cli import main
+
+    assert repr(robot) == "Robot(preset='paper', nv=17, independent DOF=13, mass=58.19 kg)"
+    text = str(robot)
+    assert text == robot.summary()
+    lines = text.splitlines()
+    assert lines[0].startswith("ATRIAS on boom, preset 'paper': ")
+    assert "(rank 4) -> 13 independent DOF" in lines[2] and "masses: robot 58.1876 kg" in lines[5]
+    assert len(lines) == 9
+    result = CliRunner().invoke(main, ["model"])
+    assert result.exit_code == 0 and result.output == text + "\n"
