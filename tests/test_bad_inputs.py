@@ -24,6 +24,7 @@ from atrias_pin.model import (ModelInputError, PresetError, com_state, fourbar, 
                               independent_coordinates, leg_configuration, load_robot,
                               mechanical_energy, random_configuration, solve_stance_inverse_dynamics,
                               stance_terms, standing_configuration)
+from atrias_pin.model.reference import integrate_passive
 from atrias_pin.sim.terrain import FlatTerrain, PiecewiseTerrain, TerrainError, random_tiles, terrain_from_csv
 from atrias_pin.viz import export_html, plot_run, save_summary
 from atrias_pin.viz.errors import NotARunError, OutputPathError, RunNotFoundError, VizError, VizTypeError
@@ -144,6 +145,12 @@ CASES = [
      ModelInputError, V, ValueError, ["joint = 'knee'", "boom_yaw"]),
     ("closure_residuals-q", lambda e: e["robot"].closure_residuals(np.zeros(13)),
      ModelInputError, V, ValueError, ["q = ", "length 13"]),
+    ("integrate_passive-duration", lambda e: integrate_passive(e["robot"], e["q"], e["v"], math.nan),
+     ModelInputError, V, ValueError, ["duration = nan", "> 0"]),
+    ("integrate_passive-q0", lambda e: integrate_passive(e["robot"], e["q"][:13], e["v"], 0.1),
+     ModelInputError, V, ValueError, ["q0 = ", "length 13"]),
+    ("integrate_passive-held", lambda e: integrate_passive(e["robot"], e["q"], e["v"], 0.1, held=("knee",)),
+     ModelInputError, V, ValueError, ["held = ('knee',)", "boom_yaw"]),
     ("load_robot-preset", lambda e: load_robot("nope"),
      PresetError, V, ValueError, ["preset = 'nope'", "paper"]),
     # ---- model: four-bar functions (scalars or arrays)

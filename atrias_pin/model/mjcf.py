@@ -55,6 +55,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import AtriasValueError
+from .errors import ModelInputError
 from .urdf import SIDES
 
 #: Prefix of the custom numeric fields that record the angle (rad) of each welded joint.
@@ -425,17 +426,17 @@ def set_mujoco_state(robot, mj_model, mj_data, q, v=None, *, check_fixed: bool =
     Welded joints must have their welded angle in q (within ``fixed_tolerance`` rad) and zero
     velocity, unless ``check_fixed`` is False. Only qpos/qvel are written; call ``mj_forward`` after.
     """
-    q = np.asarray(q, dtype=float).reshape(-1)
-    v = np.zeros(robot.model.nv) if v is None else np.asarray(v, dtype=float).reshape(-1)
-    if q.shape != (robot.model.nq,) or v.shape != (robot.model.nv,):
-        raise ValueError(f"q, v: expected shapes ({robot.model.nq},), ({robot.model.nv},); got "
-                         f"{q.shape}, {v.shape}")
+    from .wholebody import check_q, check_robot, check_v
+
+    check_robot(robot)
+    q = check_q(robot, q)
+    v = np.zeros(robot.model.nv) if v is None else check_v(robot, v)
     if check_fixed:
         for name, value in fixed_joint_values(mj_model).items():
             qi, vi = robot.q_index[name], robot.v_index[name]
             if abs(q[qi] - value) > fixed_tolerance or abs(v[vi]) > fixed_tolerance:
-                raise ValueError(
-                    f"joint {name!r} is welded at {value} rad in the MuJoCo model, but q = {q[qi]} rad, "
+                raise ModelInputError(
+                    f"q: joint {name!r} is welded at {value} rad in the MuJoCo model, but q = {q[qi]} rad, "
                     f"v = {v[vi]} rad/s; allowed: within {fixed_tolerance} of the welded value, v = 0")
     for name, (qa, va) in mujoco_joint_map(robot, mj_model).items():
         mj_data.qpos[qa] = q[robot.q_index[name]]

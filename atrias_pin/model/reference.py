@@ -23,8 +23,10 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 from scipy.linalg import cho_factor, cho_solve
 
+from .._validate import finite_number
 from ..errors import AtriasRuntimeError
-from .wholebody import counterweight_force
+from .errors import ModelInputError
+from .wholebody import check_q, check_robot, check_v, counterweight_force
 
 
 class ReferenceIntegrationError(AtriasRuntimeError):
@@ -66,34 +68,35 @@ def integrate_passive(robot, q0, v0, duration: float, held: Sequence[str] = (),
     -------
     (times, q, v): times (n,) in s, q (n, nq) in rad, v (n, nv) in rad/s, full coordinates.
     """
+    check_robot(robot)
     model = robot.model
     data = model.createData()
     names = list(robot.independent_joints)
     a_full = np.asarray(robot.independent_matrix, dtype=float)
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration = {duration}: must be a positive time (s)")
-    if not rtol > 0:
-        raise ValueError(f"rtol = {rtol}: must be > 0")
-    atol = rtol * 1e-2 if atol is None else atol
+    duration = finite_number("duration", duration, minimum=0.0, min_inclusive=False, unit="s",
+                             error=ModelInputError)
+    rtol = finite_number("rtol", rtol, minimum=0.0, min_inclusive=False, error=ModelInputError)
+    atol = rtol * 1e-2 if atol is None else finite_number("atol", atol, minimum=0.0,
+                                                          min_inclusive=False, error=ModelInputError)
+    if isinstance(held, str):
+        held = (held,)
     unknown = [h for h in held if h not in names]
     if unknown:
-        raise ValueError(f"held = {tuple(held)}: {unknown} are not independent joints; allowed: {names}")
-    q0 = np.asarray(q0, dtype=float).reshape(-1)
-    v0 = np.asarray(v0, dtype=float).reshape(-1)
-    if q0.shape != (model.nq,) or v0.shape != (model.nv,):
-        raise ValueError(f"q0, v0: expected shapes ({model.nq},), ({model.nv},); got {q0.shape}, "
-                         f"{v0.shape}")
+        raise ModelInputError(f"held = {tuple(held)}: {unknown} are not independent joints; "
+                              f"allowed: {names}")
+    q0 = check_q(robot, q0, "q0")
+    v0 = check_v(robot, v0, "v0")
     x0 = np.array([q0[robot.q_index[n]] for n in names])
     xd0 = np.array([v0[robot.v_index[n]] for n in names])
     for label, full, x in (("q0", q0, x0), ("v0", v0, xd0)):
         gap = float(np.max(np.abs(a_full @ x - full)))
         if gap > consistency_tolerance:
-            raise ValueError(f"{label} violates the closures: |A x - {label}| = {gap:.3g} "
+            raise ModelInputError(f"{label} violates the closures: |A x - {label}| = {gap:.3g} "
                              f"(allowed <= {consistency_tolerance}); build it with full_configuration"
                              " / full_velocity")
     for h in held:
         if xd0[names.index(h)] != 0.0:
-            raise ValueError(f"held joint {h!r} has velocity {xd0[names.index(h)]} rad/s in v0; "
+            raise ModelInputError(f"held joint {h!r} has velocity {xd0[names.index(h)]} rad/s in v0; "
                              "a held joint must start at rest (0)")
     free = [i for i, n in enumerate(names) if n not in held]
     a_free = a_full[:, free]
