@@ -39,6 +39,7 @@ import math
 
 import numpy as np
 
+from ..errors import AtriasValueError
 from ..interface import ACTUATORS, Command
 from ..model.robot import SEA_ACTUATORS, Robot
 from .actuator_params import (DEFAULT_TORQUE_LIMIT, SEA_NAMES, ActuatorParameterError, ActuatorParams,
@@ -46,7 +47,7 @@ from .actuator_params import (DEFAULT_TORQUE_LIMIT, SEA_NAMES, ActuatorParameter
 from .plant import IdealActuators, PlantError
 
 
-class ActuatorModeError(ValueError):
+class ActuatorModeError(AtriasValueError):
     """An unknown actuator mode (allowed: ``ideal``, ``sea``)."""
 
 

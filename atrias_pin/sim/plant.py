@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ..errors import AtriasRuntimeError, AtriasValueError
 from ..interface import ACTUATORS, ENCODER_CHANNELS, Command
 from ..model.robot import Robot
 from ..model.urdf import SIDES
@@ -60,8 +61,12 @@ from .terrain import FlatTerrain, Terrain
 SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
 
 
-class PlantError(RuntimeError):
+class PlantError(AtriasRuntimeError):
     """The plant's state became invalid (non-finite, or a hard stop penetrated too far)."""
+
+
+class PlantInputError(AtriasValueError):
+    """A bad argument to the plant (the message names it, its value and what is allowed)."""
 
 
 @dataclass
@@ -193,18 +198,15 @@ class Plant:
         self.A = robot.independent_matrix
         self.model = pin.Model(robot.model)
         self.Ap = self.A.copy()
-        if self.rotor_model == "geared":
-            for joint in SEA_JOINTS:
-                tr = robot.transmissions[joint]
-                iv = robot.v_index[joint]
-                self.Ap[robot.q_index[joint]] *= tr.reduction
-                self.model.armature[iv] = 0.0  # the rotor body's own J, spinning N times faster
-        self.Apt = np.ascontiguousarray(self.Ap.T)
-        # S^-1 of A = S^-1 A_p, per full coordinate (1/N on geared rotor joints, 1 elsewhere)
+        # S^-1 with A = S^-1 A_p, per full coordinate: 1/N on geared rotor joints, 1 elsewhere
         self._unscale = np.ones(robot.model.nv)
         if self.rotor_model == "geared":
             for joint in SEA_JOINTS:
-                self._unscale[robot.v_index[joint]] = 1.0 / robot.transmissions[joint].reduction
+                reduction = robot.transmissions[joint].reduction
+                self.Ap[robot.q_index[joint]] *= reduction
+                self._unscale[robot.v_index[joint]] = 1.0 / reduction
+                self.model.armature[robot.v_index[joint]] = 0.0  # the rotor's own J spins N x faster
+        self.Apt = np.ascontiguousarray(self.Ap.T)
         self._unscale2 = np.outer(self._unscale, self._unscale)
         self.data = self.model.createData()
         self._edata = self.model.createData()
@@ -226,8 +228,10 @@ class Plant:
         """State from a full configuration (closure-consistent, e.g. ``standing_configuration``)."""
         qi = independent_coordinates(self.robot, q_full)
         if np.max(np.abs(self.A @ qi - q_full)) > 1e-9:
-            raise ValueError("q_full does not satisfy the loop closures (rebuild it with "
-                             "atrias_pin.model.full_configuration)")
+            raise PlantInputError(
+                f"q_full: does not satisfy the loop closures (largest residual "
+                f"{np.max(np.abs(self.A @ qi - q_full)):.3g} rad); build it with "
+                "atrias_pin.model.full_configuration")
         vi = np.zeros(len(qi)) if v_full is None else independent_coordinates(self.robot, v_full)
         return PlantState(time, qi, vi, {s: FootContact() for s in SIDES},
                           self.actuators.initial_state(q_full))

@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from ..errors import AtriasValueError
 from ..interface import ACTUATORS, Command, Controller, Measurement
 from ..logs import RunWriter
 from ..model.robot import Robot
@@ -24,7 +25,7 @@ from .plant import Plant, PlantError
 from .terrain import FlatTerrain, Terrain
 
 
-class SimulationInputError(ValueError):
+class SimulationInputError(AtriasValueError):
     """A bad argument to :func:`simulate` (the message names it, its value and what is allowed)."""
 
 
