@@ -11,18 +11,21 @@ from pathlib import Path
 
 import click
 
+from .errors import AtriasError
+
 _DEBUG = False
 
 
 class _Group(click.Group):
-    """Turns library errors (ValueError and friends) into one-line usage errors, exit code 2."""
+    """Turns library errors (AtriasError, ValueError and friends) into one-line usage errors, exit
+    code 2."""
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
-        except (ValueError, FileNotFoundError, PermissionError, OSError) as exc:
+        except (AtriasError, ValueError, FileNotFoundError, PermissionError, OSError) as exc:
             if _DEBUG:
                 raise
             click.echo(f"atrias: error: {exc}", err=True)
@@ -85,13 +88,18 @@ def model_command(preset: str) -> None:
 
 @main.command("run")
 @click.option("--duration", default=10.0, show_default=True, type=float, help="Simulated time (s).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed (>= 0).")
 @click.option("--terrain", "terrain_spec", default="tiles", show_default=True,
               help="flat, tiles (random tiles, +-20% of l0) or a CSV file with x_start,height.")
-@click.option("--amplitude", default=0.2, show_default=True, type=float,
-              help="Tile height amplitude as a fraction of the leg rest length (tiles only).")
+@click.option("--amplitude", default=None, type=float,
+              help="Tile height amplitude as a fraction of the leg rest length (tiles only; default 0.2).")
+@click.option("--controller", default="stand", show_default=True,
+              help="Controller name (atrias_pin.resolve.CONTROLLERS; today: stand).")
+@click.option("--policy", default=None,
+              help="Swing-leg policy name (paper, ...) for controllers that take one.")
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
               help="Run directory (default runs/<timestamp>/).")
+@click.option("--overwrite", is_flag=True, help="Replace a previous run in the --out directory.")
 @click.option("--dt", default=None, type=float, help="Plant step (s); must divide the 1 ms control period.")
 @click.option("--preset", default="paper", show_default=True, help="Parameter preset.")
 @click.option("--no-html", is_flag=True, help="Do not write animation.html.")
@@ -101,12 +109,15 @@ def model_command(preset: str) -> None:
               type=click.Choice(["ideal", "sea"]),
               help="sea: series-elastic actuators with motor electrics, friction and limits (ATRIAS); "
                    "ideal: torque sources on the segments, no limits.")
-@click.option("--torque-limit", "torque_limit", default="paper-300", show_default=True,
-              help="Torque-limit preset of the sea actuators: paper-300, upgrade-700 (or code-60A, "
-                   "code-140A, sim-200A).")
-def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no_html, no_plot, quiet,
-                actuator_mode, torque_limit):
+@click.option("--torque-limit", "torque_limit", default=None,
+              help="Torque-limit preset of the sea actuators: paper-300 (default), upgrade-700 (or "
+                   "code-60A, code-140A, sim-200A); sea only.")
+def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out_dir, overwrite, dt, preset,
+                no_html, no_plot, quiet, actuator_mode, torque_limit):
     """Simulate ATRIAS with the best controller available (today: standing) and write a run.
+
+    Exits 130 after Ctrl-C and 143 after SIGTERM (the run directory then holds the run so far,
+    status interrupted / terminated).
 
     \b
     Examples:
@@ -115,36 +126,23 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
       atrias run --terrain profile.csv --seed 3
       atrias run --actuators sea --torque-limit upgrade-700
     """
-    from .control import StandingController
-    from .model import load_robot
-    from .sim import load_sim_params, random_tiles, simulate, terrain_from_csv
-    from .sim.params import ParameterError
-    from .sim.terrain import PAPER_REST_LENGTH, FlatTerrain
+    from .interrupts import EXIT_SIGINT, EXIT_SIGTERM
+    from .logs import RunDirectoryError
+    from .resolve import build_run, normalise_run_options
+    from .sim import simulate
 
-    if not (duration > 0 and duration < float("inf")):
-        raise click.UsageError(f"--duration = {duration}: must be a finite number of seconds > 0")
-    robot = load_robot(preset)
-    params = load_sim_params(preset)
-    if dt is not None:
-        try:
-            params = params.with_step(dt=dt)
-        except ParameterError as exc:
-            raise click.UsageError(f"--dt: {exc}")
-    if terrain_spec == "flat":
-        terrain = FlatTerrain()
-    elif terrain_spec == "tiles":
-        terrain = random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=amplitude, seed=seed)
-    elif terrain_spec.endswith(".csv"):
-        terrain = terrain_from_csv(terrain_spec)
-    else:
-        raise click.UsageError(f"--terrain = {terrain_spec!r}: must be 'flat', 'tiles' or a .csv file")
+    inputs, _ = normalise_run_options({
+        "controller": controller, "policy": policy, "terrain": terrain_spec, "amplitude": amplitude,
+        "duration": duration, "actuators": actuator_mode, "torque_limit": torque_limit, "dt": dt,
+        "preset": preset, "seed": seed})
+    setup = build_run(inputs, normalised=True)
     if out_dir is None:
         out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     bar = None
     if not quiet and sys.stderr.isatty():  # a bar only on a terminal; logs stay clean
         from tqdm import tqdm
 
-        bar = tqdm(total=round(duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} "
+        bar = tqdm(total=round(setup.duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} "
                    "sim s [{elapsed} wall{postfix}]", file=sys.stderr)
         bar.set_postfix_str("RTF -")
 
@@ -154,15 +152,16 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
             bar.set_postfix_str(f"RTF {sim_t / max(wall_t, 1e-9):.2f}")
             bar.refresh()
 
-    controller = StandingController(control_dt=params.step.control_dt)
-    from .sim.actuators import make_actuators
-
-    actuators = make_actuators(robot, actuator_mode, torque_limit=torque_limit, preset=preset)
-    result = simulate(robot, controller, terrain, duration=duration, seed=seed, out_dir=out_dir,
-                      params=params, progress=progress, actuators=actuators,
-                      metadata={"scenario": f"standing on {terrain_spec}", "command": sys.argv,
-                                "torque_limit": torque_limit if actuator_mode == "sea" else None,
-                                "actuator_parameters": actuators.to_dict()})
+    actuators = setup.actuators
+    try:
+        result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
+                          seed=setup.seed, out_dir=out_dir, params=setup.sim_params, progress=progress,
+                          actuators=actuators, overwrite=overwrite,
+                          metadata={"scenario": f"{inputs['controller']} on {terrain_spec}", "command": sys.argv,
+                                    "run_options": inputs, "torque_limit": inputs["torque_limit"],
+                                    "actuator_parameters": actuators.to_dict()})
+    except RunDirectoryError as exc:  # the writer speaks Python (overwrite=True); say the flag
+        raise RunDirectoryError(_cli_wording(str(exc))) from None
     if bar is not None:
         bar.close()
     click.echo(f"status: {result.status}" + (f" ({result.reason})" if result.reason else ""))
@@ -178,6 +177,9 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
     click.echo(f"run directory: {result.path}")
     for name in ("log.parquet", "events.parquet", "metadata.json"):
         click.echo(f"  {result.path / name}")
+    if result.status == "terminated":  # asked to stop: do not spend time on the extras
+        no_html = no_plot = True
+        click.echo("  (no animation or summary plot after SIGTERM: `atrias view` / `atrias plot` make them)")
     if not no_html:
         try:
             from .viz import export_html
@@ -195,7 +197,14 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
         except ImportError as exc:
             click.echo(f"  (no summary plot: {exc})")
     if result.status == "interrupted":
-        sys.exit(130)
+        sys.exit(EXIT_SIGINT)
+    if result.status == "terminated":
+        sys.exit(EXIT_SIGTERM)
+
+
+def _cli_wording(message: str) -> str:
+    """A library message for the command line: the Python argument overwrite=True is --overwrite."""
+    return message.replace("pass overwrite=True", "use --overwrite").replace("overwrite=True", "--overwrite")
 
 
 def _register_viz() -> None:

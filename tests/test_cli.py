@@ -32,12 +32,41 @@ def test_bad_inputs_exit_2_without_traceback(tmp_path):
         ["run", "--terrain", str(bad_csv), "--quiet"],
         ["run", "--out", str(blocker / "run"), "--quiet", "--duration", "0.1"],
         ["model", "--preset", "nope"],
+        ["run", "--seed", "-5", "--quiet"],
+        ["run", "--terrain", "flat", "--amplitude", "0.1"],
+        ["run", "--actuators", "ideal", "--torque-limit", "upgrade-700"],
+        ["run", "--controller", "nope"],
+        ["run", "--policy", "paper"],
     ]
     for args in cases:
         r = CliRunner().invoke(main, args)
         assert r.exit_code == 2, (args, r.output)
         assert "Traceback" not in r.output
         assert r.output.strip(), args
+        assert len(r.output.strip().splitlines()) == 1, (args, r.output)
+
+
+def test_option_errors_name_the_parameter_and_the_value():
+    for args, expected in [
+        (["run", "--seed", "-5"], "seed = -5: must be a whole number >= 0"),
+        (["run", "--terrain", "flat", "--amplitude", "0.1"], "amplitude = 0.1 does not apply to terrain 'flat'"),
+        (["run", "--actuators", "ideal", "--torque-limit", "upgrade-700"],
+         "torque_limit = 'upgrade-700' does not apply to actuators 'ideal'"),
+        (["run", "--controller", "nope"], "controller = 'nope': unknown; available: 'stand'"),
+    ]:
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 2 and expected in r.output, (args, r.output)
+
+
+def test_existing_run_directory_says_use_overwrite(tmp_path):
+    out = tmp_path / "run"
+    args = ["run", "--duration", "0.05", "--terrain", "flat", "--out", str(out), "--quiet", "--no-html",
+            "--no-plot"]
+    assert CliRunner().invoke(main, args).exit_code == 0
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 2 and "use --overwrite" in r.output and "overwrite=True" not in r.output, r.output
+    r = CliRunner().invoke(main, args + ["--overwrite"])
+    assert r.exit_code == 0 and "status: completed" in r.output, r.output
 
 
 def test_ctrl_c_on_the_command_line_leaves_an_interrupted_run(tmp_path):
@@ -66,3 +95,30 @@ def test_ctrl_c_on_the_command_line_leaves_an_interrupted_run(tmp_path):
 
     run = read_run(out)
     assert run.status == "interrupted" and len(run.log) > 10
+
+
+def test_sigterm_on_the_command_line_leaves_a_terminated_run(tmp_path):
+    """A real SIGTERM to `atrias run`: exit code 143, and the run directory reads back with status
+    'terminated' (reason naming SIGTERM and the time) and the rows simulated so far."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "atrias_pin.cli", "run", "--duration", "60",
+                             "--terrain", "flat", "--out", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / "metadata.json").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)  # let it simulate a little
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    from atrias_pin.logs import read_run
+
+    run = read_run(out)
+    assert run.status == "terminated" and run.complete and len(run.log) > 10
+    assert "SIGTERM" in run.status_reason and "t = " in run.status_reason
+    assert not (out / "animation.html").exists()  # asked to stop: no extras

@@ -12,26 +12,27 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from ..errors import AtriasValueError
 from ..interface import ACTUATORS, Command, Controller, Measurement
+from ..interrupts import Terminated, install_sigterm_handler
 from ..logs import RunWriter
 from ..model.robot import Robot
 from ..model.urdf import SIDES
 from ..model.wholebody import (_angle_derivatives, com_state, robot_effective_point_mass,
                                standing_configuration)
 from .params import SimParams, load_sim_params
-from .actuators import make_actuators
 from .plant import Plant, PlantError
-from .terrain import FlatTerrain, Terrain
+from .terrain import Terrain
 
 
-class SimulationInputError(ValueError):
+class SimulationInputError(AtriasValueError):
     """A bad argument to :func:`simulate` (the message names it, its value and what is allowed)."""
 
 
 @dataclass(frozen=True)
 class RunResult:
     """Outcome of :func:`simulate`: run directory, status (completed / fell / diverged /
-    interrupted / error), reason, simulated and wall time (s), control ticks."""
+    interrupted / terminated / error), reason, simulated and wall time (s), control ticks."""
 
     path: Path | None
     status: str
@@ -119,29 +120,45 @@ class _Recorder:
         return float(p[2] - self.plant.terrain.height(self.robot.travel_radius * x))
 
 
-def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = None,
+def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str | Path | None = "flat",
              duration: float = 10.0, seed: int = 0, out_dir: str | Path | None = None,
              params: SimParams | None = None, initial_configuration: np.ndarray | None = None,
-             actuators=None, progress: Callable[[float, float], None] | None = None,
-             metadata: dict | None = None, overwrite: bool = False) -> RunResult:
+             actuators="sea", progress: Callable[[float, float], None] | None = None,
+             metadata: dict | None = None, overwrite: bool = False, *,
+             amplitude: float | None = None, torque_limit: str | None = None) -> RunResult:
     """Simulate ``controller`` on ATRIAS for ``duration`` s and write a run directory.
+
+    ``controller``, ``terrain`` and ``actuators`` are objects or names resolved by
+    :mod:`atrias_pin.resolve`: a controller name (``"stand"``, ...; built with ``params``), terrain
+    ``"flat"`` (default; None means flat too), ``"tiles"`` (``amplitude`` a fraction of l0, default
+    0.2, tiles drawn from ``seed``) or a ``.csv`` path, actuators ``"sea"`` (default; None means sea
+    too; ``torque_limit`` preset, default ``paper-300``) or ``"ideal"``, with the ``paper`` preset's
+    actuator tables (build other ones with :func:`atrias_pin.resolve.resolve_actuators`). An option
+    that does not apply (``amplitude`` with a flat terrain, ``torque_limit`` with ideal actuators or
+    an actuator object) raises :class:`atrias_pin.resolve.NotApplicableError`.
 
     The controller runs every ``params.step.control_dt`` with zero-order hold over
     ``params.step.substeps`` plant steps; it gets encoder angles with Gaussian noise
     (``params.sensors.noise_std``, drawn from ``numpy.random.default_rng(seed)``). The run stops early
     if the robot falls (hip below ``fall_height`` above the ground under it, or trunk pitch beyond
     ``max_pitch_deg``) or diverges (non-finite state, a joint speed above ``max_speed``, a hard stop
-    penetrated too far), or on Ctrl-C; every stop leaves a valid run directory with its status.
+    penetrated too far), on Ctrl-C (status ``interrupted``) or on SIGTERM (status ``terminated``;
+    the SIGTERM handler is installed only while the run is in progress and only in the main thread,
+    and the previous one is restored, see :mod:`atrias_pin.interrupts`); every stop leaves a valid
+    run directory with its status. ``seed`` is a whole number >= 0.
     ``out_dir`` None runs without writing anything. ``params`` default: the ``paper`` preset's
     simulator tables. ``progress(sim_time, wall_time)`` is called
     about every 0.1 s of simulated time.
     """
+    from ..resolve import resolve_actuators, resolve_controller, resolve_terrain
+
     duration = _check_duration(duration)
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-        raise SimulationInputError(f"seed = {seed!r}: must be a whole number")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise SimulationInputError(f"seed = {seed!r}: must be a whole number >= 0")
     params = params if params is not None else load_sim_params("paper")
-    terrain = terrain if terrain is not None else FlatTerrain()
-    actuators = actuators if actuators is not None else make_actuators(robot, "sea")
+    terrain = resolve_terrain("flat" if terrain is None else terrain, robot, amplitude=amplitude, seed=seed)
+    actuators = resolve_actuators("sea" if actuators is None else actuators, robot, torque_limit=torque_limit)
+    controller = resolve_controller(controller, robot, params, actuators)
     plant = Plant(robot, params, terrain, actuators)
     q0 = initial_configuration if initial_configuration is not None else \
         standing_configuration(robot, ground_height=float(terrain.height(0.0)))
@@ -182,6 +199,7 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
             enc = enc + rng.normal(0.0, noise, size=enc.shape)
         return Measurement(state.time, enc)
 
+    restore_sigterm = install_sigterm_handler()  # SIGTERM -> Terminated while the run is in progress
     try:
         controller.reset(measure())
         command = Command(np.zeros(len(ACTUATORS)))
@@ -213,6 +231,8 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
                 next_progress += 0.1
     except PlantError as exc:
         status, reason = "diverged", str(exc)
+    except Terminated:
+        status, reason = "terminated", f"terminated (SIGTERM) at t = {state.time:.3f} s"
     except KeyboardInterrupt:
         status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {state.time:.3f} s"
     except Exception as exc:  # noqa: BLE001 - recorded in the log, then re-raised
@@ -221,6 +241,7 @@ def simulate(robot: Robot, controller: Controller, terrain: Terrain | None = Non
         raise
     finally:
         wall = _time.perf_counter() - wall0
+        restore_sigterm()  # the previous handler is back (closing the writer is crash-safe anyway)
     if progress is not None:
         progress(state.time, wall)
     if writer is not None:
