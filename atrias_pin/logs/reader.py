@@ -93,7 +93,7 @@ class RunDirectory:
     @property
     def status(self) -> str:
         """"running" (being written, or the writer was killed) or the final status:
-        "completed", "fell", "diverged", "interrupted", "error"."""
+        "completed", "fell", "diverged", "interrupted", "terminated", "error"."""
         return str(self.metadata.get("status", schema.STATUS_RUNNING))
 
     @property

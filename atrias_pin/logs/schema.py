@@ -41,7 +41,7 @@ __all__ = [
     "CONTACT_STATES", "TOUCHDOWN", "TAKEOFF", "APEX", "EVENT_TYPES",
     "EVENT_TIME", "EVENT_NAME", "EVENT_SIDE", "EVENT_BASE_COLUMNS",
     "STATUS_RUNNING", "STATUS_COMPLETED", "STATUS_FELL", "STATUS_DIVERGED",
-    "STATUS_INTERRUPTED", "STATUS_ERROR", "FINAL_STATUSES",
+    "STATUS_INTERRUPTED", "STATUS_TERMINATED", "STATUS_ERROR", "FINAL_STATUSES",
 ]
 
 # --------------------------------------------------------------------------- files
@@ -243,6 +243,9 @@ STATUS_COMPLETED = "completed"
 STATUS_FELL = "fell"
 STATUS_DIVERGED = "diverged"
 STATUS_INTERRUPTED = "interrupted"
+#: Stopped by SIGTERM (the simulator turns it into an interrupt while a run is in progress).
+STATUS_TERMINATED = "terminated"
 STATUS_ERROR = "error"
 #: Statuses a run can be closed with. "running" is only ever written at the start.
-FINAL_STATUSES = (STATUS_COMPLETED, STATUS_FELL, STATUS_DIVERGED, STATUS_INTERRUPTED, STATUS_ERROR)
+FINAL_STATUSES = (STATUS_COMPLETED, STATUS_FELL, STATUS_DIVERGED, STATUS_INTERRUPTED, STATUS_TERMINATED,
+                  STATUS_ERROR)

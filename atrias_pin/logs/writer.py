@@ -828,8 +828,8 @@ class RunWriter:
     def set_status(self, status: str, reason: str = "") -> None:
         """Set the status the run will be closed with by a clean exit of the ``with`` block
         (or by ``close()`` without a status): "completed", "fell", "diverged",
-        "interrupted" or "error"; ``reason`` is free text (e.g. "torso pitch 1.2 rad > 1.0
-        rad at t = 3.41 s")."""
+        "interrupted", "terminated" or "error"; ``reason`` is free text (e.g. "torso pitch
+        1.2 rad > 1.0 rad at t = 3.41 s")."""
         self._check_open("set_status")
         self._status, self._status_reason = _check_status(status, reason)
 
@@ -885,7 +885,8 @@ class RunWriter:
         """Finish the run: flush, merge the parts into ``log.parquet``, write the final
         ``metadata.json`` (status, status_reason, wall_time_s, sim_time_s, n_ticks, ...).
 
-        ``status`` is one of "completed", "fell", "diverged", "interrupted", "error";
+        ``status`` is one of "completed", "fell", "diverged", "interrupted", "terminated",
+        "error";
         None uses the status given to :meth:`set_status`, or "completed". ``reason`` is free
         text (None: the one given to set_status, or ""). Closing twice does nothing.
         """
