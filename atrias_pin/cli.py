@@ -42,6 +42,7 @@ def main(debug: bool) -> None:
     Examples:
       atrias model                 # DOF, masses, closures, parameter sources
       atrias run --duration 10     # simulate, write runs/<timestamp>/
+      atrias sweep sweep.toml --out sweeps/demo   # a grid of runs on Dask
       atrias view runs/<run> --html out.html
     """
     global _DEBUG
@@ -200,6 +201,73 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out
         sys.exit(EXIT_SIGINT)
     if result.status == "terminated":
         sys.exit(EXIT_SIGTERM)
+
+
+@main.command("sweep")
+@click.argument("spec_path", metavar="SPEC.toml", type=click.Path(path_type=Path))
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+              help="Sweep directory (points/, runs/, results.parquet); the same one resumes.")
+@click.option("--workers", default=None, type=int,
+              help="Worker processes on this machine (default: its cores).")
+@click.option("--scheduler", default=None,
+              help="Address of an existing Dask cluster's scheduler (e.g. tcp://10.0.0.5:8786).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def sweep_command(spec_path, out_dir, workers, scheduler, quiet):
+    """Run the grid of SPEC.toml in parallel (Dask) and tabulate the points in results.parquet.
+
+    Each finished point is written at once under DIR/points/, keyed by a hash of its inputs, so the
+    same command started again after a stop (Ctrl-C, SIGTERM, kill -9, a lost worker) runs only
+    the unfinished points. Exit code 0 when every point finished without error, 1 if some raised or
+    did not finish, 2 for a bad spec or option, 130 / 143 after Ctrl-C / SIGTERM. See docs/sweeps.md.
+
+    \b
+    Example SPEC.toml:
+      [base]
+      terrain = "flat"
+      duration = 2.0
+      [grid]
+      seed = [0, 1, 2]
+      actuators = ["sea", "ideal"]
+    \b
+    Examples:
+      atrias sweep sweep.toml --out sweeps/demo --workers 2
+      atrias sweep sweep.toml --out sweeps/demo --scheduler tcp://10.0.0.5:8786
+    """
+    import warnings
+
+    from .experiments import load_sweep_spec, run_sweep
+    from .interrupts import EXIT_SIGINT, EXIT_SIGTERM, Terminated
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        spec = load_sweep_spec(spec_path)
+    for w in caught:
+        click.echo(f"atrias: warning: {w.message}", err=True)
+    click.echo(f"sweep: {len(spec)} points from {spec_path} -> {out_dir}")
+    try:
+        table = run_sweep(spec, out_dir, workers=workers, scheduler=scheduler, progress=not quiet)
+    except KeyboardInterrupt as exc:
+        from .experiments import read_results
+
+        try:
+            done = len(read_results(out_dir))
+        except (OSError, ValueError):
+            done = 0
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted (Ctrl-C)"
+        click.echo(f"{what}: {done} of {len(spec)} points finished; the same command resumes", err=True)
+        sys.exit(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
+    counts = table["status"].value_counts().to_dict() if len(table) else {}
+    click.echo("points: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) if counts else "points: none")
+    unfinished = table.attrs.get("unfinished", {})
+    for key, why in list(unfinished.items())[:5]:
+        click.echo(f"  not finished: {key}: {why}", err=True)
+    if unfinished:
+        click.echo(f"{len(unfinished)} points did not finish; run the same command again to retry them", err=True)
+    for row in table[table["status"] == "error"].head(5).itertuples():
+        click.echo(f"  error: {row.hash}: {row.reason}", err=True)
+    click.echo(f"results: {Path(out_dir) / 'results.parquet'}")
+    if unfinished or counts.get("error", 0):
+        sys.exit(1)
 
 
 def _cli_wording(message: str) -> str:
