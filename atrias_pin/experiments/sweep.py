@@ -64,6 +64,7 @@ FORMAT_VERSION = 1
 _HASH_FORMAT = "atrias-pin-sweep-point/1"
 _RESULTS = "results.parquet"
 _RESULTS_EVERY_S = 2.0  # rewrite results.parquet at most this often while points finish
+_POLL_S = 0.1  # the driver waits for points in steps this long (signals are handled between them)
 
 _INPUT_TYPES = {"amplitude": pa.float64(), "duration": pa.float64(), "dt": pa.float64(), "seed": pa.int64()}
 _SCHEMA = pa.schema(
@@ -414,13 +415,18 @@ class _DaskBackend:
             fut = self.client.submit(_point_task, inputs, run_dir, regs, key=f"atrias-point-{key}", pure=False)
             keys[fut.key] = key
             self.futures.append(fut)
-        for fut in self.distributed.as_completed(self.futures, loop=self.client.loop):
-            try:
-                yield keys[fut.key], fut.result(), None
-            except (Exception, self.distributed.CancelledError) as exc:  # lost worker, cancelled...
-                yield keys[fut.key], None, exc
+        done = self.distributed.as_completed(self.futures, loop=self.client.loop)
+        while not done.is_empty():
+            batch = done.next_batch(block=False)
+            if not batch:  # poll: a blocked main thread would not run the SIGINT / SIGTERM handlers
+                time.sleep(_POLL_S)
+            for fut in batch:
+                try:
+                    yield keys[fut.key], fut.result(), None
+                except (Exception, self.distributed.CancelledError) as exc:  # lost worker, cancelled...
+                    yield keys[fut.key], None, exc
 
-    def close(self) -> None:
+    def close(self, stopped: bool = False) -> None:
         with contextlib.suppress(Exception):
             self.client.cancel(self.futures, force=True)
         with contextlib.suppress(Exception):
@@ -440,7 +446,7 @@ class _PoolBackend:
         self.futures: list = []
 
     def run(self, tasks: list[tuple]) -> Iterator[tuple[str, dict | None, BaseException | None]]:
-        from concurrent.futures import as_completed
+        from concurrent.futures import FIRST_COMPLETED, wait
 
         keys = {}
         with _single_threaded_numerics():  # the processes start with the first submissions
@@ -448,21 +454,28 @@ class _PoolBackend:
                 fut = self.pool.submit(_point_task, inputs, run_dir, regs)
                 keys[fut] = key
                 self.futures.append(fut)
-        for fut in as_completed(self.futures):
-            try:
-                yield keys[fut], fut.result(), None
-            except Exception as exc:  # noqa: BLE001 - a worker died (BrokenProcessPool), cancelled...
-                yield keys[fut], None, exc
+        pending = set(self.futures)
+        while pending:
+            # a timeout, so the main thread runs the SIGINT / SIGTERM handlers while it waits
+            finished, pending = wait(pending, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                try:
+                    yield keys[fut], fut.result(), None
+                except Exception as exc:  # noqa: BLE001 - a worker died (BrokenProcessPool), cancelled...
+                    yield keys[fut], None, exc
 
-    def close(self) -> None:
+    def close(self, stopped: bool = False) -> None:
+        # the worker processes, before shutdown() forgets them (a private attribute: guarded)
+        processes = list((getattr(self.pool, "_processes", None) or {}).values())
         self.pool.shutdown(wait=False, cancel_futures=True)
-        # points still running: ask their workers to stop (SIGTERM ends a simulate() as terminated)
-        for proc in list((getattr(self.pool, "_processes", None) or {}).values()):
+        if stopped:  # points still running: ask their workers to stop (a SIGTERM ends simulate())
+            for proc in processes:
+                with contextlib.suppress(Exception):
+                    if proc.is_alive():
+                        proc.terminate()
+        for proc in processes:
             with contextlib.suppress(Exception):
-                if proc.is_alive():
-                    proc.terminate()
-        with contextlib.suppress(Exception):
-            self.pool.shutdown(wait=True)
+                proc.join(timeout=10)
 
 
 def _check_workers(workers: Any, scheduler: Any) -> int | None:
@@ -591,7 +604,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
             restore()
             bar.close()
             if backend is not None:
-                backend.close()
+                backend.close(stopped=interrupted is not None)
     else:
         bar.close()
     for k, _ in todo:
