@@ -144,6 +144,7 @@ def test_process_pool_without_dask_gives_the_same_rows(reference, tmp_path, monk
     pd.testing.assert_frame_equal(_sorted(table)[_METRICS], _sorted(expected)[_METRICS])
     with pytest.raises(sweep_module.SweepError, match=r"scheduler = 'tcp://127\.0\.0\.1:1': needs Dask"):
         run_sweep(spec, tmp_path / "pool2", scheduler="tcp://127.0.0.1:1")
+    assert not (tmp_path / "pool2").exists()  # refused before anything was written
 
 
 class _RaisesAfter:

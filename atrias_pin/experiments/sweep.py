@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import functools
 import hashlib
 import importlib.metadata
 import json
@@ -82,6 +83,7 @@ class SweepError(AtriasValueError):
 
 # --------------------------------------------------------------------------- hashing
 
+@functools.lru_cache(maxsize=1)
 def package_version() -> str:
     """The installed atrias-pin version (part of every point's hash)."""
     try:
@@ -520,16 +522,17 @@ class _Progress:
             self.bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr, dynamic_ncols=True)
             self._postfix()
 
-    def _postfix(self) -> None:
+    def _postfix(self, refresh: bool = True) -> None:
         if self.bar is not None:
-            self.bar.set_postfix_str(f"failed {self.failed}, remaining {self.total - self.done}")
+            self.bar.set_postfix_str(f"failed {self.failed}, remaining {self.total - self.done}",
+                                     refresh=refresh)
 
     def finished(self, failed: bool) -> None:
         self.done += 1
         self.failed += int(failed)
         if self.bar is not None:
+            self._postfix(refresh=False)
             self.bar.update(1)
-            self._postfix()
 
     def lost(self) -> None:
         self.failed += 1
@@ -562,6 +565,8 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
     if not isinstance(spec, SweepSpec):
         spec = load_sweep_spec(spec)
     workers = _check_workers(workers, scheduler)
+    if scheduler is not None and _import_distributed() is None:
+        _make_backend(workers, scheduler, 0)  # raises the error saying to install Dask
     if not isinstance(out_dir, (str, os.PathLike)) or not os.fspath(out_dir):
         raise SweepError(f"out_dir = {out_dir!r}: must be a directory path")
     out = Path(out_dir).resolve()
