@@ -11,21 +11,21 @@ from pathlib import Path
 
 import click
 
-from .errors import AtriasError
+from .errors import AtriasTypeError
 
 _DEBUG = False
 
 
 class _Group(click.Group):
-    """Turns library errors (AtriasError, ValueError and friends) into one-line usage errors, exit
-    code 2."""
+    """Turns bad-input errors (ValueError and friends, including the library's AtriasValueError and
+    AtriasTypeError) into one-line usage errors, exit code 2."""
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
-        except (AtriasError, ValueError, FileNotFoundError, PermissionError, OSError) as exc:
+        except (AtriasTypeError, ValueError, FileNotFoundError, PermissionError, OSError) as exc:
             if _DEBUG:
                 raise
             click.echo(f"atrias: error: {exc}", err=True)
@@ -94,8 +94,8 @@ def model_command(preset: str) -> None:
               help="flat, tiles (random tiles, +-20% of l0) or a CSV file with x_start,height.")
 @click.option("--amplitude", default=None, type=float,
               help="Tile height amplitude as a fraction of the leg rest length (tiles only; default 0.2).")
-@click.option("--controller", default="stand", show_default=True,
-              help="Controller name (atrias_pin.resolve.CONTROLLERS; today: stand).")
+@click.option("--controller", default=None,
+              help="Controller name (atrias_pin.resolve.CONTROLLERS; default and today's only one: stand).")
 @click.option("--policy", default=None,
               help="Swing-leg policy name (paper, ...) for controllers that take one.")
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
@@ -158,7 +158,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out
         result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
                           seed=setup.seed, out_dir=out_dir, params=setup.sim_params, progress=progress,
                           actuators=actuators, overwrite=overwrite,
-                          metadata={"scenario": f"{inputs['controller']} on {terrain_spec}", "command": sys.argv,
+                          metadata={"scenario": f"{inputs['controller']} on {inputs['terrain']}", "command": sys.argv,
                                     "run_options": inputs, "torque_limit": inputs["torque_limit"],
                                     "actuator_parameters": actuators.to_dict()})
     except RunDirectoryError as exc:  # the writer speaks Python (overwrite=True); say the flag
