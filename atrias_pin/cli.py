@@ -11,18 +11,21 @@ from pathlib import Path
 
 import click
 
+from .errors import AtriasTypeError
+
 _DEBUG = False
 
 
 class _Group(click.Group):
-    """Turns library errors (ValueError and friends) into one-line usage errors, exit code 2."""
+    """Turns bad-input errors (ValueError and friends, including the library's AtriasValueError and
+    AtriasTypeError) into one-line usage errors, exit code 2."""
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
-        except (ValueError, FileNotFoundError, PermissionError, OSError) as exc:
+        except (AtriasTypeError, ValueError, FileNotFoundError, PermissionError, OSError) as exc:
             if _DEBUG:
                 raise
             click.echo(f"atrias: error: {exc}", err=True)
@@ -39,6 +42,7 @@ def main(debug: bool) -> None:
     Examples:
       atrias model                 # DOF, masses, closures, parameter sources
       atrias run --duration 10     # simulate, write runs/<timestamp>/
+      atrias sweep sweep.toml --out sweeps/demo   # a grid of runs on Dask
       atrias view runs/<run> --html out.html
     """
     global _DEBUG
@@ -61,13 +65,18 @@ def model_command(preset: str) -> None:
 
 @main.command("run")
 @click.option("--duration", default=10.0, show_default=True, type=float, help="Simulated time (s).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed (>= 0).")
 @click.option("--terrain", "terrain_spec", default="tiles", show_default=True,
               help="flat, tiles (random tiles, +-20% of l0) or a CSV file with x_start,height.")
-@click.option("--amplitude", default=0.2, show_default=True, type=float,
-              help="Tile height amplitude as a fraction of the leg rest length (tiles only).")
+@click.option("--amplitude", default=None, type=float,
+              help="Tile height amplitude as a fraction of the leg rest length (tiles only; default 0.2).")
+@click.option("--controller", default=None,
+              help="Controller name (atrias_pin.resolve.CONTROLLERS; default and today's only one: stand).")
+@click.option("--policy", default=None,
+              help="Swing-leg policy name (paper, ...) for controllers that take one.")
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
               help="Run directory (default runs/<timestamp>/).")
+@click.option("--overwrite", is_flag=True, help="Replace a previous run in the --out directory.")
 @click.option("--dt", default=None, type=float, help="Plant step (s); must divide the 1 ms control period.")
 @click.option("--preset", default="paper", show_default=True, help="Parameter preset.")
 @click.option("--no-html", is_flag=True, help="Do not write animation.html.")
@@ -77,12 +86,15 @@ def model_command(preset: str) -> None:
               type=click.Choice(["ideal", "sea"]),
               help="sea: series-elastic actuators with motor electrics, friction and limits (ATRIAS); "
                    "ideal: torque sources on the segments, no limits.")
-@click.option("--torque-limit", "torque_limit", default="paper-300", show_default=True,
-              help="Torque-limit preset of the sea actuators: paper-300, upgrade-700 (or code-60A, "
-                   "code-140A, sim-200A).")
-def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no_html, no_plot, quiet,
-                actuator_mode, torque_limit):
+@click.option("--torque-limit", "torque_limit", default=None,
+              help="Torque-limit preset of the sea actuators: paper-300 (default), upgrade-700 (or "
+                   "code-60A, code-140A, sim-200A); sea only.")
+def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out_dir, overwrite, dt, preset,
+                no_html, no_plot, quiet, actuator_mode, torque_limit):
     """Simulate ATRIAS with the best controller available (today: standing) and write a run.
+
+    Exits 130 after Ctrl-C and 143 after SIGTERM (the run directory then holds the run so far,
+    status interrupted / terminated).
 
     \b
     Examples:
@@ -91,36 +103,23 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
       atrias run --terrain profile.csv --seed 3
       atrias run --actuators sea --torque-limit upgrade-700
     """
-    from .control import StandingController
-    from .model import load_robot
-    from .sim import load_sim_params, random_tiles, simulate, terrain_from_csv
-    from .sim.params import ParameterError
-    from .sim.terrain import PAPER_REST_LENGTH, FlatTerrain
+    from .interrupts import EXIT_SIGINT, EXIT_SIGTERM
+    from .logs import RunDirectoryError
+    from .resolve import build_run, normalise_run_options
+    from .sim import simulate
 
-    if not (duration > 0 and duration < float("inf")):
-        raise click.UsageError(f"--duration = {duration}: must be a finite number of seconds > 0")
-    robot = load_robot(preset)
-    params = load_sim_params(preset)
-    if dt is not None:
-        try:
-            params = params.with_step(dt=dt)
-        except ParameterError as exc:
-            raise click.UsageError(f"--dt: {exc}")
-    if terrain_spec == "flat":
-        terrain = FlatTerrain()
-    elif terrain_spec == "tiles":
-        terrain = random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=amplitude, seed=seed)
-    elif terrain_spec.endswith(".csv"):
-        terrain = terrain_from_csv(terrain_spec)
-    else:
-        raise click.UsageError(f"--terrain = {terrain_spec!r}: must be 'flat', 'tiles' or a .csv file")
+    inputs, _ = normalise_run_options({
+        "controller": controller, "policy": policy, "terrain": terrain_spec, "amplitude": amplitude,
+        "duration": duration, "actuators": actuator_mode, "torque_limit": torque_limit, "dt": dt,
+        "preset": preset, "seed": seed})
+    setup = build_run(inputs, normalised=True)
     if out_dir is None:
         out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     bar = None
     if not quiet and sys.stderr.isatty():  # a bar only on a terminal; logs stay clean
         from tqdm import tqdm
 
-        bar = tqdm(total=round(duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} "
+        bar = tqdm(total=round(setup.duration, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} "
                    "sim s [{elapsed} wall{postfix}]", file=sys.stderr)
         bar.set_postfix_str("RTF -")
 
@@ -130,15 +129,16 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
             bar.set_postfix_str(f"RTF {sim_t / max(wall_t, 1e-9):.2f}")
             bar.refresh()
 
-    controller = StandingController(control_dt=params.step.control_dt)
-    from .sim.actuators import make_actuators
-
-    actuators = make_actuators(robot, actuator_mode, torque_limit=torque_limit, preset=preset)
-    result = simulate(robot, controller, terrain, duration=duration, seed=seed, out_dir=out_dir,
-                      params=params, progress=progress, actuators=actuators,
-                      metadata={"scenario": f"standing on {terrain_spec}", "command": sys.argv,
-                                "torque_limit": torque_limit if actuator_mode == "sea" else None,
-                                "actuator_parameters": actuators.to_dict()})
+    actuators = setup.actuators
+    try:
+        result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
+                          seed=setup.seed, out_dir=out_dir, params=setup.sim_params, progress=progress,
+                          actuators=actuators, overwrite=overwrite,
+                          metadata={"scenario": f"{inputs['controller']} on {inputs['terrain']}", "command": sys.argv,
+                                    "run_options": inputs, "torque_limit": inputs["torque_limit"],
+                                    "actuator_parameters": actuators.to_dict()})
+    except RunDirectoryError as exc:  # the writer speaks Python (overwrite=True); say the flag
+        raise RunDirectoryError(_cli_wording(str(exc))) from None
     if bar is not None:
         bar.close()
     click.echo(f"status: {result.status}" + (f" ({result.reason})" if result.reason else ""))
@@ -154,6 +154,9 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
     click.echo(f"run directory: {result.path}")
     for name in ("log.parquet", "events.parquet", "metadata.json"):
         click.echo(f"  {result.path / name}")
+    if result.status == "terminated":  # asked to stop: do not spend time on the extras
+        no_html = no_plot = True
+        click.echo("  (no animation or summary plot after SIGTERM: `atrias view` / `atrias plot` make them)")
     if not no_html:
         try:
             from .viz import export_html
@@ -171,7 +174,81 @@ def run_command(duration, seed, terrain_spec, amplitude, out_dir, dt, preset, no
         except ImportError as exc:
             click.echo(f"  (no summary plot: {exc})")
     if result.status == "interrupted":
-        sys.exit(130)
+        sys.exit(EXIT_SIGINT)
+    if result.status == "terminated":
+        sys.exit(EXIT_SIGTERM)
+
+
+@main.command("sweep")
+@click.argument("spec_path", metavar="SPEC.toml", type=click.Path(path_type=Path))
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+              help="Sweep directory (points/, runs/, results.parquet); the same one resumes.")
+@click.option("--workers", default=None, type=int,
+              help="Worker processes on this machine (default: its cores).")
+@click.option("--scheduler", default=None,
+              help="Address of an existing Dask cluster's scheduler (e.g. tcp://10.0.0.5:8786).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def sweep_command(spec_path, out_dir, workers, scheduler, quiet):
+    """Run the grid of SPEC.toml in parallel (Dask) and tabulate the points in results.parquet.
+
+    Each finished point is written at once under DIR/points/, keyed by a hash of its inputs, so the
+    same command started again after a stop (Ctrl-C, SIGTERM, kill -9, a lost worker) runs only
+    the unfinished points. Exit code 0 when every point finished without error, 1 if some raised or
+    did not finish, 2 for a bad spec or option, 130 / 143 after Ctrl-C / SIGTERM. See docs/sweeps.md.
+
+    \b
+    Example SPEC.toml:
+      [base]
+      terrain = "flat"
+      duration = 2.0
+      [grid]
+      seed = [0, 1, 2]
+      actuators = ["sea", "ideal"]
+    \b
+    Examples:
+      atrias sweep sweep.toml --out sweeps/demo --workers 2
+      atrias sweep sweep.toml --out sweeps/demo --scheduler tcp://10.0.0.5:8786
+    """
+    import warnings
+
+    from .experiments import load_sweep_spec, run_sweep
+    from .interrupts import EXIT_SIGINT, EXIT_SIGTERM, Terminated
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        spec = load_sweep_spec(spec_path)
+    for w in caught:
+        click.echo(f"atrias: warning: {w.message}", err=True)
+    click.echo(f"sweep: {len(spec)} points from {spec_path} -> {out_dir}")
+    try:
+        table = run_sweep(spec, out_dir, workers=workers, scheduler=scheduler, progress=not quiet)
+    except KeyboardInterrupt as exc:
+        from .experiments import read_results
+
+        try:
+            done = len(read_results(out_dir))
+        except (OSError, ValueError):
+            done = 0
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted (Ctrl-C)"
+        click.echo(f"{what}: {done} of {len(spec)} points finished; the same command resumes", err=True)
+        sys.exit(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
+    counts = table["status"].value_counts().to_dict() if len(table) else {}
+    click.echo("points: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) if counts else "points: none")
+    unfinished = table.attrs.get("unfinished", {})
+    for key, why in list(unfinished.items())[:5]:
+        click.echo(f"  not finished: {key}: {why}", err=True)
+    if unfinished:
+        click.echo(f"{len(unfinished)} points did not finish; run the same command again to retry them", err=True)
+    for row in table[table["status"] == "error"].head(5).itertuples():
+        click.echo(f"  error: {row.hash}: {row.reason}", err=True)
+    click.echo(f"results: {Path(out_dir) / 'results.parquet'}")
+    if unfinished or counts.get("error", 0):
+        sys.exit(1)
+
+
+def _cli_wording(message: str) -> str:
+    """A library message for the command line: the Python argument overwrite=True is --overwrite."""
+    return message.replace("pass overwrite=True", "use --overwrite").replace("overwrite=True", "--overwrite")
 
 
 def _register_viz() -> None:
