@@ -58,3 +58,85 @@ class VelocityEstimator:
         raw = (p - self.previous) / self.dt
         self.previous = p.copy()
         return self.filter(raw)
+
+
+class Notch:
+    """Second-order notch filter (paper III-C1: 27 Hz on the SEA command against the leaf-spring
+    resonance; sheet section 6: zeta = 0.1).
+
+    Continuous prototype H(s) = (s^2 + w0^2) / (s^2 + 2 zeta w0 s + w0^2) with w0 = 2 pi
+    ``frequency_hz``, discretised by the bilinear transform s = K (z - 1)/(z + 1) with the
+    pre-warping K = w0 / tan(w0 dt / 2), so that the digital notch lies exactly at ``frequency_hz``
+    (its gain there is zero). The -3 dB width is about 2 zeta ``frequency_hz``. ``dt`` (s) is the
+    sample period. Works on floats or numpy arrays of a fixed shape (direct form II transposed).
+    """
+
+    def __init__(self, frequency_hz: float, dt: float, zeta: float = 0.1):
+        if not (dt > 0 and 0 < frequency_hz < 0.5 / dt):
+            raise ValueError(f"frequency_hz = {frequency_hz}: must be in (0, Nyquist = {0.5 / dt:g}) Hz")
+        if not zeta > 0:
+            raise ValueError(f"zeta = {zeta}: must be > 0")
+        w0 = 2.0 * math.pi * frequency_hz
+        K = w0 / math.tan(w0 * dt / 2.0)
+        a0 = K * K + 2.0 * zeta * w0 * K + w0 * w0
+        self.frequency_hz, self.dt, self.zeta = frequency_hz, dt, zeta
+        self.b = (( K * K + w0 * w0) / a0, 2.0 * (w0 * w0 - K * K) / a0, (K * K + w0 * w0) / a0)
+        self.a = (1.0, 2.0 * (w0 * w0 - K * K) / a0, (K * K - 2.0 * zeta * w0 * K + w0 * w0) / a0)
+        self.s1 = self.s2 = None
+
+    def reset(self, value=0.0) -> None:
+        """Start at steady state ``value`` (the notch's DC gain is 1)."""
+        b0, b1, b2 = self.b
+        _, a1, a2 = self.a
+        v = value if isinstance(value, float) else np.array(value, dtype=float)
+        # steady state of the transposed form: y = x = v
+        self.s2 = (b2 - a2) * v
+        self.s1 = (b1 - a1) * v + self.s2
+
+    def __call__(self, x):
+        if self.s1 is None:
+            self.reset(x if isinstance(x, float) else np.asarray(x, dtype=float))
+        b0, b1, b2 = self.b
+        _, a1, a2 = self.a
+        y = b0 * x + self.s1
+        self.s1 = b1 * x - a1 * y + self.s2
+        self.s2 = b2 * x - a2 * y
+        return y
+
+
+class MovingAverage:
+    """Average of the last ``samples`` inputs (paper III-D2: 100 ms at 1 kHz = 100 samples).
+
+    Recursive (running sum over a ring buffer, re-summed exactly once per window so that round-off
+    does not accumulate). Until ``samples`` inputs have been seen the buffer holds the first input
+    (``reset(value)`` fills it with ``value``). Floats or numpy arrays of a fixed shape.
+    """
+
+    def __init__(self, samples: int):
+        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+            raise ValueError(f"samples = {samples!r}: must be a whole number >= 1")
+        self.samples = int(samples)
+        self.buffer = None
+        self.index = 0
+        self.total = None
+
+    def reset(self, value) -> None:
+        v = np.array(value, dtype=float)
+        self.buffer = np.repeat(v[None, ...], self.samples, axis=0)
+        self.total = v * self.samples
+        self.index = 0
+
+    def __call__(self, x):
+        xa = np.asarray(x, dtype=float)
+        if self.buffer is None:
+            self.reset(xa)
+        i = self.index
+        self.total = self.total + (xa - self.buffer[i])
+        self.buffer[i] = xa
+        i += 1
+        if i == self.samples:
+            i = 0
+            self.total = self.buffer.sum(axis=0)
+        self.index = i
+        out = self.total / self.samples
+        return float(out) if out.ndim == 0 else out

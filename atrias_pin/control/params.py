@@ -1,0 +1,498 @@
+"""Parameters of the paper's running controller as frozen, validated dataclasses.
+
+They come from the ``[control.*]`` tables of a preset TOML (``atrias_pin/presets/paper.toml``), where
+each value names its source: the paper (section / equation) or the parameters sheet's keys CTRL-0315 /
+COMMON-0315 (``shared/reference/atrias-parameters.md``). Where the paper and the authors' code disagree,
+the paper's value is the default and the code's value is a documented option (a second key or a
+string choice), e.g. ``sea.torque_threshold`` 80 N m (paper eq. 5) versus 65 N m (COMMON-0315).
+
+Every numeric field has an allowed range; a value outside it (a negative gain, a damping ratio of 0,
+a threshold fraction above 1, NaN) raises :class:`ControlParameterError`, whose message names the key
+(dotted path in the preset), the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..errors import AtriasValueError
+from ..interface import ACTUATORS
+from ..model.params import ParameterError, load_preset_dict
+
+#: The four series-elastic (sagittal) actuators, in ACTUATORS order.
+SEA_ACTUATOR_NAMES: tuple[str, ...] = ACTUATORS[:4]
+
+
+class ControlParameterError(AtriasValueError, ParameterError):
+    """A control parameter is missing, unknown, non-finite or outside its allowed range.
+
+    The message names the key (``control.<table>.<name>``), the value and the allowed range.
+    """
+
+
+# --------------------------------------------------------------------------------- field rules
+def _fmt(x: float) -> str:
+    return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise ControlParameterError(f"{name} = {value!r}: must be a real number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ControlParameterError(f"{name} = {value!r}: must be a real number") from None
+    if not math.isfinite(x):
+        raise ControlParameterError(f"{name} = {value!r}: must be finite (not NaN or inf)")
+    return x
+
+
+def _range_rule(lo: float, hi: float, lo_open: bool, hi_open: bool):
+    lb, rb = ("(" if lo_open else "["), (")" if hi_open else "]")
+    text = f"{lb}{_fmt(lo)}, {_fmt(hi)}{rb}"
+
+    def rule(name: str, value) -> float:
+        x = _number(name, value)
+        bad = (x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi))
+        if bad:
+            raise ControlParameterError(f"{name} = {value!r}: outside the allowed range {text}")
+        return x
+
+    rule.allowed = text  # type: ignore[attr-defined]
+    return rule
+
+
+def _in(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, hi_open: bool = False,
+        **kw):
+    """A numeric field allowed in [lo, hi] (ends open if asked)."""
+    return field(metadata={"rule": _range_rule(lo, hi, lo_open, hi_open)}, **kw)
+
+
+def _pos(**kw):
+    """A numeric field > 0."""
+    return _in(0.0, math.inf, lo_open=True, hi_open=True, **kw)
+
+
+def _nonneg(**kw):
+    return _in(0.0, math.inf, hi_open=True, **kw)
+
+
+def _fraction(**kw):
+    """A fraction in (0, 1)."""
+    return _in(0.0, 1.0, lo_open=True, hi_open=True, **kw)
+
+
+def _choice(*allowed: str, **kw):
+    def rule(name: str, value) -> str:
+        if value not in allowed:
+            raise ControlParameterError(f"{name} = {value!r}: must be one of {list(allowed)}")
+        return value
+
+    return field(metadata={"rule": rule}, **kw)
+
+
+def _interval(lo: float = -math.inf, hi: float = math.inf, **kw):
+    """[lower, upper] with lo <= lower < upper <= hi."""
+
+    def rule(name: str, value) -> tuple[float, float]:
+        try:
+            items = list(value)
+        except TypeError:
+            raise ControlParameterError(f"{name} = {value!r}: must be [lower, upper]") from None
+        if len(items) != 2:
+            raise ControlParameterError(f"{name} = {value!r}: must be [lower, upper] (2 numbers)")
+        a, b = (_number(f"{name}[{i}]", v) for i, v in enumerate(items))
+        if not (lo <= a < b <= hi):
+            raise ControlParameterError(f"{name} = {items!r}: must be [lower, upper] with "
+                                        f"{_fmt(lo)} <= lower < upper <= {_fmt(hi)}")
+        return a, b
+
+    return field(metadata={"rule": rule}, **kw)
+
+
+def _per_sea(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, **kw):
+    """A table {left_front = ..., left_back = ..., right_front = ..., right_back = ...}."""
+    inner = _range_rule(lo, hi, lo_open, False)
+
+    def rule(name: str, value) -> dict[str, float]:
+        if not isinstance(value, Mapping):
+            raise ControlParameterError(
+                f"{name} = {value!r}: must be a table {{{', '.join(n + ' = ...' for n in SEA_ACTUATOR_NAMES)}}}")
+        if set(value) != set(SEA_ACTUATOR_NAMES):
+            raise ControlParameterError(f"{name}: keys {sorted(value)}; expected exactly "
+                                        f"{list(SEA_ACTUATOR_NAMES)}")
+        return {n: inner(f"{name}.{n}", value[n]) for n in SEA_ACTUATOR_NAMES}
+
+    return field(metadata={"rule": rule}, **kw)
+
+
+class _Table:
+    """A validated ``[control.<table>]``: every field's rule runs on construction; unknown and
+    missing keys are refused by :meth:`from_mapping`."""
+
+    _table = "control"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            rule = f.metadata.get("rule")
+            if rule is not None:
+                object.__setattr__(self, f.name, rule(f"{self._table}.{f.name}", getattr(self, f.name)))
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks (override)."""
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]):
+        if not isinstance(data, Mapping):
+            raise ControlParameterError(f"{cls._table}: must be a table, got {data!r}")
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ControlParameterError(f"{cls._table}: unknown key(s) {sorted(unknown)}; "
+                                        f"allowed: {sorted(names)}")
+        required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
+        missing = required - set(data)
+        if missing:
+            raise ControlParameterError(f"{cls._table}: missing key(s) {sorted(missing)}")
+        return cls(**data)
+
+
+# --------------------------------------------------------------------------------- the tables
+@dataclass(frozen=True, kw_only=True)
+class TimingParams(_Table):
+    """Control period ``control_dt`` (s): 1 kHz (COMMON-0315 sample_time)."""
+
+    control_dt: float = _in(0.0, 0.1, lo_open=True)
+    _table = "control.timing"
+
+
+@dataclass(frozen=True, kw_only=True)
+class FilterParams(_Table):
+    """Filters of the estimator and the actuator loops (sheet section 6).
+
+    ``velocity_cutoff_hz``/``velocity_zeta``: two-pole low-pass of the encoders' backward
+    differences; ``grf_cutoff_rad_s``/``grf_zeta``: two-pole low-pass of the GRF estimate used by
+    the contact state machine; ``com_average_s``: moving-average window of the COM velocities (s);
+    ``notch_hz``/``notch_zeta``: the leaf-spring notch; ``torque_rate_cutoff_hz``: low-pass of the
+    torque derivatives of eq. (5); ``acceleration_cutoff_hz``: low-pass of the load acceleration
+    (the K_ff term of Fig. 5); ``primary_angle_cutoff_hz``: the primary leg angle the secondary
+    leg mirrors.
+    """
+
+    velocity_cutoff_hz: float = _pos()
+    velocity_zeta: float = _pos()
+    grf_cutoff_rad_s: float = _pos()
+    grf_zeta: float = _pos()
+    com_average_s: float = _pos()
+    notch_hz: float = _pos()
+    notch_zeta: float = _pos()
+    torque_rate_cutoff_hz: float = _pos()
+    acceleration_cutoff_hz: float = _pos()
+    primary_angle_cutoff_hz: float = _pos()
+    _table = "control.filters"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactParams(_Table):
+    """The contact state machine of Fig. 8 (sheet table 7b).
+
+    ``body_weight`` (N): the force the thresholds are fractions of; ``touchdown_fraction`` F_th1,
+    ``loaded_fraction`` F_th2 (fractions of the body weight); ``max_leg_length`` l_max (m): take-off
+    when the leg extends beyond it; ``escape_time`` (s): the TakeOff state lasts this long.
+    """
+
+    body_weight: float = _pos()
+    touchdown_fraction: float = _fraction()
+    loaded_fraction: float = _fraction()
+    max_leg_length: float = _in(0.0, 1.0, lo_open=True)
+    escape_time: float = _nonneg()
+    _table = "control.contact"
+
+    def _check(self) -> None:
+        if not self.touchdown_fraction < self.loaded_fraction:
+            raise ControlParameterError(
+                f"control.contact.touchdown_fraction = {self.touchdown_fraction}: must be < "
+                f"control.contact.loaded_fraction = {self.loaded_fraction}")
+
+    @property
+    def touchdown_force(self) -> float:
+        """F_th1 (N)."""
+        return self.touchdown_fraction * self.body_weight
+
+    @property
+    def loaded_force(self) -> float:
+        """F_th2 (N)."""
+        return self.loaded_fraction * self.body_weight
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnergyParams(_Table):
+    """System energy (paper III-D2): the target ``target_energy`` E_sys (J) and the point mass
+    ``mass`` (kg) and gravity ``gravity`` (m/s^2) of the take-off energy estimate
+    E = m (v^2/2 + g y). ``point_mass`` = ``"preset"`` uses these two numbers (the authors' 60.412 kg
+    and g_red = 5.900428 m/s^2, with which E_sys was computed); ``"model"`` uses the robot model's
+    effective point mass on the boom (:func:`atrias_pin.model.effective_point_mass`)."""
+
+    target_energy: float = _pos()
+    mass: float = _pos()
+    gravity: float = _pos()
+    point_mass: str = _choice("preset", "model")
+    _table = "control.energy"
+
+
+@dataclass(frozen=True, kw_only=True)
+class StanceParams(_Table):
+    """Stance control (eqs. 1-4, sheet 7d).
+
+    Virtual spring: ``rest_length`` l0 (m), ``stiffness`` k0 (N/m), ``energy_gain`` c
+    (N/m per J m/s), ``stiffness_bounds`` [lower, upper] as fractions of k0, ``energy_sign``:
+    ``"adds"`` (k = k0 + c dE l_v_dot: adds energy when E < E_sys; paper eq. 2, CTRL-0515) or
+    ``"code-0315"`` (k = k0 - c dE l_v_dot, as CTRL-0315 is wired: removes energy when E < E_sys).
+    Trunk: ``trunk_kp`` (1/s^2), ``trunk_kd`` (1/s), ``trunk_target`` (rad), ``trunk_inertia`` I_t
+    (kg m^2) of eq. (3), ``max_rotation_deg`` (deg), ``friction_coefficient`` mu and
+    ``friction_margin`` (beta = atan2(1, margin mu)). ``dynamics``: ``"full"`` (eq. (4) from the
+    full model, :func:`atrias_pin.model.stance_terms`) or ``"lumped"`` (the authors' diagonal
+    model, ``[control.lumped]``).
+    """
+
+    rest_length: float = _pos()
+    stiffness: float = _pos()
+    energy_gain: float = _nonneg()
+    stiffness_bounds: tuple[float, float] = _interval(0.0, math.inf)
+    energy_sign: str = _choice("adds", "code-0315")
+    trunk_kp: float = _nonneg()
+    trunk_kd: float = _nonneg()
+    trunk_target: float = _in(-math.pi / 2, math.pi / 2)
+    trunk_inertia: float = _pos()
+    max_rotation_deg: float = _in(0.0, 90.0, hi_open=True)
+    friction_coefficient: float = _pos()
+    friction_margin: float = _in(0.0, 1.0, lo_open=True)
+    dynamics: str = _choice("full", "lumped")
+    _table = "control.stance"
+
+    def _check(self) -> None:
+        lo, hi = self.stiffness_bounds
+        if not lo <= 1.0 <= hi:
+            raise ControlParameterError(f"control.stance.stiffness_bounds = {[lo, hi]}: must contain 1 "
+                                        "(the nominal stiffness k0)")
+
+    @property
+    def friction_angle(self) -> float:
+        """beta = atan2(1, margin mu) (rad): the GRF's angle from the ground is kept in [beta, pi - beta]."""
+        return math.atan2(1.0, self.friction_margin * self.friction_coefficient)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LumpedModelParams(_Table):
+    """The authors' lumped planar model of eq. (4) (sheet 7a, COMMON-0315): M = diag(m, m, m_leg,
+    I_l, I_t), COM ``com_hip_distance`` d above the hip, gravity ``gravity`` on y, and the
+    spring-torque reaction on the trunk scaled by (N - 1)/N with N = -``gear_ratio``."""
+
+    mass: float = _pos()
+    leg_mass: float = _pos()
+    leg_inertia: float = _pos()
+    pitch_inertia: float = _pos()
+    com_hip_distance: float = _nonneg()
+    gravity: float = _pos()
+    gear_ratio: float = _pos()
+    _table = "control.lumped"
+
+
+@dataclass(frozen=True, kw_only=True)
+class DistributionParams(_Table):
+    """Torque distribution (paper III-B1): weights ``hip_weight`` lambda1 (hip torque) and
+    ``leg_force_weight`` lambda2 (leg force), ``solver`` ``"kkt"`` (nine-case closed form) or
+    ``"qp"`` (one ProxSuite QP over eq. (4)), and ``torque_limit`` s (N m), the run's sagittal limit."""
+
+    hip_weight: float = _pos()
+    leg_force_weight: float = _pos()
+    solver: str = _choice("kkt", "qp")
+    torque_limit: float = _pos()
+    _table = "control.distribution"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SeaControlParams(_Table):
+    """SEA torque loop (eq. 5, Fig. 5, sheet 7g and section 3).
+
+    ``kp_max`` (-), ``kd_max`` (s), ``torque_threshold`` tau_th (N m, paper 80; the code's 65 is an
+    option), ``schedule``: ``"logistic"`` (eq. 5) or ``"table"`` (COMMON-0315's linear lookup over
+    ``table_torques`` (N m) with ``table_kp`` / ``table_kd``); ``feedforward_gain`` K_ff and
+    ``motor_inertia`` I_m (kg m^2, reflected); friction compensation a tanh(k theta_dot_motor) with
+    ``friction_coulomb`` a (N m) and ``friction_sensitivity`` k (s/rad) per actuator, and the
+    offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``.
+    """
+
+    kp_max: float = _nonneg()
+    kd_max: float = _nonneg()
+    torque_threshold: float = _pos()
+    schedule: str = _choice("logistic", "table")
+    table_torques: tuple[float, ...] = (0.0, 65.0, 350.0, 700.0)
+    table_kp: tuple[float, ...] = (0.3, 0.3, 6.0, 6.0)
+    table_kd: tuple[float, ...] = (0.0025, 0.0025, 0.1, 0.1)
+    feedforward_gain: float = _nonneg()
+    motor_inertia: float = _nonneg()
+    friction_coulomb: Mapping[str, float] = _per_sea(0.0, math.inf)
+    friction_sensitivity: Mapping[str, float] = _per_sea(0.0, math.inf, lo_open=True)
+    friction_offset: Mapping[str, float] = _per_sea()
+    notch_when_unloaded: bool = True
+    _table = "control.sea"
+
+    def _check(self) -> None:
+        n = len(self.table_torques)
+        for key in ("table_torques", "table_kp", "table_kd"):
+            vals = tuple(_number(f"control.sea.{key}[{i}]", v) for i, v in enumerate(getattr(self, key)))
+            if len(vals) != n or n < 2:
+                raise ControlParameterError(f"control.sea.{key} = {list(vals)}: the three tables must "
+                                            f"have the same length >= 2")
+            if any(v < 0 for v in vals):
+                raise ControlParameterError(f"control.sea.{key} = {list(vals)}: entries must be >= 0")
+            object.__setattr__(self, key, vals)
+        if any(b <= a for a, b in zip(self.table_torques, self.table_torques[1:])):
+            raise ControlParameterError(f"control.sea.table_torques = {list(self.table_torques)}: "
+                                        "must be strictly increasing")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwingParams(_Table):
+    """Swing control (eqs. 6-8, Fig. 6, sheet 7e/7f).
+
+    Position PD per segment: ``kp`` (N m/rad), ``kd`` (N m s/rad), feed-forward ``reflected_inertia``
+    I_r (kg m^2); ``feedback``: the measured angle of the PD, ``"segment"`` (the joint targets of
+    eq. 6 on the segment encoders) or ``"motor"`` (the motor encoders). Limits: ``leg_length_limits``
+    (m), ``front_deg`` / ``back_deg`` (segment command limits, deg), ``leg_angle_deg`` (deg).
+    ``com_hip_distance`` d (m) of eqs. (7)-(8). Secondary leg: ``retraction`` ``"paper"`` (constant
+    ``retracted_length``, 0.7 m) or ``"code"`` (L_p - ``retraction_delta`` clamped to
+    ``retraction_limits``); ``mirror``: ``"trunk"`` (paper: phi_s = 2 pi - phi_p, a mirror about the
+    trunk centreline), ``"vertical"`` (gamma_s = 2 pi - gamma_p, a mirror about the vertical) or
+    ``"code"`` (phi_s = 2 pi - (theta + phi_p), as CTRL-0315 wires it). ``min_time_to_apex`` (s):
+    the shortest cubic the swing plans.
+    """
+
+    kp: float = _nonneg()
+    kd: float = _nonneg()
+    reflected_inertia: float = _nonneg()
+    feedback: str = _choice("segment", "motor")
+    leg_length_limits: tuple[float, float] = _interval(0.0, 1.0)
+    front_deg: tuple[float, float] = _interval(0.0, 360.0)
+    back_deg: tuple[float, float] = _interval(0.0, 360.0)
+    leg_angle_deg: tuple[float, float] = _interval(0.0, 360.0)
+    com_hip_distance: float = _nonneg()
+    retraction: str = _choice("paper", "code")
+    retracted_length: float = _in(0.0, 1.0, lo_open=True)
+    retraction_delta: float = _nonneg()
+    retraction_limits: tuple[float, float] = _interval(0.0, 1.0)
+    mirror: str = _choice("trunk", "vertical", "code")
+    min_time_to_apex: float = _pos()
+    _table = "control.swing"
+
+
+@dataclass(frozen=True, kw_only=True)
+class LateralParams(_Table):
+    """Abduction (frontal-plane) control (sheet section 4, CTRL-0315 "Lateral Control"): PD with
+    ``kp`` (N m/rad), ``kd`` (N m s/rad) to +-``flight_angle_deg`` (right +, left -), targets clamped
+    to ``target_limits_deg``, gravity compensation ``gravity_torque`` (N m; m_leg_motor g
+    lateral_offset), output clamped to +-``max_torque`` (N m)."""
+
+    kp: float = _nonneg()
+    kd: float = _nonneg()
+    flight_angle_deg: float = _in(-30.0, 30.0)
+    target_limits_deg: tuple[float, float] = _interval(-90.0, 90.0)
+    gravity_torque: float = _nonneg()
+    max_torque: float = _pos()
+    _table = "control.lateral"
+
+
+_TABLES: dict[str, type] = {
+    "timing": TimingParams, "filters": FilterParams, "contact": ContactParams, "energy": EnergyParams,
+    "stance": StanceParams, "lumped": LumpedModelParams, "distribution": DistributionParams,
+    "sea": SeaControlParams, "swing": SwingParams, "lateral": LateralParams,
+}
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """All parameters of the running controller (one preset's ``[control.*]`` tables)."""
+
+    timing: TimingParams
+    filters: FilterParams
+    contact: ContactParams
+    energy: EnergyParams
+    stance: StanceParams
+    lumped: LumpedModelParams
+    distribution: DistributionParams
+    sea: SeaControlParams
+    swing: SwingParams
+    lateral: LateralParams
+
+    def __post_init__(self) -> None:
+        nyquist = 0.5 / self.timing.control_dt
+        f = self.filters
+        for key in ("velocity_cutoff_hz", "com_average_s", "notch_hz", "torque_rate_cutoff_hz",
+                    "acceleration_cutoff_hz", "primary_angle_cutoff_hz"):
+            if key == "com_average_s":
+                if f.com_average_s < self.timing.control_dt:
+                    raise ControlParameterError(
+                        f"control.filters.com_average_s = {f.com_average_s}: must be >= one control "
+                        f"period ({self.timing.control_dt} s)")
+                continue
+            if getattr(f, key) >= nyquist:
+                raise ControlParameterError(f"control.filters.{key} = {getattr(f, key)}: must be below "
+                                            f"the Nyquist frequency {nyquist:g} Hz")
+        if f.grf_cutoff_rad_s / (2 * math.pi) >= nyquist:
+            raise ControlParameterError(f"control.filters.grf_cutoff_rad_s = {f.grf_cutoff_rad_s}: must "
+                                        f"be below the Nyquist frequency ({2 * math.pi * nyquist:g} rad/s)")
+
+    def with_(self, **changes) -> "ControlParams":
+        """A validated copy with tables replaced by instances or by dicts of changed fields, e.g.
+        ``with_(sea={"torque_threshold": 65.0})``."""
+        out = {}
+        for k, v in changes.items():
+            if k not in _TABLES:
+                raise ControlParameterError(f"control: unknown table {k!r}; allowed: {sorted(_TABLES)}")
+            cur = getattr(self, k)
+            if isinstance(v, Mapping):
+                v = replace(cur, **v)
+            out[k] = v
+        return replace(self, **out)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (for run metadata)."""
+        return {k: {n: (dict(x) if isinstance(x, Mapping) else x) for n, x in asdict(getattr(self, k)).items()}
+                for k in _TABLES}
+
+
+def control_params_from_dict(preset: Mapping[str, Any]) -> ControlParams:
+    """Build and validate :class:`ControlParams` from a parsed preset (its ``[control]`` table)."""
+    tables = preset.get("control") if isinstance(preset, Mapping) else None
+    if not isinstance(tables, Mapping):
+        raise ControlParameterError("preset has no [control] table (see atrias_pin/presets/paper.toml)")
+    unknown = set(tables) - set(_TABLES)
+    if unknown:
+        raise ControlParameterError(f"control: unknown table(s) {sorted(unknown)}; allowed: {sorted(_TABLES)}")
+    out = {}
+    for key, cls in _TABLES.items():
+        if key not in tables:
+            raise ControlParameterError(f"control.{key}: missing table")
+        out[key] = cls.from_mapping(tables[key])
+    return ControlParams(**out)
+
+
+def load_control_params(preset: str | Path = "paper", torque_limit: float | None = None) -> ControlParams:
+    """Control parameters of a preset (shipped name or TOML path). ``torque_limit`` (N m), if given,
+    replaces ``control.distribution.torque_limit`` (the run's sagittal limit, e.g. 700 N m for
+    ``upgrade-700``)."""
+    params = control_params_from_dict(load_preset_dict(preset))
+    if torque_limit is not None:
+        params = params.with_(distribution={"torque_limit": torque_limit})
+    return params
+
+
+__all__ = ["ControlParameterError", "ControlParams", "TimingParams", "FilterParams", "ContactParams",
+           "EnergyParams", "StanceParams", "LumpedModelParams", "DistributionParams",
+           "SeaControlParams", "SwingParams", "LateralParams", "control_params_from_dict",
+           "load_control_params", "SEA_ACTUATOR_NAMES"]
