@@ -1,0 +1,287 @@
+"""State estimation from the encoders only (paper III-C1, III-D; sheet sections 3, 6, 7a-7c).
+
+Per tick, from a :class:`~atrias_pin.interface.Measurement` (13 noisy encoder angles):
+
+* joint velocities: backward difference then a two-pole low-pass (``control.filters.velocity_*``,
+  the existing :class:`~atrias_pin.control.filters.VelocityEstimator`);
+* spring torques of the four SEAs, tau = k_sea (theta_motor - theta_segment) (paper III-C1; the motor
+  encoders are channels of :data:`~atrias_pin.interface.ENCODER_CHANNELS`);
+* per leg: length L = 2 l_s cos(rho/2), relative angle phi, global angle gamma = theta + phi, splay rho,
+  Ldot; the axial leg force F_l = (tau_f - tau_b)/w, w = 2 l_s sin(rho/2), and the hip torque
+  tau_H = tau_f + tau_b (:func:`atrias_pin.model.leg_force_and_hip_torque`);
+* the GRF estimate along the leg (paper III-D1): the leg pushes the foot away from the hip with F_l,
+  so the ground pushes back along foot -> hip: GRF = -F_l (sin gamma, cos gamma) in the sagittal
+  frame (x forward, y up). Its vertical part GRF_y = -F_l cos gamma is > 0 for a loaded leg
+  (gamma ~ pi); the paper writes F_l cos(phi + theta) with the opposite sign convention for F_l.
+  Filtered two-pole at ``control.filters.grf_cutoff_rad_s`` (600 rad/s ~ 95 Hz, CTRL-0315). Also
+  kept: ``grf_statics``, the massless-leg statics estimate F = -J^-T tau that adds the hip torque's
+  tangential part tau_H / L (for comparison; not used by the contact detection);
+* the COM from the boom kinematics: the full configuration from the 13 measured coordinates
+  (:func:`atrias_pin.model.full_configuration`) and the model's own kinematics (the COM of the
+  torso subtree in the sagittal frame, as :func:`atrias_pin.model.com_state`), its velocity from
+  the filtered joint velocities, and the 100 ms moving averages of the COM velocities (paper III-D2).
+
+:class:`TakeoffEnergy` samples E = m ((xdot^2 + ydot^2)/2 + g y) at the take-off event and predicts
+the apex time t_TO + max(ydot_TO, 0)/g (paper III-D2, III-D3); the caller chooses m and g.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..interface import ENCODER_CHANNELS, Measurement
+from ..model.urdf import SIDES
+from ..model.wholebody import LWA, _angle_derivatives, robot_root_joint
+from .filters import LowPass, MovingAverage, VelocityEstimator
+from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
+
+_CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
+
+
+@dataclass
+class LegEstimate:
+    """Estimated state of one leg (updated in place every tick).
+
+    Angles in rad, lengths in m, rates per s, torques in N m, forces in N (sagittal frame: x forward,
+    y up). ``spring_torque_front`` / ``_back``: tau = k_sea (theta_m - theta_l) of the two SEAs;
+    ``grf`` / ``grf_filtered``: the leg-line GRF estimate (x, y) raw and low-passed;
+    ``grf_statics``: -J^-T tau (massless leg, hip torque included); ``foot``: the foot's sagittal
+    position (m) from the model's kinematics.
+    """
+
+    theta_front: float = 0.0
+    theta_back: float = 0.0
+    leg_length: float = 0.0
+    leg_angle: float = 0.0
+    leg_angle_global: float = 0.0
+    splay: float = 0.0
+    leg_length_rate: float = 0.0
+    leg_angle_rate: float = 0.0
+    spring_torque_front: float = 0.0
+    spring_torque_back: float = 0.0
+    leg_force: float = 0.0
+    hip_torque: float = 0.0
+    grf: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    grf_filtered: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    grf_statics: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    foot: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+@dataclass
+class Estimate:
+    """Everything the estimator knows after a tick (updated in place).
+
+    ``positions`` / ``velocities``: the 13 encoder channels and their filtered rates (ENCODER_CHANNELS
+    order); ``q`` / ``v``: the full configuration and velocity of the model built from them;
+    ``spring_torques``: the four SEAs in ACTUATORS order (N m); ``torso_pitch`` (rad) and
+    ``torso_pitch_rate`` (rad/s); ``com`` (x, y) (m), ``com_velocity`` (m/s) and
+    ``com_velocity_average`` (the 100 ms moving average); ``legs``: side -> :class:`LegEstimate`.
+    """
+
+    time: float = 0.0
+    positions: np.ndarray = None  # type: ignore[assignment]
+    velocities: np.ndarray = None  # type: ignore[assignment]
+    q: np.ndarray = None  # type: ignore[assignment]
+    v: np.ndarray = None  # type: ignore[assignment]
+    spring_torques: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    torso_pitch: float = 0.0
+    torso_pitch_rate: float = 0.0
+    com: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    com_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    com_velocity_average: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    legs: dict = field(default_factory=lambda: {s: LegEstimate() for s in SIDES})
+
+
+def default_spring_stiffness(preset: str = "paper") -> dict[str, float]:
+    """k_sea per SEA (N m/rad) from the preset's ``[actuators.sea]`` (COMMON-0315 hardware values)."""
+    from ..sim.actuator_params import load_actuator_params
+
+    return dict(load_actuator_params(preset).sea.stiffness)
+
+
+def leg_line_grf(leg_force: float, leg_angle_global: float) -> tuple[float, float]:
+    """GRF (N, sagittal x and y) of an axial leg force F_l (N, > 0 pushing the foot away from the
+    hip) at global leg angle gamma (rad): -F_l (sin gamma, cos gamma) (paper III-D1)."""
+    return -leg_force * math.sin(leg_angle_global), -leg_force * math.cos(leg_angle_global)
+
+
+def statics_grf(tau_front: float, tau_back: float, theta_front: float, theta_back: float,
+                torso_pitch: float, segment_length: float) -> tuple[float, float]:
+    """GRF (N, sagittal) that balances the segment torques on a massless leg: F = -J^-T tau, with J
+    the Jacobian of the foot (relative to the hip, world-aligned) with respect to the two segment
+    angles at fixed torso pitch. Its component along the leg is the leg-line estimate; the normal
+    component is tau_H / L."""
+    a, b = torso_pitch + theta_front, torso_pitch + theta_back
+    ls = segment_length
+    # foot - hip = ls (sin a + sin b, cos a + cos b); J = ls [[cos a, cos b], [-sin a, -sin b]]
+    j11, j12, j21, j22 = ls * math.cos(a), ls * math.cos(b), -ls * math.sin(a), -ls * math.sin(b)
+    det = j11 * j22 - j12 * j21
+    # solve J^T F = -tau
+    fx = -(j22 * tau_front - j21 * tau_back) / det
+    fy = -(-j12 * tau_front + j11 * tau_back) / det
+    return fx, fy
+
+
+class StateEstimator:
+    """The controller's estimate of the robot's state, from :class:`Measurement` only.
+
+    ``robot``: the model (URDF) for kinematics; ``params``: :class:`ControlParams` (default: the
+    ``paper`` preset); ``spring_stiffness``: k_sea per SEA (N m/rad; default the preset's
+    ``[actuators.sea]``). Call :meth:`reset` with the first measurement, then :meth:`update` every
+    control tick; it returns the (reused) :class:`Estimate`.
+    """
+
+    def __init__(self, robot, params: ControlParams | None = None,
+                 spring_stiffness: dict[str, float] | None = None):
+        self.robot = robot
+        self.params = params if params is not None else load_control_params()
+        p = self.params
+        dt = p.timing.control_dt
+        self.dt = dt
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.segment_length = float(robot.params.geometry.segment_length)
+        k = spring_stiffness if spring_stiffness is not None else default_spring_stiffness()
+        self.k_sea = np.array([k[a] for a in SEA_ACTUATOR_NAMES])
+        # channel indices
+        self.perm = np.array([_CH[n] for n in robot.independent_joints])  # encoders -> q_ind
+        self.motor_ch = np.array([_CH[f"{a.split('_')[0]}_motor_{a.split('_')[1]}"] for a in SEA_ACTUATOR_NAMES])
+        self.segment_ch = np.array([_CH[f"{a.split('_')[0]}_thigh_{a.split('_')[1]}"] for a in SEA_ACTUATOR_NAMES])
+        self.leg_ch = {s: (_CH[f"{s}_thigh_front"], _CH[f"{s}_thigh_back"]) for s in SIDES}
+        self.pitch_ch = _CH["torso_pitch"]
+        self.root = robot_root_joint(robot)
+        self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
+        self.A = robot.independent_matrix
+        f = p.filters
+        self.velocity = VelocityEstimator(dt, f.velocity_cutoff_hz)
+        self.velocity.filter = LowPass(f.velocity_cutoff_hz, dt, f.velocity_zeta)
+        grf_hz = f.grf_cutoff_rad_s / (2 * math.pi)
+        self.grf_filter = {s: LowPass(grf_hz, dt, f.grf_zeta) for s in SIDES}
+        self.com_average = MovingAverage(max(1, int(round(f.com_average_s / dt))))
+        self.estimate = Estimate()
+
+    # ------------------------------------------------------------------------------ per tick
+    def reset(self, measurement: Measurement) -> Estimate:
+        """Start from ``measurement`` at rest (zero velocities, filters at steady state)."""
+        pos = np.asarray(measurement.positions, dtype=float)
+        self.velocity.reset(pos)
+        e = self._compute(measurement.time, pos, np.zeros_like(pos))
+        for s in SIDES:
+            self.grf_filter[s].reset(e.legs[s].grf)
+            e.legs[s].grf_filtered = e.legs[s].grf.copy()
+        self.com_average.reset(e.com_velocity)
+        e.com_velocity_average = e.com_velocity.copy()
+        return e
+
+    def update(self, measurement: Measurement) -> Estimate:
+        """Estimate from one more measurement (s, rad); returns the updated :class:`Estimate`."""
+        pos = np.asarray(measurement.positions, dtype=float)
+        if self.velocity.previous is None:
+            return self.reset(measurement)
+        vel = self.velocity(pos)
+        e = self._compute(measurement.time, pos, vel)
+        for s in SIDES:
+            leg = e.legs[s]
+            leg.grf_filtered = self.grf_filter[s](leg.grf)
+        e.com_velocity_average = self.com_average(e.com_velocity)
+        return e
+
+    def _compute(self, time: float, pos: np.ndarray, vel: np.ndarray) -> Estimate:
+        e = self.estimate
+        e.time = float(time)
+        e.positions, e.velocities = pos, vel
+        q = self.A @ pos[self.perm]
+        v = self.A @ vel[self.perm]
+        e.q, e.v = q, v
+        e.spring_torques = self.k_sea * (pos[self.motor_ch] - pos[self.segment_ch])
+        th, dth = float(pos[self.pitch_ch]), float(vel[self.pitch_ch])
+        e.torso_pitch, e.torso_pitch_rate = th, dth
+        # COM of the torso subtree and the feet, from the model's kinematics (one pass)
+        model, data = self.model, self.data
+        pin.centerOfMass(model, data, q, v, True)
+        R = self.robot.travel_radius
+        # subtree COMs are expressed in their root joint's frame: rotate them to the world
+        oMr = data.oMi[self.root]
+        c, vc = oMr.act(data.com[self.root]), oMr.rotation @ data.vcom[self.root]
+        ang, grad, _ = _angle_derivatives(c)
+        e.com = np.array([R * ang, c[2]])
+        e.com_velocity = np.array([R * (grad[0] * vc[0] + grad[1] * vc[1]), vc[2]])
+        ls = self.segment_length
+        for n, side in enumerate(SIDES):
+            leg = e.legs[side]
+            i_f, i_b = self.leg_ch[side]
+            tf, tb = float(pos[i_f]), float(pos[i_b])
+            dtf, dtb = float(vel[i_f]), float(vel[i_b])
+            rho = tb - tf
+            half = 0.5 * rho
+            w = 2.0 * ls * math.sin(half)
+            leg.theta_front, leg.theta_back = tf, tb
+            leg.splay = rho
+            leg.leg_length = 2.0 * ls * math.cos(half)
+            leg.leg_angle = 0.5 * (tf + tb)
+            leg.leg_angle_global = th + leg.leg_angle
+            leg.leg_length_rate = -ls * math.sin(half) * (dtb - dtf)
+            leg.leg_angle_rate = 0.5 * (dtf + dtb)
+            k_front = SEA_ACTUATOR_NAMES.index(f"{side}_front")
+            t_f, t_b = float(e.spring_torques[k_front]), float(e.spring_torques[k_front + 1])
+            leg.spring_torque_front, leg.spring_torque_back = t_f, t_b
+            leg.leg_force = (t_f - t_b) / w
+            leg.hip_torque = t_f + t_b
+            gx, gy = leg_line_grf(leg.leg_force, leg.leg_angle_global)
+            leg.grf = np.array([gx, gy])
+            leg.grf_statics = np.array(statics_grf(t_f, t_b, tf, tb, th, ls))
+            fid = self.foot_ids[side]
+            pin.updateFramePlacement(model, data, fid)
+            p = data.oMf[fid].translation
+            a2, _, _ = _angle_derivatives(p)
+            leg.foot = np.array([R * a2, p[2]])
+        return e
+
+
+@dataclass
+class TakeoffEnergy:
+    """The system energy and apex time estimated at take-off (paper III-D2, III-D3).
+
+    ``mass`` m (kg) and ``gravity`` g (m/s^2) of E = m ((xdot^2 + ydot^2)/2 + g y): the caller's
+    choice, e.g. the robot model's effective point mass on the boom
+    (:func:`atrias_pin.model.effective_point_mass`: 62.55 kg, 5.774 m/s^2) or the authors' lumped
+    60.412 kg with g_red = 5.900428 m/s^2 (``control.energy``). :meth:`sample` at the take-off event
+    (with the 100 ms averaged COM velocities and the COM height, m above the floor) stores
+    ``energy`` (J), ``takeoff_time`` (s) and ``apex_time`` = t_TO + max(ydot_TO, 0)/g (s); they are
+    held until the next take-off. ``energy`` is NaN before the first take-off.
+    """
+
+    mass: float
+    gravity: float
+    energy: float = float("nan")
+    takeoff_time: float = float("nan")
+    apex_time: float = float("nan")
+    takeoff_velocity: tuple[float, float] = (float("nan"), float("nan"))
+    takeoff_height: float = float("nan")
+
+    def __post_init__(self) -> None:
+        for n in ("mass", "gravity"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{n} = {v!r}: must be finite and > 0")
+
+    def energy_of(self, vx: float, vy: float, y: float) -> float:
+        """E = m ((vx^2 + vy^2)/2 + g y) (J) for COM velocity (m/s) and height y (m)."""
+        return self.mass * (0.5 * (vx * vx + vy * vy) + self.gravity * y)
+
+    def sample(self, time: float, vx: float, vy: float, y: float) -> float:
+        """Take-off event at ``time`` (s): store and return E; predict the apex time."""
+        self.energy = self.energy_of(vx, vy, y)
+        self.takeoff_time = float(time)
+        self.takeoff_velocity = (float(vx), float(vy))
+        self.takeoff_height = float(y)
+        self.apex_time = float(time) + max(float(vy), 0.0) / self.gravity
+        return self.energy
+
+
+__all__ = ["LegEstimate", "Estimate", "StateEstimator", "TakeoffEnergy", "leg_line_grf", "statics_grf",
+           "default_spring_stiffness"]

@@ -1,0 +1,191 @@
+"""Estimation from the encoders: against the model's own kinematics, the plant's true GRF in a
+standing simulation, and the true spring-mass energy in a drop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from atrias_pin.control import StandingController
+from atrias_pin.control.estimation import StateEstimator, TakeoffEnergy, leg_line_grf, statics_grf
+from atrias_pin.control.filters import MovingAverage
+from atrias_pin.interface import Measurement
+from atrias_pin.model import (com_state, effective_point_mass, frame_sagittal, full_velocity,
+                              generalized_gravity, independent_coordinates, random_configuration,
+                              smm_energy, standing_configuration)
+from atrias_pin.model.wholebody import _angle_derivatives
+from atrias_pin.sim import FlatTerrain, Plant, load_sim_params, make_actuators
+
+NOISE = 2e-4  # rad, the preset's sensor noise (SIM-2015)
+
+
+def test_com_and_feet_equal_the_model_functions(robot, rng):
+    """The estimator's one-pass COM/feet kinematics against com_state (COM Jacobian times v, a
+    different Pinocchio algorithm) and frame_sagittal, at random states: to round-off (1e-12)."""
+    est = StateEstimator(robot)
+    for _ in range(5):
+        q = random_configuration(robot, rng)
+        vi = rng.normal(size=13)
+        qi = independent_coordinates(robot, q)
+        est.reset(Measurement(0.0, qi))
+        e = est._compute(0.0, qi, vi)
+        c = com_state(robot, q, full_velocity(robot, vi))
+        np.testing.assert_allclose(e.com, [c.x, c.z], atol=1e-12)
+        np.testing.assert_allclose(e.com_velocity, [c.vx, c.vz], atol=1e-12)
+        for side in ("left", "right"):
+            np.testing.assert_allclose(e.legs[side].foot, frame_sagittal(robot, q, np.zeros(robot.model.nv),
+                                                                         f"{side}_foot")[0], atol=1e-12)
+
+
+def test_statics_grf_axial_part_is_the_leg_line_and_normal_part_the_hip_torque(rng):
+    """Massless-leg statics F = -J^-T tau: for a pure axial load (tau_f = -tau_b = F w / 2) it is the
+    leg-line estimate; the normal component of a general load is tau_H / L (virtual work)."""
+    for _ in range(20):
+        tf = rng.uniform(2.3, 3.0)
+        tb = tf + rng.uniform(0.5, 2.5)
+        th = rng.uniform(-0.3, 0.3)
+        F, tH = rng.uniform(-500, 1500), rng.uniform(-100, 100)
+        w = math.sin((tb - tf) / 2)  # 2 l_s sin(rho/2) with l_s = 0.5
+        gamma = th + (tf + tb) / 2
+        L = math.cos((tb - tf) / 2)
+        np.testing.assert_allclose(statics_grf(F * w / 2, -F * w / 2, tf, tb, th, 0.5),
+                                   leg_line_grf(F, gamma), atol=1e-9)
+        fx, fy = statics_grf(tH / 2 + F * w / 2, tH / 2 - F * w / 2, tf, tb, th, 0.5)
+        normal = np.array([math.cos(gamma), -math.sin(gamma)])  # perpendicular to the leg
+        axial = -np.array([math.sin(gamma), math.cos(gamma)])
+        assert abs(np.dot([fx, fy], axial) - F) < 1e-9
+        assert abs(abs(np.dot([fx, fy], normal)) - abs(tH) / L) < 1e-9
+
+
+def _true_sagittal_grf(plant, side):
+    cf, h, p, _ = plant.last["feet"][side]
+    _, grad, _ = _angle_derivatives(p)
+    tangent = grad / np.linalg.norm(grad)
+    return np.array([cf.force[:2] @ tangent, cf.force[2]])
+
+
+@pytest.fixture(scope="module")
+def standing_run(robot):
+    """2.5 s of the standing controller on the SEA plant with the preset's encoder noise; per tick
+    the estimator's legs and the plant's true sagittal GRF."""
+    plant = Plant(robot, load_sim_params(), FlatTerrain(), make_actuators(robot, "sea"))
+    state = plant.initial_state(standing_configuration(robot))
+    rng = np.random.default_rng(7)
+    ctrl, est = StandingController(), StateEstimator(robot)
+
+    def measure():
+        return Measurement(state.time, plant.encoders(state) + rng.normal(0, NOISE, 13))
+
+    m = measure()
+    ctrl.reset(m)
+    est.reset(m)
+    rows = {s: [] for s in ("left", "right")}
+    for _ in range(2500):
+        m = measure()
+        cmd = ctrl.step(m)
+        e = est.update(m)
+        for _ in range(2):
+            plant.step(state, cmd)
+        for s in rows:
+            leg = e.legs[s]
+            rows[s].append(np.concatenate([[state.time], _true_sagittal_grf(plant, s), leg.grf,
+                                           leg.grf_filtered, leg.grf_statics]))
+    return plant, state, {s: np.array(r) for s, r in rows.items()}
+
+
+def test_grf_estimate_against_the_plant_in_standing(robot, standing_run):
+    """Estimated vs true GRF while standing (after 0.5 s of settling).
+
+    * Mean: the spring torques do not see the leg links' own weight, which the ground carries too.
+      Statically, g_seg = tau + J^T F on the segment coordinates, so F_true - (-J^-T tau) = J^-T g_seg,
+      with g_seg the model's generalised gravity of the segments: about 7.5 N up per leg here. The
+      mean error of the statics estimate must equal that to within 2 N (measured: 0.01 N vertical,
+      1.4 N horizontal; what is left: the planar J ignores the boom's tilt of the leg plane and the
+      abduction angles, plus spring damping and noise averaged over 2000 samples); the leg-line
+      estimate, which drops the hip torque's small tangential part, within 2 N of it too.
+    * Every tick: the 95 Hz-filtered vertical estimate within 20 N of the truth: 7.5 N of leg weight
+      plus the noise (encoder noise 2e-4 rad -> spring torque noise k sqrt 2 2e-4 = 1.2 N m -> about
+      4 N raw on F_l at w = 0.44 m; after the filter about 2 N std; 20 N is the bias plus 6 sigma).
+    """
+    plant, state, rows = standing_run
+    q, _ = plant.full(state)
+    G = robot.independent_matrix.T @ generalized_gravity(robot, q)
+    ind = robot.independent_joints
+    th = q[robot.q_index["torso_pitch"]]
+    for side, a in rows.items():
+        late = a[a[:, 0] > 0.5]
+        true, line, filt, stat = late[:, 1:3], late[:, 3:5], late[:, 5:7], late[:, 7:9]
+        tf, tb = q[robot.q_index[f"{side}_thigh_front"]], q[robot.q_index[f"{side}_thigh_back"]]
+        g_seg = np.array([G[ind.index(f"{side}_thigh_front")], G[ind.index(f"{side}_thigh_back")]])
+        J = 0.5 * np.array([[math.cos(th + tf), math.cos(th + tb)], [-math.sin(th + tf), -math.sin(th + tb)]])
+        leg_weight = np.linalg.solve(J.T, g_seg)
+        assert 5.0 < leg_weight[1] < 10.0  # the links' weight share (2.34 kg of links per leg)
+        np.testing.assert_allclose((true - stat).mean(axis=0), leg_weight, atol=2.0)
+        np.testing.assert_allclose((true - line).mean(axis=0), leg_weight, atol=2.0)
+        assert np.max(np.abs(filt[:, 1] - true[:, 1])) < 20.0, side
+        assert true[:, 1].mean() > 100.0  # both legs loaded (a third of the boomed weight or more)
+
+
+def test_drop_energy_against_the_true_smm_energy(robot):
+    """Drop from 10 cm (feet above the ground, legs held by the standing controller, ideal sources):
+    before touchdown E = m (v^2/2 + g y) with the model's effective point mass and gravity.
+
+    * The true SMM energy (smm_energy of the plant state) is nearly conserved in this flight (< 1 J).
+    * The estimate uses the 100 ms moving averages of the COM velocities, which lag: for a velocity
+      linear in time the average is the velocity ~50 ms ago, so E_est - E_true ~ -m v g_eff 0.05 s,
+      up to about -17 J here. The lag is explained by the same moving average applied to the plant's
+      *true* COM velocity: E_est must equal that reference within 3 J (the 100 Hz velocity filter
+      and the backward difference add about 2.75 ms: m v a 2.75 ms = 1 J at v = 1 m/s; the encoder
+      noise about 1 J more).
+    """
+    pm = effective_point_mass(robot)
+    plant = Plant(robot, load_sim_params(), FlatTerrain(), make_actuators(robot, "ideal"))
+    state = plant.initial_state(standing_configuration(robot, ground_height=0.10))
+    rng = np.random.default_rng(3)
+    ctrl, est = StandingController(), StateEstimator(robot)
+    energy = TakeoffEnergy(pm.mass, pm.gravity)
+    true_average = MovingAverage(100)
+
+    def measure():
+        return Measurement(state.time, plant.encoders(state) + rng.normal(0, NOISE, 13))
+
+    m = measure()
+    ctrl.reset(m)
+    est.reset(m)
+    q, v = plant.full(state)
+    c = com_state(robot, q, v)
+    true_average.reset(np.array([c.vx, c.vz]))
+    rows = []
+    while not any(plant.in_contact(state, s) for s in ("left", "right")):
+        m = measure()
+        cmd = ctrl.step(m)
+        e = est.update(m)
+        q, v = plant.full(state)
+        c = com_state(robot, q, v)
+        avg = true_average(np.array([c.vx, c.vz]))
+        rows.append((smm_energy(robot, q, v, pm), energy.energy_of(*e.com_velocity_average, e.com[1]),
+                     energy.energy_of(*avg, c.z), c.vz))
+        for _ in range(2):
+            plant.step(state, cmd)
+    a = np.array(rows)
+    assert len(a) > 150  # about 0.19 s of flight
+    e_true, e_est, e_ref = a[:, 0], a[:, 1], a[:, 2]
+    assert np.ptp(e_true) < 1.0
+    assert np.max(np.abs(e_est - e_ref)) < 3.0
+    lag = e_true - e_ref
+    assert 10.0 < lag.max() < 25.0  # what the window's lag costs at the end of the fall
+
+
+def test_takeoff_energy_and_apex_time():
+    """E and the apex prediction by hand: m = 60.412, g = 5.900428 (the authors'), take-off at
+    t = 1.2 s with (1.5, 0.6) m/s at 1.0 m: E = 60.412 (1.305 + 5.900428) and t_apex = 1.2 + 0.6/g;
+    a falling take-off (ydot < 0) predicts the apex at the take-off time."""
+    te = TakeoffEnergy(60.412, 5.900428)
+    assert math.isnan(te.energy)
+    e = te.sample(1.2, 1.5, 0.6, 1.0)
+    assert e == pytest.approx(60.412 * (0.5 * (1.5**2 + 0.6**2) + 5.900428 * 1.0), rel=1e-15)
+    assert te.apex_time == pytest.approx(1.2 + 0.6 / 5.900428, rel=1e-15)
+    te.sample(2.0, 1.5, -0.2, 1.0)
+    assert te.apex_time == 2.0
+    with pytest.raises(ValueError, match="mass"):
+        TakeoffEnergy(0.0, 9.8)
