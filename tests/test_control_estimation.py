@@ -33,8 +33,9 @@ def test_com_and_feet_equal_the_model_functions(robot, rng):
         np.testing.assert_allclose(e.com, [c.x, c.z], atol=1e-12)
         np.testing.assert_allclose(e.com_velocity, [c.vx, c.vz], atol=1e-12)
         for side in ("left", "right"):
-            np.testing.assert_allclose(e.legs[side].foot, frame_sagittal(robot, q, np.zeros(robot.model.nv),
-                                                                         f"{side}_foot")[0], atol=1e-12)
+            pos, vel = frame_sagittal(robot, q, full_velocity(robot, vi), f"{side}_foot")
+            np.testing.assert_allclose(e.legs[side].foot, pos, atol=1e-12)
+            np.testing.assert_allclose(e.legs[side].foot_velocity, vel, atol=1e-12)
 
 
 def test_statics_grf_axial_part_is_the_leg_line_and_normal_part_the_hip_torque(rng):

@@ -49,8 +49,8 @@ class LegEstimate:
     Angles in rad, lengths in m, rates per s, torques in N m, forces in N (sagittal frame: x forward,
     y up). ``spring_torque_front`` / ``_back``: tau = k_sea (theta_m - theta_l) of the two SEAs;
     ``grf`` / ``grf_filtered``: the leg-line GRF estimate (x, y) raw and low-passed;
-    ``grf_statics``: -J^-T tau (massless leg, hip torque included); ``foot``: the foot's sagittal
-    position (m) from the model's kinematics.
+    ``grf_statics``: -J^-T tau (massless leg, hip torque included); ``foot`` / ``foot_velocity``:
+    the foot's sagittal position (m) and velocity (m/s) from the model's kinematics.
     """
 
     theta_front: float = 0.0
@@ -69,6 +69,7 @@ class LegEstimate:
     grf_filtered: np.ndarray = field(default_factory=lambda: np.zeros(2))
     grf_statics: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    foot_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass
@@ -237,8 +238,10 @@ class StateEstimator:
             fid = self.foot_ids[side]
             pin.updateFramePlacement(model, data, fid)
             p = data.oMf[fid].translation
-            a2, _, _ = _angle_derivatives(p)
+            pv = pin.getFrameVelocity(model, data, fid, LWA).linear
+            a2, g2, _ = _angle_derivatives(p)
             leg.foot = np.array([R * a2, p[2]])
+            leg.foot_velocity = np.array([R * (g2[0] * pv[0] + g2[1] * pv[1]), pv[2]])
         return e
 
 
