@@ -178,9 +178,9 @@ class FilterParams(_Table):
     differences; ``grf_cutoff_rad_s``/``grf_zeta``: two-pole low-pass of the GRF estimate used by
     the contact state machine; ``com_average_s``: moving-average window of the COM velocities (s);
     ``notch_hz``/``notch_zeta``: the leaf-spring notch; ``torque_rate_cutoff_hz``: low-pass of the
-    torque derivatives of eq. (5); ``acceleration_cutoff_hz``: low-pass of the load acceleration
-    (the K_ff term of Fig. 5); ``primary_angle_cutoff_hz``: the primary leg angle the secondary
-    leg mirrors.
+    torque derivatives of eq. (5) (60 Hz: the 2015-03 20 Hz leaves the loaded loop under-damped on
+    our plant, see ``docs/control.md``); ``primary_angle_cutoff_hz``: the primary leg angle the
+    secondary leg mirrors.
     """
 
     velocity_cutoff_hz: float = _pos()
@@ -191,7 +191,6 @@ class FilterParams(_Table):
     notch_hz: float = _pos()
     notch_zeta: float = _pos()
     torque_rate_cutoff_hz: float = _pos()
-    acceleration_cutoff_hz: float = _pos()
     primary_angle_cutoff_hz: float = _pos()
     _table = "control.filters"
 
@@ -322,7 +321,8 @@ class SeaControlParams(_Table):
     ``kp_max`` (-), ``kd_max`` (s), ``torque_threshold`` tau_th (N m, paper 80; the code's 65 is an
     option), ``schedule``: ``"logistic"`` (eq. 5) or ``"table"`` (COMMON-0315's linear lookup over
     ``table_torques`` (N m) with ``table_kp`` / ``table_kd``); ``feedforward_gain`` K_ff and
-    ``motor_inertia`` I_m (kg m^2, reflected); friction compensation a tanh(k theta_dot_motor) with
+    ``motor_inertia`` I_m (kg m^2, reflected) of the feed-forward K_ff I_m thetadd_load with the
+    *desired* load acceleration (see :mod:`atrias_pin.control.sea`); friction compensation a tanh(k theta_dot_motor) with
     ``friction_coulomb`` a (N m) and ``friction_sensitivity`` k (s/rad) per actuator, and the
     offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``.
     """
@@ -433,7 +433,7 @@ class ControlParams:
         nyquist = 0.5 / self.timing.control_dt
         f = self.filters
         for key in ("velocity_cutoff_hz", "com_average_s", "notch_hz", "torque_rate_cutoff_hz",
-                    "acceleration_cutoff_hz", "primary_angle_cutoff_hz"):
+                    "primary_angle_cutoff_hz"):
             if key == "com_average_s":
                 if f.com_average_s < self.timing.control_dt:
                     raise ControlParameterError(
