@@ -1,0 +1,196 @@
+"""Swing-leg control: joint targets of eqs. (6)-(8), cubic trajectories to the apex configuration,
+the secondary leg's mirroring and retraction, and the position PD of Fig. 6 (paper III-C2; sheet
+7e, 7f).
+
+* Targets (eqs. 7-8, :func:`atrias_pin.model.swing_leg_targets`): for a virtual-leg angle alpha*
+  (rad, from the ground ahead), the rest length l0, the trunk pitch theta and the COM-hip distance d,
+  the hip angle phi* (relative to the trunk) and leg length l*; then eq. (6) (CMU sign):
+  theta_f/b* = phi* -+ arccos(l*/2 l_s). Limits (CTRL-0315): l* in [0.4, 0.97] m, phi* in
+  [130, 230] deg, theta_f* in [85, 216] deg, theta_b* in [146, 277] deg (applied in that order; a
+  clipped segment angle changes l* and phi*, which are recomputed from the clipped pair).
+* Cubics (:class:`CubicTrajectory`): l*(t) and phi*(t) on [0, t_a] matching the initial and final
+  positions and velocities; t_a is the anticipated time to apex (at least ``min_time_to_apex``).
+* Secondary leg (:func:`mirror_leg_angle`): the paper's phi_s* = 2 pi - phi_p* mirrors the leg about
+  the trunk's centreline (Fig. 7A) -- the default, ``mirror = "trunk"``; ``"vertical"`` mirrors the
+  global angle about the vertical, gamma_s = 2 pi - gamma_p (phi_s = 2 pi - 2 theta - phi_p);
+  ``"code"`` is CTRL-0315's wiring, phi_s = 2 pi - (theta + phi_p), the global mirror sent as a
+  relative angle, which is neither mirror unless theta = 0 (it puts the secondary's global angle at
+  2 pi - gamma_p + theta). Length (:func:`secondary_leg_length`): the paper's constant 0.7 m, or
+  the code's L_p - 0.15 m clamped to [0.65, 0.80] m.
+* Position PD per segment (:class:`SwingPD`): tau = kp (theta* - theta) + kd (thetadot* - thetadot)
+  + I_r thetadd* + a sign(thetadot*) + b, then the 27 Hz notch and the torque limit; kp = 3000 N m/rad,
+  kd = 120 N m s/rad, I_r = 3.75 kg m^2, a and b per actuator (COMMON-0315).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.fourbar import swing_leg_targets
+from .filters import Notch
+from .params import SEA_ACTUATOR_NAMES, ControlParams, SwingParams, load_control_params
+
+
+# --------------------------------------------------------------------------------- targets
+def apply_leg_limits(leg_length: float, leg_angle: float, params: SwingParams,
+                     segment_length: float = 0.5):
+    """Leg length and angle limits, then the segment command limits (see the module docstring).
+    Returns (L, phi, theta_front, theta_back) in m and rad."""
+    lo, hi = params.leg_length_limits
+    L = min(max(float(leg_length), lo), hi)
+    alo, ahi = (math.radians(x) for x in params.leg_angle_deg)
+    phi = min(max(float(leg_angle), alo), ahi)
+    half = math.acos(L / (2.0 * segment_length))
+    tf, tb = phi - half, phi + half
+    flo, fhi = (math.radians(x) for x in params.front_deg)
+    blo, bhi = (math.radians(x) for x in params.back_deg)
+    tf2, tb2 = min(max(tf, flo), fhi), min(max(tb, blo), bhi)
+    if tf2 != tf or tb2 != tb:
+        rho = tb2 - tf2
+        L, phi = 2.0 * segment_length * math.cos(0.5 * rho), 0.5 * (tf2 + tb2)
+    return L, phi, tf2, tb2
+
+
+def alpha_joint_targets(alpha: float, pitch: float, params: SwingParams, rest_length: float,
+                        segment_length: float = 0.5):
+    """Eqs. (6)-(8) with the limits: (L*, phi*, theta_f*, theta_b*) for the virtual-leg angle
+    ``alpha`` (rad) at trunk pitch ``pitch`` (rad), rest length ``rest_length`` (m) and the
+    COM-hip distance ``params.com_hip_distance``."""
+    phi, L = swing_leg_targets(alpha, rest_length, pitch, params.com_hip_distance)
+    # atan2's branch cut is the leg straight down (phi = pi): measure phi in [0, 2 pi) instead
+    return apply_leg_limits(float(L), float(phi) % (2.0 * math.pi), params, segment_length)
+
+
+def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, pitch: float,
+                    params: SwingParams, rest_length: float, step: float = 1e-5):
+    """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch:
+    the chain rule with d/dalpha of eqs. (7)-(8) by central differences (step ``step`` rad;
+    truncation ~1e-10 relative). Returns ((L, Ld, Ldd), (phi, phid, phidd)), limits not applied."""
+    d = params.com_hip_distance
+    a = np.array([alpha - step, alpha, alpha + step])
+    phi, L = swing_leg_targets(a, rest_length, pitch, d)
+    phi = np.mod(phi, 2.0 * math.pi)  # continuous through the leg straight down (see above)
+    dL, dphi = (L[2] - L[0]) / (2 * step), (phi[2] - phi[0]) / (2 * step)
+    ddL = (L[2] - 2 * L[1] + L[0]) / step**2
+    ddphi = (phi[2] - 2 * phi[1] + phi[0]) / step**2
+    Lt = (float(L[1]), dL * alpha_rate, ddL * alpha_rate**2 + dL * alpha_acceleration)
+    pt = (float(phi[1]), dphi * alpha_rate, ddphi * alpha_rate**2 + dphi * alpha_acceleration)
+    return Lt, pt
+
+
+def segment_trajectory(L, Ld, Ldd, phi, phid, phidd, segment_length: float = 0.5):
+    """Eq. (6) and its time derivatives: segment angles, rates and accelerations (rad, rad/s,
+    rad/s^2) for a leg length L(t) (m) and angle phi(t) (rad). Returns ((tf, tfd, tfdd), (tb, tbd,
+    tbdd)). With c = L / 2 l_s and h = arccos c: hd = -cd / sqrt(1 - c^2),
+    hdd = -(cdd + c cd^2 / (1 - c^2)) / sqrt(1 - c^2)."""
+    c = L / (2.0 * segment_length)
+    cd, cdd = Ld / (2.0 * segment_length), Ldd / (2.0 * segment_length)
+    s = math.sqrt(max(1.0 - c * c, 1e-12))
+    h = math.acos(c)
+    hd = -cd / s
+    hdd = -(cdd + c * cd * cd / (s * s)) / s
+    return (phi - h, phid - hd, phidd - hdd), (phi + h, phid + hd, phidd + hdd)
+
+
+# --------------------------------------------------------------------------------- secondary leg
+def mirror_leg_angle(primary_leg_angle: float, pitch: float, mode: str = "trunk") -> float:
+    """The secondary leg's angle phi_s (rad, relative to the trunk) mirroring the primary's phi_p:
+    ``"trunk"`` 2 pi - phi_p (paper); ``"vertical"`` 2 pi - 2 theta - phi_p; ``"code"``
+    2 pi - (theta + phi_p) (CTRL-0315). See the module docstring."""
+    if mode == "trunk":
+        return 2.0 * math.pi - primary_leg_angle
+    if mode == "vertical":
+        return 2.0 * math.pi - 2.0 * pitch - primary_leg_angle
+    if mode == "code":
+        return 2.0 * math.pi - (pitch + primary_leg_angle)
+    raise ValueError(f"mode = {mode!r}: must be 'trunk', 'vertical' or 'code'")
+
+
+def secondary_leg_length(primary_leg_length: float, params: SwingParams) -> float:
+    """Retracted length of the mirroring secondary leg (m): the paper's constant, or the code's
+    L_p - delta clamped to ``retraction_limits``."""
+    if params.retraction == "paper":
+        return params.retracted_length
+    lo, hi = params.retraction_limits
+    return min(max(primary_leg_length - params.retraction_delta, lo), hi)
+
+
+# --------------------------------------------------------------------------------- cubics
+class CubicTrajectory:
+    """p(t) = a t^3 + b t^2 + c t + d on [0, T] with p(0) = p0, p'(0) = v0, p(T) = p1, p'(T) = v1
+    (the paper's swing cubics). ``p0`` ... may be arrays (one cubic per entry). Outside [0, T] the
+    time is clamped (before: the start; after: the end position, with the end velocity and zero
+    acceleration). ``start`` (s) is the time of t = 0."""
+
+    def __init__(self, start: float, duration: float, p0, v0, p1, v1):
+        if not (duration > 0 and math.isfinite(duration)):
+            raise ValueError(f"duration = {duration!r}: must be finite and > 0 s")
+        T = float(duration)
+        p0, v0, p1, v1 = (np.asarray(x, dtype=float) for x in (p0, v0, p1, v1))
+        self.start, self.duration = float(start), T
+        self.d, self.c = p0, v0
+        self.b = (3.0 * (p1 - p0) - (2.0 * v0 + v1) * T) / T**2
+        self.a = (2.0 * (p0 - p1) + (v0 + v1) * T) / T**3
+        self.p1, self.v1 = p1, v1
+
+    def __call__(self, time: float):
+        """(position, velocity, acceleration) at absolute ``time`` (s)."""
+        t = float(time) - self.start
+        if t >= self.duration:
+            return self.p1, self.v1, np.zeros_like(self.p1)
+        t = max(t, 0.0)
+        a, b, c, d = self.a, self.b, self.c, self.d
+        return ((a * t + b) * t + c) * t + d, (3.0 * a * t + 2.0 * b) * t + c, 6.0 * a * t + 2.0 * b
+
+
+# --------------------------------------------------------------------------------- the PD
+class SwingPD:
+    """Fig. 6 for the four segments (SEA order): position PD plus feed-forward I_r thetadd*,
+    friction compensation a sign(thetadot*) + b, the 27 Hz notch and the torque limit.
+
+    :meth:`step` with the targets (rad, rad/s, rad/s^2) and the measured angles and velocities (of
+    the segments or the motors, ``control.swing.feedback``), all arrays of 4 in SEA order, and a
+    mask ``active`` of the SEAs under position control. Returns motor torque commands (N m; zero
+    where inactive). A SEA's notch restarts at steady state when it becomes active (no transient
+    from the time it was off).
+    """
+
+    def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None):
+        self.params = params if params is not None else load_control_params()
+        p = self.params
+        self.sw = p.swing
+        self.a = np.array([p.sea.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
+        self.b = np.array([p.sea.friction_offset[n] for n in SEA_ACTUATOR_NAMES])
+        self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
+        self.was_active = [False] * 4
+        self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
+
+    def raw(self, target, target_rate, target_acceleration, angle, rate):
+        """The PD law before the notch (N m)."""
+        sw = self.sw
+        td = np.asarray(target_rate, dtype=float)
+        return (sw.kp * (np.asarray(target, dtype=float) - angle) + sw.kd * (td - rate)
+                + sw.reflected_inertia * np.asarray(target_acceleration, dtype=float)
+                + self.a * np.sign(td) + self.b)
+
+    def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
+        u = self.raw(target, target_rate, target_acceleration, np.asarray(angle, dtype=float),
+                     np.asarray(rate, dtype=float))
+        out = np.zeros(4)
+        lim = self.torque_limit
+        for i in range(4):
+            on = True if active is None else bool(active[i])
+            if on:
+                x = float(u[i])
+                if not self.was_active[i]:
+                    self.notches[i].reset(x)
+                out[i] = min(max(self.notches[i](x), -lim), lim)
+            self.was_active[i] = on
+        return out
+
+
+__all__ = ["apply_leg_limits", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
+           "mirror_leg_angle", "secondary_leg_length", "CubicTrajectory", "SwingPD"]

@@ -1,0 +1,170 @@
+"""Swing control: eqs. (6)-(8) targets against the four-bar forward kinematics, the cubics'
+boundary values, the mirrors' geometry, and the PD law."""
+
+import math
+
+import numpy as np
+import pytest
+
+from atrias_pin.control.params import load_control_params
+from atrias_pin.control.swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rates,
+                                      apply_leg_limits, mirror_leg_angle, secondary_leg_length,
+                                      segment_trajectory)
+from atrias_pin.model import foot_in_hip_frame, leg_length_and_angle, swing_leg_targets, virtual_leg
+from atrias_pin.smm import PAPER_POLICY
+
+P = load_control_params()
+SW = P.swing
+L0 = P.stance.rest_length
+D = SW.com_hip_distance
+
+
+def _to_world(x, z, pitch):
+    """A torso-frame sagittal vector (x forward, z along the trunk) in the world frame: the trunk
+    is pitched by theta (positive forward), so an angle phi from the trunk axis is phi + theta from
+    the vertical."""
+    return x * math.cos(pitch) + z * math.sin(pitch), -x * math.sin(pitch) + z * math.cos(pitch)
+
+
+def test_targets_place_the_foot_on_the_virtual_leg(rng):
+    """alpha* -> (theta_f*, theta_b*) by eqs. (6)-(8); then the foot by the four-bar forward
+    kinematics (foot_in_hip_frame), expressed relative to the COM (d above the hip along the trunk):
+    the virtual leg from the COM to that foot has angle alpha* and length l0, to 1e-9 (both a
+    direct computation and through virtual_leg). Random alpha in [1.0, 1.9] rad, pitch +-0.3 rad,
+    only draws inside the limits (checked: the limits did not act)."""
+    n = 0
+    while n < 200:
+        alpha, pitch = rng.uniform(1.0, 1.9), rng.uniform(-0.3, 0.3)
+        L, phi, tf, tb = alpha_joint_targets(alpha, pitch, SW, L0)
+        Lu, phiu = leg_length_and_angle(tf, tb)
+        raw_phi, raw_L = swing_leg_targets(alpha, L0, pitch, D)
+        if abs(float(raw_L) - L) > 0 or abs(float(raw_phi) % (2 * math.pi) - phi) > 0:
+            continue  # a limit acted
+        n += 1
+        assert float(Lu) == pytest.approx(L, abs=1e-12) and float(phiu) == pytest.approx(phi, abs=1e-12)
+        fx, fz = foot_in_hip_frame(tf, tb)
+        wx, wz = _to_world(float(fx), float(fz), pitch)
+        rx, rz = wx - D * math.sin(pitch), wz - D * math.cos(pitch)  # foot relative to the COM
+        assert math.atan2(-rz, rx) == pytest.approx(alpha, abs=1e-9)
+        assert math.hypot(rx, rz) == pytest.approx(L0, abs=1e-9)
+        a2, l2 = virtual_leg(Lu, phiu, pitch, D)
+        assert float(a2) == pytest.approx(alpha, abs=1e-9) and float(l2) == pytest.approx(L0, abs=1e-9)
+
+
+def test_limits_bound_every_command(rng):
+    for _ in range(500):
+        L, phi, tf, tb = apply_leg_limits(rng.uniform(0.1, 1.0), rng.uniform(1.5, 5.0), SW)
+        assert SW.leg_length_limits[0] - 1e-12 <= L <= SW.leg_length_limits[1] + 1e-12
+        assert math.radians(SW.front_deg[0]) - 1e-12 <= tf <= math.radians(SW.front_deg[1]) + 1e-12
+        assert math.radians(SW.back_deg[0]) - 1e-12 <= tb <= math.radians(SW.back_deg[1]) + 1e-12
+        Lc, phic = leg_length_and_angle(tf, tb)  # (L, phi) consistent with the clipped segments
+        assert float(Lc) == pytest.approx(L, abs=1e-12) and float(phic) == pytest.approx(phi, abs=1e-12)
+
+
+def test_target_rates_along_the_paper_policy():
+    """(L*, phi*) rates and accelerations for alpha*(t) (the paper's polynomial, analytic rate and
+    a central-difference acceleration) against second-order central differences in time of the
+    targets themselves (step 1e-4 s: error ~1e-7)."""
+    pitch = 0.05
+    h = 1e-4
+    for t in (0.0 + 2 * h, 0.1, 0.25):
+        a = float(PAPER_POLICY(t))
+        ad = float(PAPER_POLICY.rate(t))
+        add = (float(PAPER_POLICY.rate(t + h)) - float(PAPER_POLICY.rate(t - h))) / (2 * h)
+        (L, Ld, Ldd), (phi, phid, phidd) = alpha_leg_rates(a, ad, add, pitch, SW, L0)
+        series = [alpha_joint_targets(float(PAPER_POLICY(t + k * h)), pitch, SW, L0)[:2] for k in (-1, 0, 1)]
+        Ls, phis = np.array(series).T
+        assert Ld == pytest.approx((Ls[2] - Ls[0]) / (2 * h), abs=1e-6)
+        assert phid == pytest.approx((phis[2] - phis[0]) / (2 * h), abs=1e-6)
+        assert Ldd == pytest.approx((Ls[2] - 2 * Ls[1] + Ls[0]) / h**2, abs=1e-3)
+        assert phidd == pytest.approx((phis[2] - 2 * phis[1] + phis[0]) / h**2, abs=1e-3)
+
+
+def test_segment_trajectory_by_finite_differences():
+    """Eq. (6)'s rates and accelerations for L(t) = 0.8 + 0.1 sin 3t, phi(t) = pi + 0.3 sin 2t
+    against central differences (step 1e-5: ~1e-9 on rates, ~1e-5 on accelerations)."""
+    def leg(t):
+        return (0.8 + 0.1 * math.sin(3 * t), 0.3 * math.cos(3 * t), -0.9 * math.sin(3 * t),
+                math.pi + 0.3 * math.sin(2 * t), 0.6 * math.cos(2 * t), -1.2 * math.sin(2 * t))
+
+    h = 1e-5
+    for t in (0.1, 0.7, 1.3):
+        (tf, tfd, tfdd), (tb, tbd, tbdd) = segment_trajectory(*leg(t))
+        ang = [segment_trajectory(*leg(t + k * h)) for k in (-1, 0, 1)]
+        for i, (x, xd, xdd) in enumerate(((tf, tfd, tfdd), (tb, tbd, tbdd))):
+            s = [a[i][0] for a in ang]
+            assert xd == pytest.approx((s[2] - s[0]) / (2 * h), abs=1e-8)
+            assert xdd == pytest.approx((s[2] - 2 * s[1] + s[0]) / h**2, abs=1e-4)
+
+
+def test_cubic_boundary_values_exactly(rng):
+    """Positions and velocities at both ends equal the requested ones to round-off (1e-12), the
+    acceleration is the derivative of the velocity (central difference, 1e-6), and the cubic is
+    the unique one: numpy's polyfit through four of its points gives its coefficients back."""
+    for _ in range(50):
+        T = rng.uniform(0.05, 0.5)
+        p0, v0, p1, v1 = rng.normal(size=(4, 2))
+        c = CubicTrajectory(10.0, T, p0, v0, p1, v1)
+        x, v, _ = c(10.0)
+        np.testing.assert_allclose(x, p0, atol=1e-12)
+        np.testing.assert_allclose(v, v0, atol=1e-12)
+        x, v, _ = c(10.0 + T * (1 - 1e-15))
+        np.testing.assert_allclose(x, p1, atol=1e-12)
+        np.testing.assert_allclose(v, v1, atol=1e-10)
+        h = 1e-6
+        tm = 10.0 + 0.4 * T
+        np.testing.assert_allclose(c(tm)[2], (c(tm + h)[1] - c(tm - h)[1]) / (2 * h), atol=1e-5)
+        ts = np.linspace(0, T, 4)
+        coef = np.polyfit(ts, [c(10.0 + s)[0][0] for s in ts], 3)
+        np.testing.assert_allclose(coef, [c.a[0], c.b[0], c.c[0], c.d[0]], rtol=1e-6, atol=1e-9)
+    after = CubicTrajectory(0.0, 0.1, [1.0], [0.5], [2.0], [0.0])(0.5)
+    assert after[0][0] == 2.0 and after[2][0] == 0.0
+    with pytest.raises(ValueError):
+        CubicTrajectory(0.0, 0.0, 0, 0, 1, 0)
+
+
+def test_mirrors_are_mirrors(rng):
+    """The paper's mirror (phi_s = 2 pi - phi_p) reflects the foot about the trunk's centreline
+    (torso-frame x -> -x, same leg length); "vertical" reflects it about the vertical through the
+    hip (world x -> -x); CTRL-0315's wiring equals the trunk mirror at zero pitch and is off by the
+    pitch otherwise (global angle 2 pi - gamma_p + theta)."""
+    for _ in range(50):
+        L, phi, th = rng.uniform(0.5, 0.95), rng.uniform(np.pi - 0.5, np.pi + 0.5), rng.uniform(-0.3, 0.3)
+        half = math.acos(L)
+        fx, fz = (float(x) for x in foot_in_hip_frame(phi - half, phi + half))
+        ps = mirror_leg_angle(phi, th, "trunk")
+        mx, mz = (float(x) for x in foot_in_hip_frame(ps - half, ps + half))
+        assert (mx, mz) == pytest.approx((-fx, fz), abs=1e-12)
+        pv = mirror_leg_angle(phi, th, "vertical")
+        wx, wz = _to_world(fx, fz, th)
+        vx, vz = _to_world(*(float(x) for x in foot_in_hip_frame(pv - half, pv + half)), th)
+        assert (vx, vz) == pytest.approx((-wx, wz), abs=1e-12)
+        pc = mirror_leg_angle(phi, th, "code")
+        assert pc + th == pytest.approx(2 * np.pi - (phi + th) + th, abs=1e-12)
+    assert mirror_leg_angle(3.0, 0.0, "code") == mirror_leg_angle(3.0, 0.0, "trunk")
+
+
+def test_secondary_length():
+    assert secondary_leg_length(0.95, SW) == 0.7
+    code = P.with_(swing={"retraction": "code"}).swing
+    assert secondary_leg_length(0.90, code) == pytest.approx(0.75)
+    assert secondary_leg_length(0.99, code) == pytest.approx(0.80)
+    assert secondary_leg_length(0.70, code) == pytest.approx(0.65)
+
+
+def test_pd_law_and_notch_restart():
+    """The PD law by hand (kp 3000, kd 120, I_r 3.75, a sign(thetadot*) + b per actuator); a SEA
+    that becomes active starts its notch at steady state: a constant law passes unchanged from the
+    first tick; inactive SEAs get 0."""
+    pd = SwingPD(P)
+    tgt, rate, acc = np.full(4, 3.0), np.array([1.0, -1.0, 0.0, 2.0]), np.full(4, 10.0)
+    ang, vel = np.full(4, 2.99), np.zeros(4)
+    a = np.array([P.sea.friction_coulomb[n] for n in ("left_front", "left_back", "right_front", "right_back")])
+    b = np.array([P.sea.friction_offset[n] for n in ("left_front", "left_back", "right_front", "right_back")])
+    expected = 3000 * 0.01 + 120 * rate + 3.75 * 10.0 + a * np.sign(rate) + b
+    np.testing.assert_allclose(pd.raw(tgt, rate, acc, ang, vel), expected, rtol=1e-12)
+    out = pd.step(tgt, rate, acc, ang, vel, active=[True, True, False, False])
+    np.testing.assert_allclose(out[:2], expected[:2], rtol=1e-12)
+    assert out[2] == 0.0 and out[3] == 0.0
+    for _ in range(3):
+        np.testing.assert_allclose(pd.step(tgt, rate, acc, ang, vel)[:2], expected[:2], rtol=1e-9)
