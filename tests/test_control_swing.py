@@ -9,7 +9,7 @@ import pytest
 from atrias_pin.control.params import load_control_params
 from atrias_pin.control.swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rates,
                                       apply_leg_limits, mirror_leg_angle, secondary_leg_length,
-                                      segment_trajectory)
+                                      segment_trajectory, virtual_leg_targets)
 from atrias_pin.model import foot_in_hip_frame, leg_length_and_angle, swing_leg_targets, virtual_leg
 from atrias_pin.smm import PAPER_POLICY
 
@@ -49,6 +49,28 @@ def test_targets_place_the_foot_on_the_virtual_leg(rng):
         assert math.hypot(rx, rz) == pytest.approx(L0, abs=1e-9)
         a2, l2 = virtual_leg(Lu, phiu, pitch, D)
         assert float(a2) == pytest.approx(alpha, abs=1e-9) and float(l2) == pytest.approx(L0, abs=1e-9)
+
+
+def test_generalised_targets_reduce_to_eqs_7_8_and_place_the_contact_point(rng):
+    """virtual_leg_targets with the paper's COM offset d (sin theta, cos theta) is
+    swing_leg_targets (eqs. 7-8) to 1e-12; with a measured COM offset and a foot radius r, the leg
+    end (four-bar forward kinematics) minus (0, r) lies on the virtual leg (alpha, l0) from the COM
+    (1e-9)."""
+    for _ in range(50):
+        alpha, pitch = rng.uniform(1.0, 2.0), rng.uniform(-0.3, 0.3)
+        phi, L = virtual_leg_targets(alpha, L0, pitch, None, D)
+        phi_ref, L_ref = swing_leg_targets(alpha, L0, pitch, D)
+        assert float(L) == pytest.approx(float(L_ref), abs=1e-12)
+        assert float(phi) == pytest.approx(float(phi_ref) % (2 * math.pi), abs=1e-12)
+        offset = (rng.uniform(-0.05, 0.05), rng.uniform(0.08, 0.14))
+        r = 0.02
+        phi, L = virtual_leg_targets(alpha, L0, pitch, offset, foot_radius=r)
+        half = math.acos(float(L))
+        fx, fz = foot_in_hip_frame(float(phi) - half, float(phi) + half)
+        wx, wz = _to_world(float(fx), float(fz), pitch)
+        cx, cz = wx - offset[0], wz - r - offset[1]  # contact point relative to the COM
+        assert math.atan2(-cz, cx) == pytest.approx(alpha, abs=1e-9)
+        assert math.hypot(cx, cz) == pytest.approx(L0, abs=1e-9)
 
 
 def test_limits_bound_every_command(rng):

@@ -50,7 +50,10 @@ class LegEstimate:
     y up). ``spring_torque_front`` / ``_back``: tau = k_sea (theta_m - theta_l) of the two SEAs;
     ``grf`` / ``grf_filtered``: the leg-line GRF estimate (x, y) raw and low-passed;
     ``grf_statics``: -J^-T tau (massless leg, hip torque included); ``foot`` / ``foot_velocity``:
-    the foot's sagittal position (m) and velocity (m/s) from the model's kinematics.
+    the foot's sagittal position (m) and velocity (m/s) from the model's kinematics (the foot
+    sphere's centre); ``foot_contact``: its lowest point, where it touches flat ground (the centre
+    minus the foot radius, vertically); ``com_offset``: the COM relative to the hip (m), with the
+    hip at foot - L (sin gamma, cos gamma) (the leg in the sagittal plane).
     """
 
     theta_front: float = 0.0
@@ -70,6 +73,8 @@ class LegEstimate:
     grf_statics: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    foot_contact: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    com_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass
@@ -146,6 +151,7 @@ class StateEstimator:
         self.model = robot.model
         self.data = robot.model.createData()
         self.segment_length = float(robot.params.geometry.segment_length)
+        self.foot_radius = float(robot.params.geometry.foot_radius)
         k = spring_stiffness if spring_stiffness is not None else default_spring_stiffness()
         self.k_sea = np.array([k[a] for a in SEA_ACTUATOR_NAMES])
         # channel indices
@@ -242,6 +248,9 @@ class StateEstimator:
             a2, g2, _ = _angle_derivatives(p)
             leg.foot = np.array([R * a2, p[2]])
             leg.foot_velocity = np.array([R * (g2[0] * pv[0] + g2[1] * pv[1]), pv[2]])
+            leg.foot_contact = np.array([leg.foot[0], leg.foot[1] - self.foot_radius])
+            g = leg.leg_angle_global
+            leg.com_offset = e.com - (leg.foot - leg.leg_length * np.array([math.sin(g), math.cos(g)]))
         return e
 
 

@@ -370,7 +370,9 @@ class SwingParams(_Table):
     ``retraction_limits``); ``mirror``: ``"trunk"`` (paper: phi_s = 2 pi - phi_p, a mirror about the
     trunk centreline), ``"vertical"`` (gamma_s = 2 pi - gamma_p, a mirror about the vertical) or
     ``"code"`` (phi_s = 2 pi - (theta + phi_p), as CTRL-0315 wires it). ``min_time_to_apex`` (s):
-    the shortest cubic the swing plans.
+    the shortest cubic the swing plans. While the primary leg is in stance the secondary moves to
+    the apex configuration's leg angle over ``prepare_time`` (s) at the length ``prepare_length``
+    (m) (CTRL-0315's "move to apex target": 0.35 s, 0.8 m, which keeps the foot off the ground).
     """
 
     kp: float = _nonneg()
@@ -388,6 +390,8 @@ class SwingParams(_Table):
     retraction_limits: tuple[float, float] = _interval(0.0, 1.0)
     mirror: str = _choice("trunk", "vertical", "code")
     min_time_to_apex: float = _pos()
+    prepare_time: float = _pos()
+    prepare_length: float = _in(0.0, 1.0, lo_open=True)
     _table = "control.swing"
 
 
@@ -407,10 +411,24 @@ class LateralParams(_Table):
     _table = "control.lateral"
 
 
+@dataclass(frozen=True, kw_only=True)
+class HopParams(_Table):
+    """The ``hop`` mode of the running controller (paper IV-B: virtual-spring hopping "with a
+    basic leg placement strategy"): the target apex height ``apex_height`` (m; the hardware's
+    1.091 m) sets the energy target m g y (no forward speed); the foot is placed by Raibert's rule
+    x_foot - x_com = v T_s / 2 + ``placement_gain`` (v - ``desired_speed``) with T_s the last stance
+    duration (CTRL-0315's Raibert hopping, k_placement 0.2)."""
+
+    apex_height: float = _pos()
+    placement_gain: float = _nonneg()
+    desired_speed: float = _in(-5.0, 5.0)
+    _table = "control.hop"
+
+
 _TABLES: dict[str, type] = {
     "timing": TimingParams, "filters": FilterParams, "contact": ContactParams, "energy": EnergyParams,
     "stance": StanceParams, "lumped": LumpedModelParams, "distribution": DistributionParams,
-    "sea": SeaControlParams, "swing": SwingParams, "lateral": LateralParams,
+    "sea": SeaControlParams, "swing": SwingParams, "lateral": LateralParams, "hop": HopParams,
 }
 
 
@@ -428,6 +446,7 @@ class ControlParams:
     sea: SeaControlParams
     swing: SwingParams
     lateral: LateralParams
+    hop: HopParams
 
     def __post_init__(self) -> None:
         nyquist = 0.5 / self.timing.control_dt
@@ -494,5 +513,5 @@ def load_control_params(preset: str | Path = "paper", torque_limit: float | None
 
 __all__ = ["ControlParameterError", "ControlParams", "TimingParams", "FilterParams", "ContactParams",
            "EnergyParams", "StanceParams", "LumpedModelParams", "DistributionParams",
-           "SeaControlParams", "SwingParams", "LateralParams", "control_params_from_dict",
+           "SeaControlParams", "SwingParams", "LateralParams", "HopParams", "control_params_from_dict",
            "load_control_params", "SEA_ACTUATOR_NAMES"]

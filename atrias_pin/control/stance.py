@@ -1,8 +1,8 @@
 """Stance control: the virtual spring-mass leg with energy and trunk regulation, mapped to segment
 torques by the inverse dynamics of eq. (4) and the torque distribution (paper II, III-B; sheet 7d).
 
-Per tick for the stance leg (all in the sagittal frame, x forward, y up; the foot is the model's
-foot point, the COM the robot's):
+Per tick for the stance leg (all in the sagittal frame, x forward, y up; the foot is the contact
+point of the model's foot sphere, the COM the robot's):
 
 1. Virtual spring (eq. 1): GRF_s = k (l0 - l_v) (COM - foot)/l_v, l_v = |COM - foot|. A spring leg
    cannot pull on the ground: the force is clamped at zero for l_v > l0 (the SMM takes off there).
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.stance import solve_stance_inverse_dynamics, stance_kkt, stance_terms
+from ..model.stance import stance_kkt, stance_terms
 from .distribution import StanceQP, distribute_segment_torques
 from .params import ControlParams, LumpedModelParams, StanceParams, load_control_params
 
@@ -212,14 +212,17 @@ class StanceController:
             r = self.qp.solve(terms, grf, self.torque_limit)
             saturated = bool(np.max(np.abs(r.tau)) >= self.torque_limit * (1 - 1e-9))
             return r.tau_target, r.tau, r.force, saturated
-        tau_star = solve_stance_inverse_dynamics(terms, grf).tau
+        K, rhs0, B = stance_kkt(terms)
+        # eq. (4) solved directly (solve_stance_inverse_dynamics also checks the condition number
+        # with an SVD, ~50 us a tick; the leg-length limit keeps the stance leg off the straight-leg
+        # singularity)
+        tau_star = np.linalg.solve(K, rhs0 + B @ np.asarray(grf, dtype=float))[5:]
         dist = self.params.distribution
         d = distribute_segment_torques(float(tau_star[0]), float(tau_star[1]), self.torque_limit,
                                        dist.hip_weight, dist.leg_force_weight)
         tau = np.array([d.tau_front, d.tau_back])
         achieved = np.asarray(grf, dtype=float)
         if d.saturated:  # the GRF the distributed torques produce (eq. (4) solved for F)
-            K, rhs0, B = stance_kkt(terms)
             # K z = rhs0 + B F with tau known: unknowns (ydd, F); 7 equations, 7 unknowns
             A = np.zeros((7, 7))
             A[:, :5] = K[:, :5]
@@ -233,7 +236,7 @@ class StanceController:
         and the energy error dE = E_sys - E (J)."""
         leg = estimate.legs[side]
         grf, grf_s, k, thdd, rot, lv, lvd = self.target_grf(
-            estimate.com, leg.foot, estimate.com_velocity, leg.foot_velocity, estimate.torso_pitch,
+            estimate.com, leg.foot_contact, estimate.com_velocity, leg.foot_velocity, estimate.torso_pitch,
             estimate.torso_pitch_rate, energy_error)
         t = self.terms(estimate, side)
         tau_star, tau, achieved, sat = self.torques(t, grf)

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.fourbar import swing_leg_targets
 from .filters import Notch
 from .params import SEA_ACTUATOR_NAMES, ControlParams, SwingParams, load_control_params
 
@@ -54,25 +53,51 @@ def apply_leg_limits(leg_length: float, leg_angle: float, params: SwingParams,
     return L, phi, tf2, tb2
 
 
+def virtual_leg_targets(alpha, rest_length: float, pitch: float, com_offset=None,
+                        com_hip_distance: float = 0.1, foot_radius: float = 0.0):
+    """Eqs. (7)-(8), generalised: hip angle phi* (rad, relative to the trunk, in [0, 2 pi)) and leg
+    length l* (m) that put the foot's contact point on the virtual leg of angle ``alpha`` (rad, from
+    the ground ahead) and length ``rest_length`` from the COM.
+
+    ``com_offset`` (x, y): the COM relative to the hip in the sagittal frame (m); None gives the
+    paper's d (sin theta, cos theta) with d = ``com_hip_distance`` (then this is exactly
+    :func:`atrias_pin.model.swing_leg_targets`). ``foot_radius`` r (m): the contact point lies r below
+    the leg's end (the foot sphere's centre, which the four-bar places), so the end is put at
+    contact + (0, r). Vectorised over ``alpha``.
+    """
+    a = np.asarray(alpha, dtype=float)
+    if com_offset is None:
+        ox, oy = com_hip_distance * math.sin(pitch), com_hip_distance * math.cos(pitch)
+    else:
+        ox, oy = float(com_offset[0]), float(com_offset[1])
+    fx = ox + rest_length * np.cos(a)  # leg end relative to the hip
+    fy = oy - rest_length * np.sin(a) + foot_radius
+    length = np.hypot(fx, fy)
+    gamma = np.arctan2(fx, fy)  # foot - hip = L (sin gamma, cos gamma)
+    phi = np.mod(gamma - pitch, 2.0 * math.pi)  # atan2's cut would be the leg straight down
+    return phi, length
+
+
 def alpha_joint_targets(alpha: float, pitch: float, params: SwingParams, rest_length: float,
-                        segment_length: float = 0.5):
+                        segment_length: float = 0.5, com_offset=None, foot_radius: float = 0.0):
     """Eqs. (6)-(8) with the limits: (L*, phi*, theta_f*, theta_b*) for the virtual-leg angle
-    ``alpha`` (rad) at trunk pitch ``pitch`` (rad), rest length ``rest_length`` (m) and the
-    COM-hip distance ``params.com_hip_distance``."""
-    phi, L = swing_leg_targets(alpha, rest_length, pitch, params.com_hip_distance)
-    # atan2's branch cut is the leg straight down (phi = pi): measure phi in [0, 2 pi) instead
-    return apply_leg_limits(float(L), float(phi) % (2.0 * math.pi), params, segment_length)
+    ``alpha`` (rad) at trunk pitch ``pitch`` (rad) and rest length ``rest_length`` (m); the COM
+    relative to the hip is ``com_offset`` or d (sin theta, cos theta) with d =
+    ``params.com_hip_distance`` (see :func:`virtual_leg_targets`)."""
+    phi, L = virtual_leg_targets(alpha, rest_length, pitch, com_offset, params.com_hip_distance,
+                                 foot_radius)
+    return apply_leg_limits(float(L), float(phi), params, segment_length)
 
 
 def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, pitch: float,
-                    params: SwingParams, rest_length: float, step: float = 1e-5):
-    """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch:
-    the chain rule with d/dalpha of eqs. (7)-(8) by central differences (step ``step`` rad;
-    truncation ~1e-10 relative). Returns ((L, Ld, Ldd), (phi, phid, phidd)), limits not applied."""
-    d = params.com_hip_distance
+                    params: SwingParams, rest_length: float, step: float = 1e-5, com_offset=None,
+                    foot_radius: float = 0.0):
+    """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch and
+    COM offset: the chain rule with d/dalpha of :func:`virtual_leg_targets` by central differences
+    (step ``step`` rad; truncation ~1e-10 relative). Returns ((L, Ld, Ldd), (phi, phid, phidd)),
+    limits not applied."""
     a = np.array([alpha - step, alpha, alpha + step])
-    phi, L = swing_leg_targets(a, rest_length, pitch, d)
-    phi = np.mod(phi, 2.0 * math.pi)  # continuous through the leg straight down (see above)
+    phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius)
     dL, dphi = (L[2] - L[0]) / (2 * step), (phi[2] - phi[0]) / (2 * step)
     ddL = (L[2] - 2 * L[1] + L[0]) / step**2
     ddphi = (phi[2] - 2 * phi[1] + phi[0]) / step**2
@@ -192,5 +217,5 @@ class SwingPD:
         return out
 
 
-__all__ = ["apply_leg_limits", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
+__all__ = ["apply_leg_limits", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
            "mirror_leg_angle", "secondary_leg_length", "CubicTrajectory", "SwingPD"]

@@ -83,37 +83,25 @@ class ComState:
 def robot_com_world(robot, q, v=None, a=None):
     """World position, velocity and acceleration of the robot COM (torso subtree).
 
-    Runs forward kinematics with (q, v, a) and sums the bodies of the subtree. ``v``/``a`` None gives
-    None for the rate(s). With ``a = 0`` the acceleration is the drift (velocity-product) term.
+    Pinocchio's ``centerOfMass`` with subtree COMs (it runs the forward kinematics with (q, v, a) on
+    ``robot.data``); the subtree's COM quantities are expressed in its root joint's frame and are
+    rotated to the world here. ``v``/``a`` None gives None for the rate(s). With ``a = 0`` the
+    acceleration is the drift (velocity-product) term.
     """
     model, data = robot.model, robot.data
     if v is None:
-        pin.forwardKinematics(model, data, q)
+        pin.centerOfMass(model, data, q, True)
     elif a is None:
-        pin.forwardKinematics(model, data, q, v)
+        pin.centerOfMass(model, data, q, v, True)
     else:
-        pin.forwardKinematics(model, data, q, v, a)
-    total = 0.0
-    pos = np.zeros(3)
-    vel = np.zeros(3)
-    acc = np.zeros(3)
-    for i in model.subtrees[robot_root_joint(robot)]:
-        inertia = model.inertias[i]
-        m = inertia.mass
-        if m == 0.0:
-            continue
-        c = inertia.lever
-        rot = data.oMi[i].rotation
-        total += m
-        pos += m * data.oMi[i].act(c)
-        if v is not None:
-            w, lin = data.v[i].angular, data.v[i].linear
-            vc = lin + np.cross(w, c)
-            vel += m * (rot @ vc)
-            if a is not None:
-                acc += m * (rot @ (data.a[i].linear + np.cross(data.a[i].angular, c) + np.cross(w, vc)))
-    return pos / total, (vel / total if v is not None else None), \
-        (acc / total if a is not None else None)
+        pin.centerOfMass(model, data, q, v, a, True)
+    root = robot_root_joint(robot)
+    oMr = data.oMi[root]
+    rot = oMr.rotation
+    pos = oMr.act(data.com[root])
+    vel = rot @ data.vcom[root] if v is not None else None
+    acc = rot @ data.acom[root] if a is not None else None
+    return pos, vel, acc
 
 
 def com_state(robot, q, v=None) -> ComState:

@@ -1,0 +1,321 @@
+"""The paper's running controller (sections II-III) composed from the blocks of
+:mod:`atrias_pin.control`: estimation, the contact state machine per leg, leg roles, stance control
+(eqs. 1-4 and the torque distribution), swing control (eqs. 6-8, cubics, mirroring), the SEA torque
+loop (eq. 5) and the abduction PD.
+
+Roles (Fig. 1): the *primary* leg tracks the spring-mass model, the *secondary* leg is only in
+swing. The roles switch when the primary leaves stance (its take-off event). At that event the
+take-off energy E and the apex time are sampled (III-D2, III-D3) and the new primary plans a cubic
+from its state to the apex configuration alpha*(0), arriving at the predicted apex; after the apex
+it follows alpha*(t - t_apex). The secondary mirrors the primary (retracted) while both are in
+swing, and moves to the apex configuration's leg angle (at ``prepare_length``) while the primary is
+in stance. A secondary that is loaded while the primary is in swing (it landed first) becomes the
+primary: the paper does not say; this keeps the roles consistent with the contacts.
+
+Modes: ``"run"`` (the paper's policy, E_sys target), ``"hop"`` (virtual-spring hopping, paper IV-B:
+energy target m g y_hop at zero speed, Raibert placement, ``[control.hop]``), ``"stand"`` (the
+:class:`~atrias_pin.control.StandingController`'s torques through the SEA loop).
+
+Before the first take-off there is no take-off energy: E is the instantaneous estimate, so that the
+energy regulation of eq. (2) can pump the robot from standing into its first flight.
+
+Lateral (abduction) control: a PD to ``flight_angle_deg`` with CTRL-0315's gains, clamped to
+``max_torque`` (its gravity compensation and stance feed-forward, whose sign convention we could not
+map to ours, are left out).
+
+Actuators: with ``actuators="sea"`` (default) stance torques go through the SEA loop and swing
+targets through the position PD, both as motor torques; with ``"ideal"`` the stance torques are the
+command (torque sources on the segments) and the swing PD's output too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
+from ..model.urdf import SIDES
+from ..model.wholebody import effective_point_mass
+from ..smm.policies import PAPER_POLICY
+from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
+from .estimation import StateEstimator, TakeoffEnergy
+from .filters import LowPass
+from .params import ControlParams, load_control_params
+from .sea import SeaTorqueLoop
+from .stance import StanceController
+from .standing import StandingController
+from .swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rates, apply_leg_limits,
+                    mirror_leg_angle, secondary_leg_length, segment_trajectory)
+
+MODES = ("stand", "hop", "run")
+_CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
+_SEA = {"left": (0, 1), "right": (2, 3)}  # (front, back) indices in ACTUATORS
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+class RunningController:
+    """The paper's controller behind the :class:`~atrias_pin.interface.Controller` protocol.
+
+    ``robot``: the model; ``params``: :class:`ControlParams` (default: the ``paper`` preset);
+    ``mode``: ``"run"``, ``"hop"`` or ``"stand"``; ``policy``: alpha*(t) (default the paper's
+    polynomial, :data:`atrias_pin.smm.PAPER_POLICY`; callable with a ``rate`` method or not);
+    ``torque_limit`` (N m): the run's sagittal limit; ``actuators``: ``"sea"`` or ``"ideal"``;
+    ``primary``: the side that starts as primary.
+    """
+
+    name = "running"
+
+    def __init__(self, robot, params: ControlParams | None = None, mode: str = "run", policy=None,
+                 torque_limit: float | None = None, actuators: str = "sea", primary: str = "left"):
+        if mode not in MODES:
+            raise ValueError(f"mode = {mode!r}: must be one of {list(MODES)}")
+        if actuators not in ("sea", "ideal"):
+            raise ValueError(f"actuators = {actuators!r}: must be 'sea' or 'ideal'")
+        if primary not in SIDES:
+            raise ValueError(f"primary = {primary!r}: must be one of {SIDES}")
+        self.robot = robot
+        self.params = params if params is not None else load_control_params()
+        p = self.params
+        self.mode, self.actuators, self.first_primary = mode, actuators, primary
+        self.policy = policy if policy is not None else PAPER_POLICY
+        self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
+        self.dt = p.timing.control_dt
+        self.ls = float(robot.params.geometry.segment_length)
+        self.foot_radius = float(robot.params.geometry.foot_radius)
+        self.estimator = StateEstimator(robot, p)
+        self.contacts = {s: ContactStateMachine(p.contact, s) for s in SIDES}
+        if p.energy.point_mass == "model":
+            pm = effective_point_mass(robot)
+            mass, gravity = pm.mass, pm.gravity
+        else:
+            mass, gravity = p.energy.mass, p.energy.gravity
+        self.energy = TakeoffEnergy(mass, gravity)
+        self.target_energy = (p.energy.target_energy if mode == "run"
+                              else mass * gravity * p.hop.apex_height)
+        self.stance = StanceController(robot, p, self.torque_limit)
+        self.sea = SeaTorqueLoop(p, self.torque_limit)
+        self.swing_pd = SwingPD(p, self.torque_limit)
+        self.standing = StandingController(control_dt=self.dt) if mode == "stand" else None
+        self.primary_filter = LowPass(p.filters.primary_angle_cutoff_hz, self.dt)
+        self._signals: dict[str, float] = {}
+        self.events: list = []
+
+    # ------------------------------------------------------------------------------ protocol
+    def reset(self, measurement: Measurement) -> None:
+        e = self.estimator.reset(measurement)
+        t = measurement.time
+        self.primary = self.first_primary
+        for s in SIDES:
+            fy = e.legs[s].grf_filtered[1]
+            c = self.contacts[s]
+            phase = (ContactPhase.LOCKED if fy > c.f_loaded else
+                     ContactPhase.TOUCHDOWN if fy > c.f_touchdown else ContactPhase.FLIGHT)
+            c.reset(phase, t)
+        self.energy = TakeoffEnergy(self.energy.mass, self.energy.gravity)
+        self.apex_time = float("nan")
+        self.last_stance_duration = 0.2
+        self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
+        self.prepare_plan: CubicTrajectory | None = None
+        self.primary_filter.reset(e.legs[self.primary].leg_angle)
+        self.sea.reset(e.spring_torques, e.spring_torques)
+        self.events = []
+        if self.standing is not None:
+            self.standing.reset(measurement)
+        for s in SIDES:  # a leg starting in the air plans its way to the apex configuration
+            if not self.contacts[s].in_stance:
+                self._plan_to_apex(s, e, t)
+
+    def step(self, measurement: Measurement) -> Command:
+        e = self.estimator.update(measurement)
+        t = measurement.time
+        sig = self._signals
+        if self.mode == "stand":
+            c = self.standing.step(measurement)
+            tau = self._sea_command(c.torques[:4].copy(), e, np.ones(4, dtype=bool))
+            return Command(np.concatenate([tau, c.torques[4:]]))
+        self.events = []
+        for s in SIDES:
+            leg = e.legs[s]
+            self.contacts[s].update(t, leg.grf_filtered[1], leg.leg_length, leg.leg_length_rate)
+            self.events += self.contacts[s].events
+        prim, sec = self.primary, _other(self.primary)
+        cp = self.contacts[prim]
+        for ev in cp.events:
+            if ev.kind == "touchdown":
+                self._touchdown_time = t
+            if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
+                vx, vy = e.com_velocity_average
+                self.energy.sample(t, float(vx), float(vy), float(e.com[1]))
+                self.apex_time = self.energy.apex_time
+                td = getattr(self, "_touchdown_time", None)
+                if td is not None:
+                    self.last_stance_duration = max(t - td, 0.05)
+                self.primary = prim = sec
+                sec = _other(prim)
+                self._plan_to_apex(prim, e, t)
+                self.primary_filter.reset(e.legs[prim].leg_angle)
+        if not self.contacts[prim].in_stance and self.contacts[sec].in_stance \
+                and self.contacts[sec].phase is not ContactPhase.TOUCHDOWN:
+            self.primary = prim = sec  # the secondary carries the robot: it is the stance leg
+            sec = _other(prim)
+        # --- energy error: take-off energy (or, before the first take-off, the current one)
+        E = self.energy.energy
+        if not math.isfinite(E):
+            E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
+                                      float(e.com[1]))
+        dE = self.target_energy - E
+        tau = np.zeros(4)
+        stance_mask = np.zeros(4, dtype=bool)
+        swing_targets = np.zeros((3, 4))
+        swing_mask = np.zeros(4, dtype=bool)
+        alpha_star = float("nan")
+        out = None
+        # --- primary leg
+        if self.contacts[prim].in_stance:
+            out = self.stance.step(e, prim, dE)
+            i, j = _SEA[prim]
+            tau[i], tau[j] = out.tau
+            stance_mask[[i, j]] = True
+            self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
+        else:
+            self.prepare_plan = None
+            L, phi, alpha_star = self._primary_swing_targets(prim, e, t)
+            self._set_targets(swing_targets, swing_mask, prim, L, phi)
+        # --- secondary leg
+        if self.contacts[prim].in_stance and self.prepare_plan is not None:
+            (L, phi), (Ld, phid), (Ldd, phidd) = (np.asarray(x) for x in self.prepare_plan(t))
+            self._set_targets(swing_targets, swing_mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
+        else:
+            phi_p = self.primary_filter(e.legs[prim].leg_angle)
+            phi_s = mirror_leg_angle(phi_p, e.torso_pitch, self.params.swing.mirror)
+            Ls = secondary_leg_length(e.legs[prim].leg_length, self.params.swing)
+            rate = -e.legs[prim].leg_angle_rate if self.params.swing.mirror == "trunk" else 0.0
+            self._set_targets(swing_targets, swing_mask, sec, (Ls, 0.0, 0.0), (phi_s, rate, 0.0))
+        # --- actuators
+        cmd = np.zeros(len(ACTUATORS))
+        pos, vel = e.positions, e.velocities
+        fb = self.estimator.segment_ch if self.params.swing.feedback == "segment" else self.estimator.motor_ch
+        u_swing = self.swing_pd.step(swing_targets[0], swing_targets[1], swing_targets[2], pos[fb], vel[fb],
+                                     swing_mask)
+        u_stance = self._sea_command(tau, e, stance_mask)
+        cmd[:4] = np.where(stance_mask, u_stance, u_swing)
+        lat = self.params.lateral
+        lo, hi = (math.radians(x) for x in lat.target_limits_deg)
+        target = min(max(math.radians(lat.flight_angle_deg), lo), hi)
+        for k, s in ((4, "left"), (5, "right")):
+            ch = _CH[f"{s}_hip_abduction"]
+            u = lat.kp * (target - pos[ch]) - lat.kd * vel[ch]
+            cmd[k] = min(max(u, -lat.max_torque), lat.max_torque)
+        # --- signals
+        sig["time"] = t
+        sig["energy"] = E
+        sig["energy_error"] = dE
+        sig["apex_time"] = self.apex_time
+        sig["alpha_star"] = alpha_star
+        pl = e.legs[prim]
+        r = e.com - pl.foot_contact
+        sig["alpha"] = math.atan2(r[1], -r[0])
+        sig["primary"] = 0.0 if prim == "left" else 1.0
+        sig["stiffness"] = out.stiffness if out is not None else float("nan")
+        sig["pitch_acceleration_target"] = out.pitch_acceleration if out is not None else float("nan")
+        sig["rotation"] = out.rotation if out is not None else float("nan")
+        sig["saturated"] = float(out.saturated) if out is not None else 0.0
+        for n, key in enumerate(("x", "y")):
+            sig[f"grf_target.{key}"] = out.grf_target[n] if out is not None else 0.0
+        for s in SIDES:
+            leg = e.legs[s]
+            sig[f"{s}.phase"] = float(PHASE_CODES[self.contacts[s].phase])
+            sig[f"{s}.role"] = 1.0 if s == prim else 0.0
+            sig[f"{s}.grf_est.x"] = float(leg.grf_filtered[0])
+            sig[f"{s}.grf_est.y"] = float(leg.grf_filtered[1])
+            sig[f"{s}.leg_length"] = leg.leg_length
+        for n, a in enumerate(ACTUATORS[:4]):
+            sig[f"{a}.tau_star"] = float(tau[n]) if stance_mask[n] else float("nan")
+            sig[f"{a}.tau_meas"] = float(e.spring_torques[n])
+        return Command(cmd)
+
+    def signals(self) -> dict[str, float]:
+        return dict(self._signals)
+
+    # ------------------------------------------------------------------------------ helpers
+    def _sea_command(self, desired, e, mask) -> np.ndarray:
+        if self.actuators == "ideal":
+            return np.clip(desired, -self.torque_limit, self.torque_limit)
+        des = np.where(mask, desired, e.spring_torques)
+        return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch])
+
+    def _set_targets(self, targets, mask, side, L, phi):
+        (Lv, Ld, Ldd), (pv, pd, pdd) = L, phi
+        Lc, pc, _, _ = apply_leg_limits(float(Lv), float(pv), self.params.swing, self.ls)
+        (tf, tfd, tfdd), (tb, tbd, tbdd) = segment_trajectory(Lc, float(Ld), float(Ldd), pc, float(pd),
+                                                              float(pdd), self.ls)
+        i, j = _SEA[side]
+        targets[:, i] = (tf, tfd, tfdd)
+        targets[:, j] = (tb, tbd, tbdd)
+        mask[[i, j]] = True
+
+    def _alpha(self, t_policy: float):
+        """alpha*, its rate and acceleration at ``t_policy`` s after apex (hop: Raibert placement)."""
+        if self.mode == "hop":
+            e = self.estimator.estimate
+            hop = self.params.hop
+            v = float(e.com_velocity_average[0])
+            x_foot = v * self.last_stance_duration / 2.0 + hop.placement_gain * (v - hop.desired_speed)
+            l0 = self.params.stance.rest_length
+            return math.acos(min(max(x_foot / l0, -0.9), 0.9)), 0.0, 0.0
+        t = max(t_policy, 0.0)
+        a = float(self.policy(t))
+        rate = getattr(self.policy, "rate", None)
+        if rate is None:
+            h = 1e-4
+            ad = (float(self.policy(t + h)) - float(self.policy(max(t - h, 0.0)))) / (h + min(h, t))
+            return a, ad, 0.0
+        ad = float(rate(t))
+        h = 1e-4
+        add = (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
+        return a, ad, add
+
+    def _leg_rates(self, side, e, a, ad, add):
+        """(L*, phi*) with rates for alpha* on ``side``: the contact point on the virtual leg from
+        the model's COM (its measured offset from the hip), see swing.virtual_leg_targets."""
+        return alpha_leg_rates(a, ad, add, e.torso_pitch, self.params.swing, self.params.stance.rest_length,
+                               com_offset=e.legs[side].com_offset, foot_radius=self.foot_radius)
+
+    def _apex_target(self, side, e):
+        a, ad, add = self._alpha(0.0)
+        (L, Ld, _), (phi, phid, _) = self._leg_rates(side, e, a, ad, add)
+        return a, L, Ld, phi, phid
+
+    def _plan_to_apex(self, side, e, t):
+        leg = e.legs[side]
+        _, L, Ld, phi, phid = self._apex_target(side, e)
+        ta = self.apex_time - t if math.isfinite(self.apex_time) else 0.2
+        ta = max(ta, self.params.swing.min_time_to_apex)
+        self.plans[side] = CubicTrajectory(t, ta, [leg.leg_length, leg.leg_angle],
+                                           [leg.leg_length_rate, leg.leg_angle_rate], [L, phi], [Ld, phid])
+
+    def _plan_prepare(self, side, e, t):
+        leg = e.legs[side]
+        _, _, _, phi, _ = self._apex_target(side, e)
+        return CubicTrajectory(t, self.params.swing.prepare_time, [leg.leg_length, leg.leg_angle],
+                               [leg.leg_length_rate, leg.leg_angle_rate],
+                               [self.params.swing.prepare_length, phi], [0.0, 0.0])
+
+    def _primary_swing_targets(self, side, e, t):
+        """((L, Ld, Ldd), (phi, phid, phidd), alpha*) for the primary leg in swing."""
+        plan = self.plans.get(side)
+        before_apex = (not math.isfinite(self.apex_time)) or t < self.apex_time
+        if before_apex and plan is not None and t < plan.start + plan.duration:
+            (L, phi), (Ld, phid), (Ldd, phidd) = (np.asarray(x) for x in plan(t))
+            return (L, Ld, Ldd), (phi, phid, phidd), self._alpha(0.0)[0]
+        tp = t - self.apex_time if math.isfinite(self.apex_time) else 0.0
+        a, ad, add = self._alpha(tp)
+        (L, Ld, Ldd), (phi, phid, phidd) = self._leg_rates(side, e, a, ad, add)
+        return (L, Ld, Ldd), (phi, phid, phidd), a
+
+
+__all__ = ["RunningController", "MODES"]
