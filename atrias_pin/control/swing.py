@@ -2,9 +2,11 @@
 the secondary leg's mirroring and retraction, and the position PD of Fig. 6 (paper III-C2; sheet
 7e, 7f).
 
-* Targets (eqs. 7-8, :func:`atrias_pin.model.swing_leg_targets`): for a virtual-leg angle alpha*
-  (rad, from the ground ahead), the rest length l0, the trunk pitch theta and the COM-hip distance d,
-  the hip angle phi* (relative to the trunk) and leg length l*; then eq. (6) (CMU sign):
+* Targets (eqs. 7-8, :func:`virtual_leg_targets`, which is :func:`atrias_pin.model.swing_leg_targets`
+  for the paper's COM offset d (sin theta, cos theta), and takes a measured COM offset and the foot
+  radius too): for a virtual-leg angle alpha* (rad, from the ground ahead), the rest length l0, the
+  trunk pitch theta and the COM position relative to the hip, the hip angle phi* (relative to the
+  trunk) and leg length l*; then eq. (6) (CMU sign):
   theta_f/b* = phi* -+ arccos(l*/2 l_s). Limits (CTRL-0315): l* in [0.4, 0.97] m, phi* in
   [130, 230] deg, theta_f* in [85, 216] deg, theta_b* in [146, 277] deg (applied in that order; a
   clipped segment angle changes l* and phi*, which are recomputed from the clipped pair).
