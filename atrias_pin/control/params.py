@@ -18,7 +18,6 @@ from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import AtriasValueError
 from ..interface import ACTUATORS
 from ..model.params import ParameterError, load_preset_dict
 
@@ -26,7 +25,7 @@ from ..model.params import ParameterError, load_preset_dict
 SEA_ACTUATOR_NAMES: tuple[str, ...] = ACTUATORS[:4]
 
 
-class ControlParameterError(AtriasValueError, ParameterError):
+class ControlParameterError(ParameterError):
     """A control parameter is missing, unknown, non-finite or outside its allowed range.
 
     The message names the key (``control.<table>.<name>``), the value and the allowed range.

@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .._validate import as_vector, instance_of
+from .._validate import as_vector
+from ..errors import AtriasTypeError
 from .errors import ModelInputError
 from .wholebody import (LWA, _sagittal_point, check_q, check_robot, check_side, check_v,
                         counterweight_force, robot_com_world, robot_root_joint, sagittal_jacobian)
@@ -187,6 +188,21 @@ def stance_kkt(terms: StanceTerms):
     return K, rhs0, B
 
 
+_TERM_SHAPES = {"M": (5, 5), "h": (5,), "J": (2, 5), "Jdot_v": (2,), "S": (5, 2)}
+
+
+def _check_terms(terms) -> None:
+    """``terms`` must carry eq. (4)'s arrays with their shapes (duck-typed)."""
+    missing = [n for n in _TERM_SHAPES if not hasattr(terms, n)]
+    if missing:
+        raise AtriasTypeError(f"terms = {type(terms).__name__}: has no {', '.join(missing)}; must be "
+                              "the StanceTerms of stance_terms(robot, q, v, side) or an object with "
+                              "M (5x5), h (5), J (2x5), Jdot_v (2) and S (5x2)")
+    for name, shape in _TERM_SHAPES.items():
+        if np.shape(getattr(terms, name)) != shape:
+            raise ModelInputError(f"terms.{name}: shape {np.shape(getattr(terms, name))}; must be {shape}")
+
+
 def solve_stance_inverse_dynamics(terms: StanceTerms, force) -> StanceSolution:
     """Solve eq. (4) as written for the GRF ``force`` = [F_x, F_z] (N, sagittal frame, on the foot).
 
@@ -194,9 +210,10 @@ def solve_stance_inverse_dynamics(terms: StanceTerms, force) -> StanceSolution:
     held still. Raises :class:`~atrias_pin.model.errors.ModelInputError` (a ``ValueError``) for a
     force that is not two finite numbers or a singular system (the leg straight: splay 0 makes the
     leg force's moment arm vanish), and :class:`~atrias_pin.errors.AtriasTypeError` if ``terms`` is
-    not a :class:`StanceTerms`.
+    lacks eq. (4)'s terms (any object with ``M`` 5x5, ``h`` 5, ``J`` 2x5, ``Jdot_v`` 2 and ``S`` 5x2
+    does: a :class:`StanceTerms`, or the controller's lumped model).
     """
-    instance_of("terms", terms, StanceTerms, "the StanceTerms of stance_terms(robot, q, v, side)")
+    _check_terms(terms)
     F = as_vector("force", force, 2, labels=("F_x", "F_z"), error=ModelInputError,
                   hint=" [F_x, F_z] in N")
     K, rhs0, B = stance_kkt(terms)
