@@ -185,11 +185,41 @@ def _paper_policy(robot=None, sim_params=None):
     return PAPER_POLICY
 
 
+def actuator_torque_limit(actuators) -> float:
+    """The sagittal torque limit (N m at the joint) of an actuator model: the current limit times
+    Kt N eta for series-elastic actuators, inf for ideal torque sources."""
+    limit = getattr(actuators, "current_limit", None)
+    per_amp = getattr(actuators, "torque_per_amp", None)
+    if limit is None or per_amp is None or getattr(actuators, "name", "") == "ideal":
+        return float("inf")
+    return float(limit[0] * per_amp[0])
+
+
+def _running_factory(mode):
+    def factory(robot, sim_params, actuators, policy=None, **options):
+        from .control import RunningController
+
+        kind = "ideal" if getattr(actuators, "name", "sea") == "ideal" else "sea"
+        return RunningController(robot, mode=mode, policy=policy, actuators=kind,
+                                 torque_limit=actuator_torque_limit(actuators), **options)
+
+    factory.__name__ = f"_{mode}_factory"
+    factory.__qualname__ = factory.__name__
+    return factory
+
+
+_run_factory = _running_factory("run")
+_hop_factory = _running_factory("hop")
+
+
+def _running_options(policy: bool) -> tuple[str, ...]:
+    return (("policy",) if policy else ()) + ("params", "primary")
+
+
 register_controller("stand", _standing_factory, options=_standing_options())
+register_controller("run", _run_factory, options=_running_options(True))
+register_controller("hop", _hop_factory, options=_running_options(False))
 register_policy("paper", _paper_policy)
-# The running controllers ("run", "hop") and the "deadbeat" policy are registered here when they land:
-#   register_controller("run", make_running_controller)   # factory(robot, sim_params, actuators, policy=..., ...)
-#   register_policy("deadbeat", make_deadbeat_policy)       # factory(robot, sim_params)
 
 
 # --------------------------------------------------------------------------- scalar checks

@@ -52,7 +52,7 @@ def test_option_errors_name_the_parameter_and_the_value():
         (["run", "--terrain", "flat", "--amplitude", "0.1"], "amplitude = 0.1 does not apply to terrain 'flat'"),
         (["run", "--actuators", "ideal", "--torque-limit", "upgrade-700"],
          "torque_limit = 'upgrade-700' does not apply to actuators 'ideal'"),
-        (["run", "--controller", "nope"], "controller = 'nope': unknown; available: 'stand'"),
+        (["run", "--controller", "nope"], "controller = 'nope': unknown; available: 'hop', 'run', 'stand'"),
     ]:
         r = CliRunner().invoke(main, args)
         assert r.exit_code == 2 and expected in r.output, (args, r.output)

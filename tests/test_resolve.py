@@ -72,7 +72,7 @@ def test_options_that_do_not_apply_are_errors(robot, tmp_path):
     ({"terrain": "mars"}, r"terrain = 'mars': unknown; available: 'flat', 'tiles'"),
     ({"actuators": "hydraulic"}, r"actuators = 'hydraulic': unknown; available: 'ideal', 'sea'"),
     ({"torque_limit": "paper-301"}, r"torque_limit = 'paper-301': unknown; available: .*'paper-300'.*'upgrade-700'"),
-    ({"controller": "run"}, r"controller = 'run': unknown; available: 'stand'"),
+    ({"controller": "sprint"}, r"controller = 'sprint': unknown; available: 'hop', 'run', 'stand'"),
     ({"policy": "deadbeat", "controller": "stand"}, r"policy = 'deadbeat': unknown; available: 'paper'"),
     ({"preset": "nope"}, r"preset = 'nope': unknown"),
     ({"seed": -1}, r"seed = -1: must be a whole number >= 0"),
@@ -131,8 +131,8 @@ def test_registering_a_controller_and_a_policy(robot, registry):
         resolve_controller("test-hop", robot, params, None, options={"kp": 1})
     with pytest.raises(resolve.ResolveError, match="already registered"):
         register_controller("test-hop", lambda r, p, a: None)
-    with pytest.raises(UnknownNameError, match=r"available: 'stand', 'test-hop'"):
-        resolve_controller("hop", robot, params, None)
+    with pytest.raises(UnknownNameError, match=r"available: 'hop', 'run', 'stand', 'test-hop'"):
+        resolve_controller("skip", robot, params, None)
     resolve.register_policy("test-policy", lambda robot, sim_params: PAPER_POLICY)
     assert normalise_run_options({"controller": "test-hop", "policy": "test-policy"})[0]["policy"] == "test-policy"
     with pytest.raises(AtriasTypeError):

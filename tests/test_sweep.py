@@ -227,7 +227,7 @@ def test_run_point_returns_an_error_record_instead_of_raising():
                                        r"number of seconds > 0"),
     ("[base]\nduration = -1\n[grid]\nseed = [0]\n", r"duration = -1: must be a finite number"),
     ("[grid]\nterrain = ['flat', 'mars']\n", r"terrain = 'mars': unknown; available: 'flat', 'tiles'"),
-    ("[grid]\ncontroller = ['stand', 'run']\n", r"controller = 'run': unknown; available: 'stand'"),
+    ("[grid]\ncontroller = ['stand', 'sprint']\n", r"controller = 'sprint': unknown; available: 'hop', 'run', 'stand'"),
     ("[base]\nseed = 0\n[grid]\nseed = [1]\n", r"grid\.seed: also given in \[base\]"),
     ("[base]\nterrain = 'flat'\namplitude = 0.1\n[grid]\nseed = [0, 1]\n",
      r"amplitude = 0\.1 applies to none of the 2 points \(amplitude applies to terrain 'tiles' only\)"),
