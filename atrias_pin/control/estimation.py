@@ -170,6 +170,9 @@ class StateEstimator:
         self.grf_filter = {s: LowPass(grf_hz, dt, f.grf_zeta) for s in SIDES}
         self.com_average = MovingAverage(max(1, int(round(f.com_average_s / dt))))
         self.estimate = Estimate()
+        #: With ideal torque sources there are no leaf springs to read: the controller sets the four
+        #: segment torques it last commanded (SEA order) here, and they stand for the spring torques.
+        self.applied_torques: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------ per tick
     def reset(self, measurement: Measurement) -> Estimate:
@@ -204,7 +207,10 @@ class StateEstimator:
         q = self.A @ pos[self.perm]
         v = self.A @ vel[self.perm]
         e.q, e.v = q, v
-        e.spring_torques = self.k_sea * (pos[self.motor_ch] - pos[self.segment_ch])
+        if self.applied_torques is None:
+            e.spring_torques = self.k_sea * (pos[self.motor_ch] - pos[self.segment_ch])
+        else:  # torque sources: the torque on each segment is the one last commanded
+            e.spring_torques = np.array(self.applied_torques, dtype=float)
         th, dth = float(pos[self.pitch_ch]), float(vel[self.pitch_ch])
         e.torso_pitch, e.torso_pitch_rate = th, dth
         # COM of the torso subtree and the feet, from the model's kinematics (one pass)

@@ -233,12 +233,20 @@ class EnergyParams(_Table):
     ``mass`` (kg) and gravity ``gravity`` (m/s^2) of the take-off energy estimate
     E = m (v^2/2 + g y). ``point_mass`` = ``"preset"`` uses these two numbers (the authors' 60.412 kg
     and g_red = 5.900428 m/s^2, with which E_sys was computed); ``"model"`` uses the robot model's
-    effective point mass on the boom (:func:`atrias_pin.model.effective_point_mass`)."""
+    effective point mass on the boom (:func:`atrias_pin.model.effective_point_mass`).
+
+    ``integral_gain`` (-) and ``integral_limit`` (J): an energy offset E_ff added to the error of
+    eq. (2), dE = E_sys - E + E_ff, updated at every take-off by E_ff += gain (E_sys - E) and held
+    within +-limit. Not in the paper (CTRL-0315 has a constant E_ff = 0): eq. (2) alone is a
+    proportional law that settles with a steady error equal to the losses per stance (on our plant
+    about 15 J: gearbox friction, the rotors' impact at touchdown); 0 is eq. (2) as printed."""
 
     target_energy: float = _pos()
     mass: float = _pos()
     gravity: float = _pos()
     point_mass: str = _choice("preset", "model")
+    integral_gain: float = _in(0.0, 1.0)
+    integral_limit: float = _nonneg()
     _table = "control.energy"
 
 
@@ -323,11 +331,13 @@ class SeaControlParams(_Table):
     ``motor_inertia`` I_m (kg m^2, reflected) of the feed-forward K_ff I_m thetadd_load with the
     *desired* load acceleration (see :mod:`atrias_pin.control.sea`); friction compensation a tanh(k theta_dot_motor) with
     ``friction_coulomb`` a (N m) and ``friction_sensitivity`` k (s/rad) per actuator, and the
-    offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``.
+    offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``;
+    ``kd_min`` (s): a floor of the scheduled kd (0: eq. 5 as printed).
     """
 
     kp_max: float = _nonneg()
     kd_max: float = _nonneg()
+    kd_min: float = 0.0
     torque_threshold: float = _pos()
     schedule: str = _choice("logistic", "table")
     table_torques: tuple[float, ...] = (0.0, 65.0, 350.0, 700.0)
@@ -342,6 +352,11 @@ class SeaControlParams(_Table):
     _table = "control.sea"
 
     def _check(self) -> None:
+        kd_min = _number("control.sea.kd_min", self.kd_min)
+        if not 0.0 <= kd_min <= self.kd_max:
+            raise ControlParameterError(f"control.sea.kd_min = {self.kd_min!r}: must be in [0, kd_max = "
+                                        f"{self.kd_max}] s")
+        object.__setattr__(self, "kd_min", kd_min)
         n = len(self.table_torques)
         for key in ("table_torques", "table_kp", "table_kd"):
             vals = tuple(_number(f"control.sea.{key}[{i}]", v) for i, v in enumerate(getattr(self, key)))

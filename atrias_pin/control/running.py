@@ -87,6 +87,8 @@ class RunningController:
         self.ls = float(robot.params.geometry.segment_length)
         self.foot_radius = float(robot.params.geometry.foot_radius)
         self.estimator = StateEstimator(robot, p)
+        if actuators == "ideal":  # no springs: the commanded segment torques are the torques
+            self.estimator.applied_torques = np.zeros(4)
         self.contacts = {s: ContactStateMachine(p.contact, s) for s in SIDES}
         if p.energy.point_mass == "model":
             pm = effective_point_mass(robot)
@@ -117,6 +119,7 @@ class RunningController:
             c.reset(phase, t)
         self.energy = TakeoffEnergy(self.energy.mass, self.energy.gravity)
         self.apex_time = float("nan")
+        self.energy_offset = 0.0
         self.last_stance_duration = 0.2
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None
@@ -150,6 +153,10 @@ class RunningController:
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1]))
+                ep = self.params.energy
+                self.energy_offset = min(max(self.energy_offset + ep.integral_gain
+                                             * (self.target_energy - self.energy.energy),
+                                             -ep.integral_limit), ep.integral_limit)
                 self.apex_time = self.energy.apex_time
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
@@ -167,7 +174,7 @@ class RunningController:
         if not math.isfinite(E):
             E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
                                       float(e.com[1]))
-        dE = self.target_energy - E
+        dE = self.target_energy - E + self.energy_offset
         tau = np.zeros(4)
         stance_mask = np.zeros(4, dtype=bool)
         swing_targets = np.zeros((3, 4))
@@ -198,7 +205,9 @@ class RunningController:
         # --- actuators
         cmd = np.zeros(len(ACTUATORS))
         pos, vel = e.positions, e.velocities
-        fb = self.estimator.segment_ch if self.params.swing.feedback == "segment" else self.estimator.motor_ch
+        # ideal torque sources drive the segments: no motor encoders to follow
+        fb = self.estimator.segment_ch if (self.params.swing.feedback == "segment" or self.actuators == "ideal") \
+            else self.estimator.motor_ch
         u_swing = self.swing_pd.step(swing_targets[0], swing_targets[1], swing_targets[2], pos[fb], vel[fb],
                                      swing_mask)
         u_stance = self._sea_command(tau, e, stance_mask)
@@ -210,10 +219,13 @@ class RunningController:
             ch = _CH[f"{s}_hip_abduction"]
             u = lat.kp * (target - pos[ch]) - lat.kd * vel[ch]
             cmd[k] = min(max(u, -lat.max_torque), lat.max_torque)
+        if self.estimator.applied_torques is not None:
+            self.estimator.applied_torques[:] = cmd[:4]
         # --- signals
         sig["time"] = t
         sig["energy"] = E
         sig["energy_error"] = dE
+        sig["energy_offset"] = self.energy_offset
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
         pl = e.legs[prim]

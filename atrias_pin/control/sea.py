@@ -77,8 +77,9 @@ class SeaTorqueLoop:
         if sp.schedule == "logistic":
             # 1 / (1 + exp(tau_th - |tau_m|)); the exponent capped to avoid overflow (e^-700 ~ 0)
             s = 1.0 / (1.0 + np.exp(np.minimum(sp.torque_threshold - m, 700.0)))
-            return sp.kp_max * s, sp.kd_max * s
-        return np.interp(m, self._nodes, self._kp_table), np.interp(m, self._nodes, self._kd_table)
+            return sp.kp_max * s, sp.kd_min + (sp.kd_max - sp.kd_min) * s
+        return (np.interp(m, self._nodes, self._kp_table),
+                np.maximum(np.interp(m, self._nodes, self._kd_table), sp.kd_min))
 
     def reset(self, desired=None, measured=None) -> None:
         """Start with zero rates (filters at rest) and the notch at the first command."""
