@@ -116,7 +116,9 @@ class ContactStateMachine:
         ph = self.phase
         new, kind = None, None
         if ph is P.FLIGHT:
-            if fy > self.f_touchdown:
+            # a leg at its extension stop reads the stop's impact in its springs, not the ground
+            # (ours: Fig. 8 has no length condition here)
+            if fy > self.f_touchdown and L < self.params.max_leg_length:
                 new = P.TOUCHDOWN
         elif ph is P.TOUCHDOWN:
             if fy > self.f_loaded:

@@ -52,7 +52,10 @@ class LegEstimate:
     ``grf_statics``: -J^-T tau (massless leg, hip torque included); ``foot`` / ``foot_velocity``:
     the foot's sagittal position (m) and velocity (m/s) from the model's kinematics (the foot
     sphere's centre); ``foot_contact``: its lowest point, where it touches flat ground (the centre
-    minus the foot radius, vertically); ``com_offset``: the COM relative to the hip (m), with the
+    minus the foot radius, vertically); ``lever``: the foot's distance from the boom post over the
+    COM's (a force at the foot moves the COM by lever times what it would at the COM; horizontal
+    lengths in the leg's plane are lever times their sagittal span); ``com_offset``: the COM relative
+    to the hip (m), with the
     hip at foot - L (sin gamma, cos gamma) (the leg in the sagittal plane).
     """
 
@@ -75,6 +78,7 @@ class LegEstimate:
     foot_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot_contact: np.ndarray = field(default_factory=lambda: np.zeros(2))
     com_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    lever: float = 1.0
 
 
 @dataclass
@@ -173,11 +177,13 @@ class StateEstimator:
         #: With ideal torque sources there are no leaf springs to read: the controller sets the four
         #: segment torques it last commanded (SEA order) here, and they stand for the spring torques.
         self.applied_torques: np.ndarray | None = None
+        self._com_angle: float | None = None  # the COM's unwrapped boom angle (rad)
 
     # ------------------------------------------------------------------------------ per tick
     def reset(self, measurement: Measurement) -> Estimate:
         """Start from ``measurement`` at rest (zero velocities, filters at steady state)."""
         pos = np.asarray(measurement.positions, dtype=float)
+        self._com_angle = None
         self.velocity.reset(pos)
         e = self._compute(measurement.time, pos, np.zeros_like(pos))
         for s in SIDES:
@@ -221,6 +227,11 @@ class StateEstimator:
         oMr = data.oMi[self.root]
         c, vc = oMr.act(data.com[self.root]), oMr.rotation @ data.vcom[self.root]
         ang, grad, _ = _angle_derivatives(c)
+        # the boom angle atan2 wraps at +-pi (half a lap, 6.4 m): keep the COM's travel continuous
+        # and measure every other point relative to it, wrapped to (-pi, pi]
+        if self._com_angle is not None:
+            ang += 2.0 * math.pi * round((self._com_angle - ang) / (2.0 * math.pi))
+        self._com_angle = ang
         e.com = np.array([R * ang, c[2]])
         e.com_velocity = np.array([R * (grad[0] * vc[0] + grad[1] * vc[1]), vc[2]])
         ls = self.segment_length
@@ -252,11 +263,17 @@ class StateEstimator:
             p = data.oMf[fid].translation
             pv = pin.getFrameVelocity(model, data, fid, LWA).linear
             a2, g2, _ = _angle_derivatives(p)
+            a2 = ang + math.remainder(a2 - ang, 2.0 * math.pi)
             leg.foot = np.array([R * a2, p[2]])
             leg.foot_velocity = np.array([R * (g2[0] * pv[0] + g2[1] * pv[1]), pv[2]])
             leg.foot_contact = np.array([leg.foot[0], leg.foot[1] - self.foot_radius])
             g = leg.leg_angle_global
-            leg.com_offset = e.com - (leg.foot - leg.leg_length * np.array([math.sin(g), math.cos(g)]))
+            # on the boom each leg swings in its own plane, at its own distance from the post: the
+            # lever of its foot relative to the COM's (left ~0.91, right ~1.09 of the COM's radius);
+            # a horizontal length l in the leg's plane spans l / lever in the sagittal frame
+            leg.lever = float(math.hypot(p[0], p[1]) / math.hypot(c[0], c[1]))
+            hip = leg.foot - leg.leg_length * np.array([math.sin(g) / leg.lever, math.cos(g)])
+            leg.com_offset = e.com - hip
         return e
 
 

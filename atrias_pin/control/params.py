@@ -200,7 +200,10 @@ class ContactParams(_Table):
 
     ``body_weight`` (N): the force the thresholds are fractions of; ``touchdown_fraction`` F_th1,
     ``loaded_fraction`` F_th2 (fractions of the body weight); ``max_leg_length`` l_max (m): take-off
-    when the leg extends beyond it; ``escape_time`` (s): the TakeOff state lasts this long.
+    when the leg extends beyond it; ``escape_time`` (s): the TakeOff state lasts this long;
+    ``min_stance_time`` (s): a stance shorter than this (touchdown to take-off) does not switch the
+    leg roles nor sample the take-off energy (ours: the springs of a leg swung hard ring, and their
+    torques can read as a short false stance; 0 = every take-off counts, as Fig. 8).
     """
 
     body_weight: float = _pos()
@@ -208,6 +211,7 @@ class ContactParams(_Table):
     loaded_fraction: float = _fraction()
     max_leg_length: float = _in(0.0, 1.0, lo_open=True)
     escape_time: float = _nonneg()
+    min_stance_time: float = 0.0
     _table = "control.contact"
 
     def _check(self) -> None:
@@ -262,7 +266,9 @@ class StanceParams(_Table):
     (kg m^2) of eq. (3), ``max_rotation_deg`` (deg), ``friction_coefficient`` mu and
     ``friction_margin`` (beta = atan2(1, margin mu)). ``dynamics``: ``"full"`` (eq. (4) from the
     full model, :func:`atrias_pin.model.stance_terms`) or ``"lumped"`` (the authors' diagonal
-    model, ``[control.lumped]``).
+    model, ``[control.lumped]``). ``boom_compensation``: scale each leg's GRF* by 1 / its lever on the
+    boom and its swing placement by the lever (see :class:`~atrias_pin.control.estimation.LegEstimate`;
+    not in the paper, whose planar model has both legs at the COM's distance from the post).
     """
 
     rest_length: float = _pos()
@@ -278,6 +284,7 @@ class StanceParams(_Table):
     friction_coefficient: float = _pos()
     friction_margin: float = _in(0.0, 1.0, lo_open=True)
     dynamics: str = _choice("full", "lumped")
+    boom_compensation: bool = False
     _table = "control.stance"
 
     def _check(self) -> None:
@@ -332,7 +339,9 @@ class SeaControlParams(_Table):
     *desired* load acceleration (see :mod:`atrias_pin.control.sea`); friction compensation a tanh(k theta_dot_motor) with
     ``friction_coulomb`` a (N m) and ``friction_sensitivity`` k (s/rad) per actuator, and the
     offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``;
-    ``kd_min`` (s): a floor of the scheduled kd (0: eq. 5 as printed).
+    ``kd_min`` (s): a floor of the scheduled kd (0: eq. 5 as printed); ``schedule_on``: the torque
+    the gains are scheduled on, ``"measured"`` |tau_m| (eq. 5) or ``"desired"`` |tau*| (ours: the
+    touchdown impact then does not switch the high gains on).
     """
 
     kp_max: float = _nonneg()
@@ -349,6 +358,7 @@ class SeaControlParams(_Table):
     friction_sensitivity: Mapping[str, float] = _per_sea(0.0, math.inf, lo_open=True)
     friction_offset: Mapping[str, float] = _per_sea()
     notch_when_unloaded: bool = True
+    schedule_on: str = _choice("measured", "desired")
     _table = "control.sea"
 
     def _check(self) -> None:

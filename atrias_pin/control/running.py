@@ -105,6 +105,7 @@ class RunningController:
         self.primary_filter = LowPass(p.filters.primary_angle_cutoff_hz, self.dt)
         self._signals: dict[str, float] = {}
         self.events: list = []
+        self.last_stance = None
 
     # ------------------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement) -> None:
@@ -120,6 +121,7 @@ class RunningController:
         self.energy = TakeoffEnergy(self.energy.mass, self.energy.gravity)
         self.apex_time = float("nan")
         self.energy_offset = 0.0
+        self._stance_ticks = self._stiffness_saturated = 0
         self.last_stance_duration = 0.2
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None
@@ -150,11 +152,17 @@ class RunningController:
         for ev in cp.events:
             if ev.kind == "touchdown":
                 self._touchdown_time = t
+                self._stance_ticks = self._stiffness_saturated = 0
+            if ev.kind == "takeoff" and t - getattr(self, "_touchdown_time", -1e9) \
+                    < self.params.contact.min_stance_time:
+                continue  # too short to be a stance (ringing springs): no switch, no energy sample
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1]))
                 ep = self.params.energy
-                self.energy_offset = min(max(self.energy_offset + ep.integral_gain
+                # anti-windup: the share of the stance in which eq. (2)'s stiffness was free
+                free = 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+                self.energy_offset = min(max(self.energy_offset + ep.integral_gain * free
                                              * (self.target_energy - self.energy.energy),
                                              -ep.integral_limit), ep.integral_limit)
                 self.apex_time = self.energy.apex_time
@@ -184,6 +192,11 @@ class RunningController:
         # --- primary leg
         if self.contacts[prim].in_stance:
             out = self.stance.step(e, prim, dE)
+            self.last_stance = out
+            lo, hi = self.params.stance.stiffness_bounds
+            k0 = self.params.stance.stiffness
+            self._stance_ticks += 1
+            self._stiffness_saturated += out.stiffness <= lo * k0 * (1 + 1e-9) or out.stiffness >= hi * k0 * (1 - 1e-9)
             i, j = _SEA[prim]
             tau[i], tau[j] = out.tau
             stance_mask[[i, j]] = True
@@ -263,6 +276,10 @@ class RunningController:
     def _set_targets(self, targets, mask, side, L, phi):
         (Lv, Ld, Ldd), (pv, pd, pdd) = L, phi
         Lc, pc, _, _ = apply_leg_limits(float(Lv), float(pv), self.params.swing, self.ls)
+        if Lc != float(Lv):  # held at a limit: no rate or acceleration into it
+            Ld = Ldd = 0.0
+        if pc != float(pv):
+            pd = pdd = 0.0
         (tf, tfd, tfdd), (tb, tbd, tbdd) = segment_trajectory(Lc, float(Ld), float(Ldd), pc, float(pd),
                                                               float(pdd), self.ls)
         i, j = _SEA[side]
@@ -295,7 +312,8 @@ class RunningController:
         """(L*, phi*) with rates for alpha* on ``side``: the contact point on the virtual leg from
         the model's COM (its measured offset from the hip), see swing.virtual_leg_targets."""
         return alpha_leg_rates(a, ad, add, e.torso_pitch, self.params.swing, self.params.stance.rest_length,
-                               com_offset=e.legs[side].com_offset, foot_radius=self.foot_radius)
+                               com_offset=e.legs[side].com_offset, foot_radius=self.foot_radius,
+                               lever=e.legs[side].lever if self.params.stance.boom_compensation else 1.0)
 
     def _apex_target(self, side, e):
         a, ad, add = self._alpha(0.0)

@@ -107,8 +107,9 @@ class SeaTorqueLoop:
         rate_m = self.rate_measured((mea - m_prev) * inv)
         rate_d = self.rate_desired((des - d_prev) * inv) if desired_rate is None else np.asarray(desired_rate, dtype=float)
         self.previous = (des.copy(), mea.copy())
-        kp, kd = self.gains(mea)
         sp = self.sp
+        load = mea if sp.schedule_on == "measured" else des
+        kp, kd = self.gains(load)
         u = des + kp * (des - mea) + kd * (rate_d - rate_m) + self.a * np.tanh(self.k * mv)
         load_acc = np.zeros(4) if load_acceleration is None else np.asarray(load_acceleration, dtype=float)
         if load_acceleration is not None:

@@ -238,6 +238,10 @@ class StanceController:
         grf, grf_s, k, thdd, rot, lv, lvd = self.target_grf(
             estimate.com, leg.foot_contact, estimate.com_velocity, leg.foot_velocity, estimate.torso_pitch,
             estimate.torso_pitch_rate, energy_error)
+        if self.params.stance.boom_compensation:
+            # the foot's lever on the boom: a GRF at the foot moves the COM lever times as much as
+            # it would at the COM, so ask for GRF* / lever to give the COM the SMM's force
+            grf = grf / leg.lever
         t = self.terms(estimate, side)
         tau_star, tau, achieved, sat = self.torques(t, grf)
         return StanceOutput(grf_s, k, grf, thdd, rot, lv, lvd, np.asarray(tau_star), np.asarray(tau),

@@ -56,7 +56,7 @@ def apply_leg_limits(leg_length: float, leg_angle: float, params: SwingParams,
 
 
 def virtual_leg_targets(alpha, rest_length: float, pitch: float, com_offset=None,
-                        com_hip_distance: float = 0.1, foot_radius: float = 0.0):
+                        com_hip_distance: float = 0.1, foot_radius: float = 0.0, lever: float = 1.0):
     """Eqs. (7)-(8), generalised: hip angle phi* (rad, relative to the trunk, in [0, 2 pi)) and leg
     length l* (m) that put the foot's contact point on the virtual leg of angle ``alpha`` (rad, from
     the ground ahead) and length ``rest_length`` from the COM.
@@ -65,14 +65,16 @@ def virtual_leg_targets(alpha, rest_length: float, pitch: float, com_offset=None
     paper's d (sin theta, cos theta) with d = ``com_hip_distance`` (then this is exactly
     :func:`atrias_pin.model.swing_leg_targets`). ``foot_radius`` r (m): the contact point lies r below
     the leg's end (the foot sphere's centre, which the four-bar places), so the end is put at
-    contact + (0, r). Vectorised over ``alpha``.
+    contact + (0, r). ``lever``: the leg's distance from the boom post over the COM's (see
+    :class:`~atrias_pin.control.estimation.LegEstimate`): the sagittal horizontal offset is lever
+    times longer in the leg's own plane (1: the planar case). Vectorised over ``alpha``.
     """
     a = np.asarray(alpha, dtype=float)
     if com_offset is None:
         ox, oy = com_hip_distance * math.sin(pitch), com_hip_distance * math.cos(pitch)
     else:
         ox, oy = float(com_offset[0]), float(com_offset[1])
-    fx = ox + rest_length * np.cos(a)  # leg end relative to the hip
+    fx = lever * (ox + rest_length * np.cos(a))  # leg end relative to the hip, in the leg's plane
     fy = oy - rest_length * np.sin(a) + foot_radius
     length = np.hypot(fx, fy)
     gamma = np.arctan2(fx, fy)  # foot - hip = L (sin gamma, cos gamma)
@@ -93,13 +95,14 @@ def alpha_joint_targets(alpha: float, pitch: float, params: SwingParams, rest_le
 
 def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, pitch: float,
                     params: SwingParams, rest_length: float, step: float = 1e-5, com_offset=None,
-                    foot_radius: float = 0.0):
+                    foot_radius: float = 0.0, lever: float = 1.0):
     """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch and
     COM offset: the chain rule with d/dalpha of :func:`virtual_leg_targets` by central differences
     (step ``step`` rad; truncation ~1e-10 relative). Returns ((L, Ld, Ldd), (phi, phid, phidd)),
     limits not applied."""
     a = np.array([alpha - step, alpha, alpha + step])
-    phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius)
+    phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius,
+                                 lever)
     dL, dphi = (L[2] - L[0]) / (2 * step), (phi[2] - phi[0]) / (2 * step)
     ddL = (L[2] - 2 * L[1] + L[0]) / step**2
     ddphi = (phi[2] - 2 * phi[1] + phi[0]) / step**2
