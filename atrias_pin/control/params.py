@@ -397,6 +397,8 @@ class SwingParams(_Table):
     the shortest cubic the swing plans. While the primary leg is in stance the secondary moves to
     the apex configuration's leg angle over ``prepare_time`` (s) at the length ``prepare_length``
     (m) (CTRL-0315's "move to apex target": 0.35 s, 0.8 m, which keeps the foot off the ground).
+    ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
+    for ideal torque sources on the segments: the PD gains are scaled by J / (J + I_r).
     """
 
     kp: float = _nonneg()
@@ -416,6 +418,7 @@ class SwingParams(_Table):
     min_time_to_apex: float = _pos()
     prepare_time: float = _pos()
     prepare_length: float = _in(0.0, 1.0, lo_open=True)
+    segment_inertia: float = 0.15
     _table = "control.swing"
 
 
@@ -449,10 +452,34 @@ class HopParams(_Table):
     _table = "control.hop"
 
 
+@dataclass(frozen=True, kw_only=True)
+class StartParams(_Table):
+    """How ``run`` starts from standing (the paper does not say; CTRL-0315 starts in Raibert hopping
+    and switches to the SMM controller on a flag): hop in place for ``hop_time`` (s), then raise the
+    hopping's desired speed at ``acceleration`` (m/s^2) up to the policy's apex speed
+    ``running_speed`` (m/s) with the energy target m (g y + v^2 / 2) moving from the hop's apex to the
+    policy's ``running_apex_height`` (m); switch to the policy at the first take-off after
+    ``switch_strides`` consecutive strides within ``speed_tolerance`` (m/s) of ``running_speed``."""
+
+    hop_time: float = _nonneg()
+    acceleration: float = _pos()
+    running_speed: float = _in(0.0, 5.0)
+    running_apex_height: float = _pos()
+    speed_tolerance: float = _pos()
+    switch_strides: int = 2
+    _table = "control.start"
+
+    def _check(self) -> None:
+        n = self.switch_strides
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ControlParameterError(f"control.start.switch_strides = {n!r}: must be a whole number >= 1")
+
+
 _TABLES: dict[str, type] = {
     "timing": TimingParams, "filters": FilterParams, "contact": ContactParams, "energy": EnergyParams,
     "stance": StanceParams, "lumped": LumpedModelParams, "distribution": DistributionParams,
     "sea": SeaControlParams, "swing": SwingParams, "lateral": LateralParams, "hop": HopParams,
+    "start": StartParams,
 }
 
 
@@ -471,6 +498,7 @@ class ControlParams:
     swing: SwingParams
     lateral: LateralParams
     hop: HopParams
+    start: StartParams
 
     def __post_init__(self) -> None:
         nyquist = 0.5 / self.timing.control_dt

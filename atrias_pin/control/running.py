@@ -64,19 +64,26 @@ class RunningController:
     ``mode``: ``"run"``, ``"hop"`` or ``"stand"``; ``policy``: alpha*(t) (default the paper's
     polynomial, :data:`atrias_pin.smm.PAPER_POLICY`; callable with a ``rate`` method or not);
     ``torque_limit`` (N m): the run's sagittal limit; ``actuators``: ``"sea"`` or ``"ideal"``;
-    ``primary``: the side that starts as primary.
+    ``primary``: the side that starts as primary; ``start``: ``"rest"`` (standing or dropped: in
+    mode ``run`` it hops, speeds up and then follows the policy, ``[control.start]``) or
+    ``"running"`` (already running at the policy's apex: the policy from the first flight).
     """
 
     name = "running"
 
     def __init__(self, robot, params: ControlParams | None = None, mode: str = "run", policy=None,
-                 torque_limit: float | None = None, actuators: str = "sea", primary: str = "left"):
+                 torque_limit: float | None = None, actuators: str = "sea", primary: str = "left",
+                 start: str = "rest"):
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}: must be one of {list(MODES)}")
         if actuators not in ("sea", "ideal"):
             raise ValueError(f"actuators = {actuators!r}: must be 'sea' or 'ideal'")
         if primary not in SIDES:
             raise ValueError(f"primary = {primary!r}: must be one of {SIDES}")
+        if start not in ("rest", "running"):
+            raise ValueError(f"start = {start!r}: must be 'rest' (standing or dropped: hop, speed up, "
+                             "then the policy) or 'running' (the policy from the first flight)")
+        self.start = start
         self.robot = robot
         self.params = params if params is not None else load_control_params()
         p = self.params
@@ -96,11 +103,13 @@ class RunningController:
         else:
             mass, gravity = p.energy.mass, p.energy.gravity
         self.energy = TakeoffEnergy(mass, gravity)
-        self.target_energy = (p.energy.target_energy if mode == "run"
-                              else mass * gravity * p.hop.apex_height)
+        self.hop_energy = mass * gravity * p.hop.apex_height
+        self.target_energy = p.energy.target_energy if mode == "run" else self.hop_energy
         self.stance = StanceController(robot, p, self.torque_limit)
         self.sea = SeaTorqueLoop(p, self.torque_limit)
-        self.swing_pd = SwingPD(p, self.torque_limit)
+        # ideal torque sources drive the bare segments (the rotors are not geared to them)
+        self.swing_pd = SwingPD(p, self.torque_limit,
+                                load_inertia=p.swing.segment_inertia if actuators == "ideal" else None)
         self.standing = StandingController(control_dt=self.dt) if mode == "stand" else None
         self.primary_filter = LowPass(p.filters.primary_angle_cutoff_hz, self.dt)
         self._signals: dict[str, float] = {}
@@ -119,6 +128,14 @@ class RunningController:
                      ContactPhase.TOUCHDOWN if fy > c.f_touchdown else ContactPhase.FLIGHT)
             c.reset(phase, t)
         self.energy = TakeoffEnergy(self.energy.mass, self.energy.gravity)
+        # "run" from standing starts hopping (stage "hop"), speeds up ("accelerate") and hands over to
+        # the policy ("run"); from a flying start it runs at once
+        self.stage = ("hop" if self.start == "rest" else "run") if self.mode == "run" else self.mode
+        self.start_time = float(t)
+        self.accelerate_from = float("nan")
+        self.strides_at_speed = 0
+        self._last_takeoff_speed = 0.0
+        self.target_energy = self._stage_energy(t) if self.mode == "run" else self.hop_energy
         self.apex_time = float("nan")
         self.energy_offset = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
@@ -169,6 +186,7 @@ class RunningController:
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
                     self.last_stance_duration = max(t - td, 0.05)
+                self._advance_stage(t, float(vx))
                 self.primary = prim = sec
                 sec = _other(prim)
                 self._plan_to_apex(prim, e, t)
@@ -177,6 +195,8 @@ class RunningController:
                 and self.contacts[sec].phase is not ContactPhase.TOUCHDOWN:
             self.primary = prim = sec  # the secondary carries the robot: it is the stance leg
             sec = _other(prim)
+        if self.mode == "run" and self.stage != "run":
+            self.target_energy = self._stage_energy(t)
         # --- energy error: take-off energy (or, before the first take-off, the current one)
         E = self.energy.energy
         if not math.isfinite(E):
@@ -239,6 +259,8 @@ class RunningController:
         sig["energy"] = E
         sig["energy_error"] = dE
         sig["energy_offset"] = self.energy_offset
+        sig["target_energy"] = self.target_energy
+        sig["stage"] = float(("stand", "hop", "accelerate", "run").index(self.stage))
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
         pl = e.legs[prim]
@@ -289,11 +311,12 @@ class RunningController:
 
     def _alpha(self, t_policy: float):
         """alpha*, its rate and acceleration at ``t_policy`` s after apex (hop: Raibert placement)."""
-        if self.mode == "hop":
+        if self.stage != "run":
             e = self.estimator.estimate
             hop = self.params.hop
             v = float(e.com_velocity_average[0])
-            x_foot = v * self.last_stance_duration / 2.0 + hop.placement_gain * (v - hop.desired_speed)
+            x_foot = v * self.last_stance_duration / 2.0 + hop.placement_gain * (v - self._desired_speed(
+                float(e.time)))
             l0 = self.params.stance.rest_length
             return math.acos(min(max(x_foot / l0, -0.9), 0.9)), 0.0, 0.0
         t = max(t_policy, 0.0)
@@ -307,6 +330,42 @@ class RunningController:
         h = 1e-4
         add = (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
         return a, ad, add
+
+    # ------------------------------------------------------------------------------ stages of "run"
+    def _desired_speed(self, t: float) -> float:
+        """The hopping's desired forward speed (m/s): 0 while hopping in place, then a ramp."""
+        if self.stage == "hop" or self.mode == "hop":
+            return self.params.hop.desired_speed
+        st = self.params.start
+        return min(st.running_speed, st.acceleration * max(t - self.accelerate_from, 0.0))
+
+    def _stage_energy(self, t: float) -> float:
+        """The energy target (J) while starting: m (g y + v^2/2) from the hop's apex at rest to the
+        policy's apex and speed, then E_sys."""
+        if self.stage == "run":
+            return self.params.energy.target_energy
+        st, m, g = self.params.start, self.energy.mass, self.energy.gravity
+        v = self._desired_speed(t)
+        share = v / st.running_speed if st.running_speed > 0 else 1.0
+        y = self.params.hop.apex_height + share * (st.running_apex_height - self.params.hop.apex_height)
+        return m * (g * y + 0.5 * v * v)
+
+    def _advance_stage(self, t: float, speed: float) -> None:
+        """At the primary's take-off: hop -> accelerate after ``hop_time``; accelerate -> run after
+        ``switch_strides`` strides near the running speed (the mean of two take-off speeds)."""
+        st = self.params.start
+        if self.stage == "hop" and self.mode == "run" and t - self.start_time >= st.hop_time:
+            self.stage, self.accelerate_from = "accelerate", t
+        elif self.stage == "accelerate":
+            # the two legs push differently on the boom (their levers): judge the mean of the last
+            # two strides' take-off speeds
+            mean = 0.5 * (speed + self._last_takeoff_speed)
+            at_speed = (self._desired_speed(t) >= st.running_speed
+                        and abs(mean - st.running_speed) <= st.speed_tolerance)
+            self.strides_at_speed = self.strides_at_speed + 1 if at_speed else 0
+            if self.strides_at_speed >= st.switch_strides:
+                self.stage = "run"
+        self._last_takeoff_speed = speed
 
     def _leg_rates(self, side, e, a, ad, add):
         """(L*, phi*) with rates for alpha* on ``side``: the contact point on the virtual leg from
@@ -333,7 +392,14 @@ class RunningController:
         _, _, _, phi, _ = self._apex_target(side, e)
         return CubicTrajectory(t, self.params.swing.prepare_time, [leg.leg_length, leg.leg_angle],
                                [leg.leg_length_rate, leg.leg_angle_rate],
-                               [self.params.swing.prepare_length, phi], [0.0, 0.0])
+                               [self._prepare_length(), phi], [0.0, 0.0])
+
+    def _prepare_length(self) -> float:
+        """The secondary's length while the primary is in stance: ``prepare_length`` when running;
+        the retracted length while hopping (the legs near vertical: at 0.8 m its foot would reach
+        the ground as the stance leg compresses)."""
+        sw = self.params.swing
+        return sw.prepare_length if self.stage == "run" else min(sw.prepare_length, sw.retracted_length)
 
     def _primary_swing_targets(self, side, e, t):
         """((L, Ld, Ldd), (phi, phid, phidd), alpha*) for the primary leg in swing."""

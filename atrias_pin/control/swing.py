@@ -188,10 +188,17 @@ class SwingPD:
     from the time it was off).
     """
 
-    def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None):
+    def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None,
+                 load_inertia: float | None = None):
         self.params = params if params is not None else load_control_params()
         p = self.params
         self.sw = p.swing
+        # the gains are for a segment driven through its rotor (reflected inertia I_r); a torque
+        # source on the bare segment (``load_inertia`` J, ideal actuators) gets them scaled by
+        # J / (J + I_r), the same closed-loop bandwidth, and J as its feed-forward inertia
+        ir = self.sw.reflected_inertia
+        self.gain_scale = 1.0 if load_inertia is None else load_inertia / (load_inertia + ir)
+        self.feedforward_inertia = ir if load_inertia is None else load_inertia
         self.a = np.array([p.sea.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.b = np.array([p.sea.friction_offset[n] for n in SEA_ACTUATOR_NAMES])
         self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
@@ -202,9 +209,10 @@ class SwingPD:
         """The PD law before the notch (N m)."""
         sw = self.sw
         td = np.asarray(target_rate, dtype=float)
-        return (sw.kp * (np.asarray(target, dtype=float) - angle) + sw.kd * (td - rate)
-                + sw.reflected_inertia * np.asarray(target_acceleration, dtype=float)
-                + self.a * np.sign(td) + self.b)
+        g = self.gain_scale
+        friction = self.a * np.sign(td) + self.b if g == 1.0 else 0.0  # no gearbox without a rotor
+        return (g * sw.kp * (np.asarray(target, dtype=float) - angle) + g * sw.kd * (td - rate)
+                + self.feedforward_inertia * np.asarray(target_acceleration, dtype=float) + friction)
 
     def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
         u = self.raw(target, target_rate, target_acceleration, np.asarray(angle, dtype=float),
