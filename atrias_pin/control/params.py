@@ -459,7 +459,10 @@ class StartParams(_Table):
     hopping's desired speed at ``acceleration`` (m/s^2) up to the policy's apex speed
     ``running_speed`` (m/s) with the energy target m (g y + v^2 / 2) moving from the hop's apex to the
     policy's ``running_apex_height`` (m); switch to the policy at the first take-off after
-    ``switch_strides`` consecutive strides within ``speed_tolerance`` (m/s) of ``running_speed``."""
+    ``switch_strides`` consecutive strides within ``speed_tolerance`` (m/s) of ``running_speed``.
+    ``energy``: the energy target meanwhile, ``"system"`` (E_sys throughout: the robot hops high
+    in place and the speed ramp turns height into speed) or ``"ramp"`` (m (g y + v^2 / 2) from the
+    hop's apex at rest to the policy's apex and speed)."""
 
     hop_time: float = _nonneg()
     acceleration: float = _pos()
@@ -467,6 +470,7 @@ class StartParams(_Table):
     running_apex_height: float = _pos()
     speed_tolerance: float = _pos()
     switch_strides: int = 2
+    energy: str = _choice("system", "ramp")
     _table = "control.start"
 
     def _check(self) -> None:

@@ -139,6 +139,7 @@ class RunningController:
         self.apex_time = float("nan")
         self.energy_offset = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
+        self._rebounds = 0
         self.last_stance_duration = 0.2
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None
@@ -170,18 +171,20 @@ class RunningController:
             if ev.kind == "touchdown":
                 self._touchdown_time = t
                 self._stance_ticks = self._stiffness_saturated = 0
+                self._rebounds = 0
+            if ev.kind == "rebound":
+                # a second rebound without a take-off: the leg bobs on the ground, short of the
+                # energy to leave it; keep integrating the energy offset (no take-off will)
+                self._rebounds += 1
+                if self._rebounds > 1 and math.isfinite(self.energy.energy):
+                    self._integrate_energy_offset()
             if ev.kind == "takeoff" and t - getattr(self, "_touchdown_time", -1e9) \
                     < self.params.contact.min_stance_time:
                 continue  # too short to be a stance (ringing springs): no switch, no energy sample
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1]))
-                ep = self.params.energy
-                # anti-windup: the share of the stance in which eq. (2)'s stiffness was free
-                free = 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
-                self.energy_offset = min(max(self.energy_offset + ep.integral_gain * free
-                                             * (self.target_energy - self.energy.energy),
-                                             -ep.integral_limit), ep.integral_limit)
+                self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
@@ -331,6 +334,15 @@ class RunningController:
         add = (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
         return a, ad, add
 
+    def _integrate_energy_offset(self) -> None:
+        """E_ff += gain x (E_sys - E) with the last take-off energy E, weighted by the share of the
+        stance in which eq. (2)'s stiffness was not at its bounds (anti-windup), within +-limit."""
+        ep = self.params.energy
+        free = 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+        self.energy_offset = min(max(self.energy_offset + ep.integral_gain * free
+                                     * (self.target_energy - self.energy.energy),
+                                     -ep.integral_limit), ep.integral_limit)
+
     # ------------------------------------------------------------------------------ stages of "run"
     def _desired_speed(self, t: float) -> float:
         """The hopping's desired forward speed (m/s): 0 while hopping in place, then a ramp."""
@@ -342,7 +354,7 @@ class RunningController:
     def _stage_energy(self, t: float) -> float:
         """The energy target (J) while starting: m (g y + v^2/2) from the hop's apex at rest to the
         policy's apex and speed, then E_sys."""
-        if self.stage == "run":
+        if self.stage == "run" or self.params.start.energy == "system":
             return self.params.energy.target_energy
         st, m, g = self.params.start, self.energy.mass, self.energy.gravity
         v = self._desired_speed(t)
