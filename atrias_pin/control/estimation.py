@@ -180,12 +180,15 @@ class StateEstimator:
         self._com_angle: float | None = None  # the COM's unwrapped boom angle (rad)
 
     # ------------------------------------------------------------------------------ per tick
-    def reset(self, measurement: Measurement) -> Estimate:
-        """Start from ``measurement`` at rest (zero velocities, filters at steady state)."""
+    def reset(self, measurement: Measurement, velocities=None) -> Estimate:
+        """Start from ``measurement`` with the filters at steady state: at rest, or moving with the
+        encoder ``velocities`` (rad/s, ENCODER_CHANNELS order) the caller knows (a flying start)."""
         pos = np.asarray(measurement.positions, dtype=float)
+        vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=float)
         self._com_angle = None
         self.velocity.reset(pos)
-        e = self._compute(measurement.time, pos, np.zeros_like(pos))
+        self.velocity.filter.reset(vel)
+        e = self._compute(measurement.time, pos, vel)
         for s in SIDES:
             self.grf_filter[s].reset(e.legs[s].grf)
             e.legs[s].grf_filtered = e.legs[s].grf.copy()

@@ -118,8 +118,14 @@ class RunningController:
 
     # ------------------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement) -> None:
-        e = self.estimator.reset(measurement)
         t = measurement.time
+        if self.start == "running":
+            # told: at the policy's apex, moving at its speed (the boom turning, the rest still)
+            vel = np.zeros(len(ENCODER_CHANNELS))
+            vel[_CH["boom_yaw"]] = self.params.start.running_speed / self.robot.travel_radius
+            e = self.estimator.reset(measurement, vel)
+        else:
+            e = self.estimator.reset(measurement)
         self.primary = self.first_primary
         for s in SIDES:
             fy = e.legs[s].grf_filtered[1]
@@ -148,6 +154,10 @@ class RunningController:
         self.events = []
         if self.standing is not None:
             self.standing.reset(measurement)
+        if self.start == "running":
+            self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
+            self.apex_time = float(t)
+            return
         for s in SIDES:  # a leg starting in the air plans its way to the apex configuration
             if not self.contacts[s].in_stance:
                 self._plan_to_apex(s, e, t)

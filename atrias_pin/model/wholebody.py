@@ -363,6 +363,91 @@ def standing_configuration(robot, leg_length: float = 0.9, ground_height: float 
     return full_configuration(robot, coords)
 
 
+@dataclass(frozen=True)
+class RunningStart:
+    """A flying start at a spring-mass apex (:func:`running_start`): full configuration ``q`` and
+    velocity ``v`` (closure-consistent), the apex height (m) and forward speed (m/s) of the COM, the
+    virtual-leg angle ``alpha`` (rad) of the leading leg ``primary``."""
+
+    q: np.ndarray
+    v: np.ndarray
+    apex_height: float
+    speed: float
+    alpha: float
+    primary: str
+
+
+def running_start(robot, apex_height: float = 1.057112, speed: float = 1.5, alpha: float = 1.1389,
+                  rest_length: float = 1.037112, retracted_length: float = 0.7,
+                  primary: str = "left", ground_height: float = 0.0) -> RunningStart:
+    """The robot in flight at the apex of a spring-mass stride: COM ``apex_height`` (m) above
+    ``ground_height`` moving forward at ``speed`` (m/s, the boom turning, every other joint at rest),
+    trunk upright, the ``primary`` leg placing its foot sphere's lowest point on the virtual leg of
+    angle ``alpha`` (rad, from the ground ahead) and length ``rest_length`` (m) from the COM (eqs. 7-8
+    with the model's own COM-to-hip offset and the leg's lever on the boom), the other leg retracted to
+    ``retracted_length`` (m) and mirrored about the trunk (phi_s = 2 pi - phi_p), motors at zero
+    spring deflection. Defaults: the fixed point of the paper's policy (sheet: 1.057112 m, 1.5 m/s,
+    alpha*(0) = 1.1389 rad). An initial state for experiments that start running (a controller told
+    so, e.g. ``RunningController(start="running")``).
+    """
+    check_robot(robot)
+    check_side(primary, "primary")
+    for name, value, lo, hi, unit in (("apex_height", apex_height, 0.3, 3.0, "m"),
+                                      ("speed", speed, -5.0, 5.0, "m/s"),
+                                      ("alpha", alpha, 0.1, np.pi - 0.1, "rad"),
+                                      ("rest_length", rest_length, 0.3, 2.0, "m"),
+                                      ("retracted_length", retracted_length, 0.2,
+                                       2 * robot.params.geometry.segment_length, "m"),
+                                      ("ground_height", ground_height, -5.0, 5.0, "m")):
+        finite_number(name, value, minimum=lo, maximum=hi, unit=unit, error=ModelInputError)
+    other = "right" if primary == "left" else "left"
+    r = robot.params.geometry.foot_radius
+    ls = robot.params.geometry.segment_length
+    hip_joint = robot.model.getJointId(f"{primary}_thigh_front")
+
+    def build(roll, offset, lever):
+        ox, oy = offset
+        fx = lever * (ox + rest_length * np.cos(alpha))  # foot end relative to the hip, leg plane
+        fy = oy - rest_length * np.sin(alpha) + r
+        length = float(np.hypot(fx, fy))
+        if not 0.0 < length < 2 * ls:
+            raise ModelInputError(f"alpha = {alpha}, rest_length = {rest_length}: the leg would need a "
+                                  f"length of {length:.3f} m, beyond the four-bar's [0, {2 * ls}] m")
+        phi = float(np.mod(np.arctan2(fx, fy), 2 * np.pi))
+        c = {"boom_roll": roll, "torso_pitch": 0.0}
+        c.update(leg_configuration(robot, primary, length, phi))
+        c.update(leg_configuration(robot, other, retracted_length, 2 * np.pi - phi))
+        return full_configuration(robot, c)
+
+    offset, lever = (0.0, 0.1), 1.0
+    lo, hi = robot.model.lowerPositionLimit[robot.q_index["boom_roll"]], \
+        robot.model.upperPositionLimit[robot.q_index["boom_roll"]]
+    target = ground_height + apex_height
+    for _ in range(4):  # the COM offset and the lever depend (weakly) on the pose
+        def gap(roll):
+            return com_state(robot, build(roll, offset, lever)).z - target
+        if gap(lo) > 0 or gap(hi) < 0:
+            raise ModelInputError(f"apex_height = {apex_height} m: the boom cannot lift the COM there")
+        roll = brentq(gap, lo, hi, xtol=1e-13)
+        q = build(roll, offset, lever)
+        pin.forwardKinematics(robot.model, robot.data, q)
+        hip = robot.data.oMi[hip_joint].translation
+        hp, _, _ = _sagittal_point(robot, hip)
+        c = com_state(robot, q)
+        j = robot_root_joint(robot)
+        offset = (c.x - hp[0], c.z - hp[1])
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        foot = robot.data.oMf[robot.frame_id[f"{primary}_foot"]].translation
+        pin.centerOfMass(robot.model, robot.data, q)
+        com_world = robot.data.oMi[j].act(robot.data.com[j])
+        lever = float(np.hypot(foot[0], foot[1]) / np.hypot(com_world[0], com_world[1]))
+    v = np.zeros(robot.model.nv)
+    v[robot.v_index["boom_yaw"]] = 1.0
+    rate = com_state(robot, q, v).vx
+    v *= speed / rate
+    return RunningStart(q, v, float(apex_height), float(speed), float(alpha), primary)
+
+
 def travel_radius(robot) -> float:
     """Horizontal distance (m) from the boom post to the pelvis centre in the standing configuration.
 
