@@ -185,6 +185,24 @@ def _paper_policy(robot=None, sim_params=None):
     return PAPER_POLICY
 
 
+#: The ground range (m) the ``deadbeat`` policy is synthesised for: +-6 % of l0.
+DEADBEAT_GROUND_RANGE = (-0.062, 0.062)
+
+
+@functools.lru_cache(maxsize=None)
+def _deadbeat(ground_range: tuple[float, float]):
+    from .smm import PAPER_PARAMS, deadbeat_policy
+
+    return deadbeat_policy(PAPER_PARAMS, 1.057112, 1.5, ground_range)
+
+
+def _deadbeat_policy(robot=None, sim_params=None):
+    """The deadbeat alpha*(t) of the paper's SMM (60.412 kg, 8820 N/m, l0 1.037112 m, g_red 5.900428
+    m/s^2; apex 1.057112 m at 1.5 m/s, so the same E_sys = 444.78 J as the paper's polynomial) for
+    unobserved ground changes of +-6 % of l0 ("conserved" energy reference; atrias_pin.smm)."""
+    return _deadbeat(DEADBEAT_GROUND_RANGE)
+
+
 def actuator_torque_limit(actuators) -> float:
     """The sagittal torque limit (N m at the joint) of an actuator model: the current limit times
     Kt N eta for series-elastic actuators, inf for ideal torque sources."""
@@ -220,6 +238,7 @@ register_controller("stand", _standing_factory, options=_standing_options())
 register_controller("run", _run_factory, options=_running_options(True))
 register_controller("hop", _hop_factory, options=_running_options(False))
 register_policy("paper", _paper_policy)
+register_policy("deadbeat", _deadbeat_policy)
 
 
 # --------------------------------------------------------------------------- scalar checks
