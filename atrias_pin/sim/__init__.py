@@ -1,6 +1,8 @@
 """The simulator: plant (Pinocchio multibody with exact four-bar closures, ground, hard stops,
 actuators: ideal sources or series-elastic actuators with motor electrics, friction and limits),
-terrain, sensors and the runner that writes run directories."""
+terrain, sensors, the step-by-step :class:`Simulator` (your own control loop: ``measurement()``,
+``step(command)``, ``state`` / ``set_state``, an optional run directory) and :func:`simulate`, the
+loop that drives a controller on it and writes run directories."""
 
 from .ground import ContactForce, FootContact, evaluate_contact
 from .params import (GroundParams, HardStopParams, SensorParams, SimParams, StepParams,
@@ -11,7 +13,9 @@ from .actuator_params import (ActuatorParameterError, ActuatorParams, AmplifierP
                               actuator_params_from_dict, available_torque_limits, load_actuator_params)
 from .actuators import (ACTUATOR_MODES, ActuatorModeError, IdealSources, SeaActuators, drive_current,
                         make_actuators)
-from .runner import RunResult, SimulationInputError, simulate
+from .runner import RunResult, simulate
+from .simulator import (CONTACT_MODE_CODES, STEP_STATUSES, SimulationFinishedError, SimulationInputError,
+                        SimulationTypeError, Simulator, SimulatorStateError, StepResult)
 from .terrain import (FlatTerrain, PiecewiseTerrain, Terrain, TerrainError, random_tiles,
                       terrain_from_csv)
 
