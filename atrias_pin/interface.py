@@ -12,6 +12,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .errors import AtriasValueError
+
 #: Encoder channels, in order: the 13 channels of the paper's simulator (boom yaw, roll and pitch
 #: encoders, the two abduction angles, the four segment (leg) encoders and the four motor encoders
 #: on the motor side of each leaf spring). Angles in rad, named after the URDF joints.
@@ -27,6 +29,10 @@ ENCODER_CHANNELS: tuple[str, ...] = (
 ACTUATORS: tuple[str, ...] = (
     "left_front", "left_back", "right_front", "right_back", "left_abduction", "right_abduction",
 )
+
+
+class CommandError(AtriasValueError):
+    """A :class:`Command` built from the wrong number of torques or an unknown actuator name."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +61,17 @@ class Command:
     torques: np.ndarray = field(default_factory=lambda: np.zeros(len(ACTUATORS)))
 
     def __post_init__(self) -> None:
-        t = np.asarray(self.torques, dtype=float).reshape(-1)
-        if t.shape != (len(ACTUATORS),):
-            raise ValueError(f"Command.torques: expected {len(ACTUATORS)} values ({', '.join(ACTUATORS)}), "
-                             f"got shape {np.shape(self.torques)}")
+        try:
+            t = np.asarray(self.torques, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            t = None
+        if t is None or t.shape != (len(ACTUATORS),):
+            from ._validate import short_repr
+
+            got = f"shape {np.shape(self.torques)}" if t is not None else type(self.torques).__name__
+            raise CommandError(f"Command.torques = {short_repr(self.torques)} ({got}): "
+                               f"must be {len(ACTUATORS)} torques (N m) in ACTUATORS order "
+                               f"({', '.join(ACTUATORS)})")
         object.__setattr__(self, "torques", t)
 
     @classmethod
@@ -66,7 +79,8 @@ class Command:
         """Build from actuator name -> torque (missing actuators get 0)."""
         unknown = set(torques) - set(ACTUATORS)
         if unknown:
-            raise ValueError(f"Command: unknown actuator(s) {sorted(unknown)}; allowed: {list(ACTUATORS)}")
+            raise CommandError(f"Command.from_dict: unknown actuator(s) {sorted(unknown)}; allowed: "
+                               f"{list(ACTUATORS)}")
         return cls(np.array([float(torques.get(a, 0.0)) for a in ACTUATORS]))
 
     def __getitem__(self, actuator: str) -> float:

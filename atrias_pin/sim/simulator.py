@@ -290,7 +290,8 @@ class Simulator:
         self._pitch_index = robot.independent_joints.index("torso_pitch")
         self._hip_joint = robot.model.getJointId("left_hip_abduction")
         self._noise = params.sensors.noise_std
-        self._recorder: _Recorder | None = None
+        self._recorder: _Recorder | None = None  # while recording
+        self._last_path: Path | None = None  # the run directory recorded last
         self._layout()
         self._reset(self._seed)
         if out_dir is not None:
@@ -372,7 +373,7 @@ class Simulator:
         for side in SIDES:
             code, anchor = x[k], x[k + 1:k + 3]
             if code not in _CODE_MODE:
-                raise SimulationInputError(f"state[{k}] (contact.{side}.mode) = {code!r}: must be one of "
+                raise SimulationInputError(f"state[{k}] (contact.{side}.mode) = {float(code)}: must be one of "
                                            f"0 (none), 1 (stick), 2 (slip)")
             mode = _CODE_MODE[int(code)]
             finite = np.isfinite(anchor)
@@ -585,12 +586,12 @@ class Simulator:
     @property
     def recording(self) -> bool:
         """True while a run directory is open."""
-        return self._recorder is not None and not self._recorder.writer.closed
+        return self._recorder is not None
 
     @property
     def path(self) -> Path | None:
         """The run directory being (or last) recorded, or None."""
-        return None if self._recorder is None else self._recorder.writer.path
+        return self._last_path
 
     def _check_not_recording(self, what: str) -> None:
         if self.recording:
@@ -636,6 +637,7 @@ class Simulator:
                                       "must be None or a dict")
         writer = RunWriter(out_dir, metadata=self._metadata(metadata), overwrite=overwrite)
         self._recorder = _Recorder(self.plant, writer, self._state)
+        self._last_path = writer.path
         return writer.path
 
     def close(self, status: str | None = None, reason: str | None = None) -> Path | None:
@@ -643,13 +645,13 @@ class Simulator:
         while still running) and ``reason`` (default: the simulator's). Returns its path (None if
         nothing was recorded). Closing twice does nothing. The simulator itself can go on."""
         if self._recorder is None:
-            return None
+            return self._last_path
         writer = self._recorder.writer
-        if not writer.closed:
-            if status is None:
-                status = COMPLETED if self._status == RUNNING else self._status
-                reason = self._reason if reason is None else reason
-            writer.close(status, "" if reason is None else reason)
+        self._recorder = None
+        if status is None:
+            status = COMPLETED if self._status == RUNNING else self._status
+            reason = self._reason if reason is None else reason
+        writer.close(status, "" if reason is None else reason)
         return writer.path
 
     def __enter__(self) -> "Simulator":
