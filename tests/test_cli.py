@@ -1,5 +1,6 @@
 """The atrias command line: happy paths and one-line errors with exit code 2."""
 
+import pytest
 from click.testing import CliRunner
 
 from atrias_pin.cli import main
@@ -122,3 +123,42 @@ def test_sigterm_on_the_command_line_leaves_a_terminated_run(tmp_path):
     assert run.status == "terminated" and run.complete and len(run.log) > 10
     assert "SIGTERM" in run.status_reason and "t = " in run.status_reason
     assert not (out / "animation.html").exists()  # asked to stop: no extras
+
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["run", "--duration", "abc"], "'abc' is not a valid float"),
+    (["run", "--duration", "nan"], "duration = nan"),
+    (["run", "--duration", "inf"], "duration = inf"),
+    (["run", "--seed", "1.5"], "'1.5' is not a valid integer"),
+    (["run", "--dt", "0"], "sim.dt = 0.0: must be > 0"),
+    (["run", "--dt", "nan"], "sim.dt = nan"),
+    (["run", "--dt", "1"], "must divide sim.control_dt"),
+    (["run", "--amplitude", "nan"], "amplitude = nan"),
+    (["run", "--amplitude", "2"], "amplitude = 2.0"),
+    (["run", "--terrain", "{tmp}/missing.csv"], "no such file"),
+    (["run", "--terrain", "{tmp}/nan.csv"], "height = 'nan' must be finite"),
+    (["run", "--preset", "{tmp}/missing.toml"], "preset = "),
+    (["run", "--preset", "{tmp}/broken.toml"], "not valid TOML"),
+    (["run", "--controller", "run", "--policy", "nope"], "policy = 'nope': unknown"),
+    (["run", "--torque-limit", "nope"], "torque_limit = 'nope': unknown"),
+    (["run", "--actuators", "magic"], "'magic' is not one of"),
+    (["sweep", "{tmp}/missing.toml", "--out", "{tmp}/sweep"], "no such file"),
+    (["sweep", "{tmp}/broken.toml", "--out", "{tmp}/sweep"], "not valid TOML"),
+    (["model", "--preset", "{tmp}/broken.toml"], "not valid TOML"),
+], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_more_bad_inputs_exit_2_without_traceback(tmp_path, args, fragment):
+    """Each bad value gives exit code 2 and a message without a traceback (--debug shows one)."""
+    (tmp_path / "nan.csv").write_text("x_start,height\n0,nan\n")
+    (tmp_path / "broken.toml").write_text("[grid\n")
+    args = [a.format(tmp=tmp_path) for a in args]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 2, (args, r.output)
+    assert "Traceback" not in r.output and (r.exception is None or isinstance(r.exception, SystemExit))
+    assert fragment in r.output, (fragment, r.output)
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_debug_shows_the_traceback():
+    r = CliRunner().invoke(main, ["--debug", "run", "--duration", "nan"])
+    assert r.exit_code != 0 and isinstance(r.exception, ValueError) and "duration = nan" in str(r.exception)

@@ -259,7 +259,8 @@ def test_bad_sweep_options_exit_2(tmp_path):
 
     path = _write_spec(tmp_path, "[grid]\nseed = [0]\n")
     for args, match in [(["--workers", "0"], "workers = 0: must be a whole number >= 1"),
-                        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "workers = 2 does not apply")]:
+                        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "workers = 2 does not apply"),
+                        (["--scheduler", "garbage"], "scheduler = 'garbage': cannot connect")]:
         r = CliRunner().invoke(main, ["sweep", str(path), "--out", str(tmp_path / "o")] + args)
         assert r.exit_code == 2 and match in r.output, r.output
     blocker = tmp_path / "not-a-sweep"
@@ -267,6 +268,8 @@ def test_bad_sweep_options_exit_2(tmp_path):
     (blocker / "notes.txt").write_text("mine")
     r = CliRunner().invoke(main, ["sweep", str(path), "--out", str(blocker), "--workers", "1"])
     assert r.exit_code == 2 and "not a sweep directory" in r.output, r.output
+    r = CliRunner().invoke(main, ["sweep", str(tmp_path), "--out", str(tmp_path / "o2")])
+    assert r.exit_code == 2 and "is a directory; give a TOML file" in r.output, r.output
     assert (blocker / "notes.txt").read_text() == "mine" and not (blocker / "points").exists()
 
 

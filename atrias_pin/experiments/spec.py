@@ -182,6 +182,8 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
     """Load and check a sweep spec TOML file (relative paths inside it are relative to its
     directory). Raises :class:`SweepSpecError` naming the file, the key and the value."""
     p = Path(path)
+    if p.is_dir():
+        raise SweepSpecError(f"sweep spec {str(p)!r}: is a directory; give a TOML file ([base], [grid])")
     if not p.is_file():
         raise SweepSpecError(f"sweep spec {str(p)!r}: no such file")
     try:

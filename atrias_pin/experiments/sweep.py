@@ -399,7 +399,7 @@ class _DaskBackend:
         if scheduler is not None:
             try:
                 self.client = distributed.Client(scheduler, set_as_default=False, timeout="20s")
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address
                 raise SweepError(f"scheduler = {scheduler!r}: cannot connect: {exc}") from None
             n = len(self.client.scheduler_info().get("workers", {}))
             self.description = f"Dask cluster at {scheduler} ({n} workers now)"
