@@ -2,7 +2,8 @@
 error of the atrias_pin.errors hierarchy that is also the matching built-in, and the message names the
 parameter (and, where it has one, the value).
 
-The `atrias run` / `atrias sweep` and simulate() cases live with the runner's tests.
+The `atrias run` / `atrias sweep` cases live in test_cli.py and test_sweep.py, the simulate() and
+Simulator cases in test_simulator.py (and test_sim.py, test_resolve.py).
 """
 
 from __future__ import annotations
@@ -332,6 +333,14 @@ HIERARCHY = [
     ("atrias_pin.sim.actuator_params", "ActuatorParameterError", V, ValueError),
     ("atrias_pin.sim.actuator_params", "CurrentLimitError", V, ValueError),
     ("atrias_pin.sim.actuator_params", "TorqueLimitPresetError", V, ValueError),
+    ("atrias_pin.sim.actuators", "ActuatorModeError", V, ValueError),
+    ("atrias_pin.sim.plant", "PlantError", R, RuntimeError),
+    ("atrias_pin.sim.plant", "PlantInputError", V, ValueError),
+    ("atrias_pin.sim.simulator", "SimulationInputError", V, ValueError),
+    ("atrias_pin.sim.simulator", "SimulationTypeError", T, TypeError),
+    ("atrias_pin.sim.simulator", "SimulatorStateError", R, RuntimeError),
+    ("atrias_pin.sim.simulator", "SimulationFinishedError", R, RuntimeError),
+    ("atrias_pin.interface", "CommandError", V, ValueError),
     ("atrias_pin.logs.errors", "RunDirectoryError", V, ValueError),
     ("atrias_pin.logs.errors", "LogSchemaError", V, ValueError),
     ("atrias_pin.logs.errors", "LogArgumentError", V, ValueError),
