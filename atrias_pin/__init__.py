@@ -3,6 +3,15 @@ controller and a simulator ("Robust Spring Mass Model Running for a Physical Bip
 
 Subpackages: ``model`` (URDF, Pinocchio, eq. 4 terms), ``smm`` (spring-mass model, numpy/scipy only),
 ``control``, ``sim``, ``logs``, ``viz``, ``experiments``. ``load_robot`` is re-exported here.
+
+Simulating: ``atrias_pin.sim.simulate(robot, controller, ...)`` runs a controller and writes a run
+directory; ``atrias_pin.sim.Simulator`` is the same simulation one control period at a time for your
+own loop (``measurement()``, ``step(command)``, ``state`` / ``set_state``, ``energy()``, ``done``,
+an optional run directory), e.g.::
+
+    sim = Simulator(atrias_pin.load_robot(), "tiles", seed=3, duration=5.0)
+    while not sim.done:
+        sim.step(my_controller(sim.measurement()))
 """
 
 __version__ = "0.1.0"

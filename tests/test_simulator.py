@@ -492,3 +492,20 @@ def test_array_like_inputs_are_accepted(robot):
     q2[0] = 1.0  # the simulator took a copy
     sim.reset()
     np.testing.assert_array_equal(sim.state[1:14], independent_coordinates(robot, q2_before))
+
+
+def test_the_readme_example_runs(tmp_path, monkeypatch):
+    """The README's Simulator example, as written (it keeps the README true)."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "Simulator(" in b]
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    sim, run = namespace["sim"], namespace["run"]
+    assert sim.status == "completed" and run.status == "completed" and len(run.log) == 1000
+    assert len(namespace["x"]) == len(sim.state_names) == 33  # ideal sources: no actuator state
+    assert (tmp_path / "runs" / "mine" / "events.parquet").exists()
