@@ -509,3 +509,23 @@ def test_the_readme_example_runs(tmp_path, monkeypatch):
     assert sim.status == "completed" and run.status == "completed" and len(run.log) == 1000
     assert len(namespace["x"]) == len(sim.state_names) == 33  # ideal sources: no actuator state
     assert (tmp_path / "runs" / "mine" / "events.parquet").exists()
+
+
+def test_sigterm_in_a_hand_loop_closes_the_run_as_terminated(robot, tmp_path):
+    """The documented recipe: a Simulator loop inside sigterm_as_interrupt(); a real SIGTERM to
+    this process ends it with status terminated on disk."""
+    import os
+    import signal
+
+    from atrias_pin.interrupts import Terminated, sigterm_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Terminated):
+        with sigterm_as_interrupt(), Simulator(robot, out_dir=tmp_path / "run") as sim:
+            while True:
+                sim.step(Command())
+                if sim.tick == 20:
+                    os.kill(os.getpid(), signal.SIGTERM)
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
+    assert meta["status"] == "terminated" and "SIGTERM" in meta["status_reason"]
+    assert signal.getsignal(signal.SIGTERM) is before  # the previous handler is back
