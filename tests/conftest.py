@@ -15,6 +15,34 @@ settings.register_profile("explore", derandomize=False, database=None, deadline=
 settings.load_profile(os.environ.get("ATRIAS_HYPOTHESIS_PROFILE", "ci"))
 
 
+def _import_the_whole_library() -> None:
+    """Import every atrias_pin module now, before any test runs.
+
+    Hypothesis (>= 6.131) sometimes draws a constant found in the source of the *local* modules
+    imported so far (for us: atrias_pin's, not the tests'), even with derandomize=True. Without
+    this, the examples of a property test would depend on which other test files were collected and
+    on what earlier tests imported lazily (measured: a pool of 0 constants for one file alone, 230
+    with test_fourbar.py, 962 with test_sim.py and test_viz_cli.py), so running one test alone could
+    draw other examples than the full suite. With every module imported first, the examples depend
+    on the test and on the library's source only. Modules of missing optional extras are skipped.
+    """
+    import importlib
+    import pkgutil
+
+    import atrias_pin
+
+    for info in pkgutil.walk_packages(atrias_pin.__path__, "atrias_pin."):
+        if info.name.endswith("__main__"):
+            continue
+        try:
+            importlib.import_module(info.name)
+        except ImportError:  # an optional extra (viewer, Dask) that is not installed
+            pass
+
+
+_import_the_whole_library()
+
+
 @pytest.fixture(scope="session")
 def robot():
     from atrias_pin.model import load_robot
