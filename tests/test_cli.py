@@ -70,6 +70,15 @@ def test_existing_run_directory_says_use_overwrite(tmp_path):
     assert r.exit_code == 0 and "status: completed" in r.output, r.output
 
 
+def _default_sigint():
+    """In the child, before exec: SIGINT back to its default, so that Python installs its Ctrl-C
+    handler even when the tests run with SIGINT ignored (a shell's `cmd &` without job control,
+    nohup), which the child would otherwise inherit."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_on_the_command_line_leaves_an_interrupted_run(tmp_path):
     """A real SIGINT to `atrias run`: exit code 130, and the run directory reads back with status
     'interrupted' and the rows simulated so far."""
@@ -82,7 +91,8 @@ def test_ctrl_c_on_the_command_line_leaves_an_interrupted_run(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "atrias_pin.cli", "run", "--duration", "60",
                              "--terrain", "flat", "--out", str(out), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     deadline = time.time() + 60
     while not (out / "metadata.json").exists() and time.time() < deadline:
         time.sleep(0.1)

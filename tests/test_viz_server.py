@@ -138,13 +138,21 @@ def test_instructions_give_the_url_and_the_ssh_tunnel():
     assert "Warning" in wide and "anyone who can reach this machine on port 7001" in wide
 
 
+def _default_sigint():
+    """In the child, before exec: SIGINT back to its default, so that Python installs its Ctrl-C
+    handler even when this test runs with SIGINT ignored (a shell's `cmd &` without job control,
+    nohup), which the child would otherwise inherit."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_serve_command_prints_the_url_and_stops_on_ctrl_c(run_dir):
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     proc = subprocess.Popen(
         [sys.executable, "-m", "atrias_pin.viz.cli", "view", str(run_dir), "--serve", "--port",
-         str(port), "--fps", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         str(port), "--fps", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_default_sigint)
     try:
         first = proc.stdout.readline()
         assert f"http://127.0.0.1:{port}/" in first, (first, proc.stderr.read() if proc.poll() else "")
