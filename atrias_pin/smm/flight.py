@@ -133,7 +133,7 @@ def touchdown_search(params, apex_height, apex_speed, ground_height, policy, max
         r = _rate_bound(policy, ta, ta + dtc, t_start)
         cmax = _max_abs_cos(aa - r * dtc, aa + r * dtc)
         lip = g * (ta + dtc) + l0 * cmax * r
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny r: step inf
             step_foot = np.where(lip > 0, fa / lip, np.inf)
             step_vert = np.where(r > 0, (0.5 * math.pi - aa) / r, np.inf)
         step = np.minimum(np.minimum(step_foot, step_vert), dtc)
