@@ -66,14 +66,17 @@ def model_command(preset: str) -> None:
 @main.command("run")
 @click.option("--duration", default=10.0, show_default=True, type=float, help="Simulated time (s).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed (>= 0).")
-@click.option("--terrain", "terrain_spec", default="tiles", show_default=True,
-              help="flat, tiles (random tiles, +-20% of l0) or a CSV file with x_start,height.")
+@click.option("--terrain", "terrain_spec", default="flat", show_default=True,
+              help="flat, tiles (random tiles, --amplitude of l0) or a CSV file with x_start,height.")
 @click.option("--amplitude", default=None, type=float,
               help="Tile height amplitude as a fraction of the leg rest length (tiles only; default 0.2).")
 @click.option("--controller", default=None,
-              help="Controller name (atrias_pin.resolve.CONTROLLERS; default and today's only one: stand).")
+              help="run (the paper's running controller, default), hop (its hopping stage) or stand.")
 @click.option("--policy", default=None,
-              help="Swing-leg policy name (paper, ...) for controllers that take one.")
+              help="Swing-leg policy of run: paper (the paper's polynomial, default) or deadbeat.")
+@click.option("--start", default=None, metavar="NAME",
+              help="standing, drop (the authors' simulator start: released 1.187 m up) or running (in "
+                   "flight at the policy's apex, 1.5 m/s); default: run running, hop drop, stand standing.")
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
               help="Run directory (default runs/<timestamp>/).")
 @click.option("--overwrite", is_flag=True, help="Replace a previous run in the --out directory.")
@@ -89,19 +92,22 @@ def model_command(preset: str) -> None:
 @click.option("--torque-limit", "torque_limit", default=None,
               help="Torque-limit preset of the sea actuators: paper-300 (default), upgrade-700 (or "
                    "code-60A, code-140A, sim-200A); sea only.")
-def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out_dir, overwrite, dt, preset,
-                no_html, no_plot, quiet, actuator_mode, torque_limit):
-    """Simulate ATRIAS with the best controller available (today: standing) and write a run.
+def run_command(duration, seed, terrain_spec, amplitude, controller, policy, start, out_dir, overwrite, dt,
+                preset, no_html, no_plot, quiet, actuator_mode, torque_limit):
+    """Simulate ATRIAS under the paper's running controller (or its hopping or standing modes) and
+    write a run.
 
     Exits 130 after Ctrl-C and 143 after SIGTERM (the run directory then holds the run so far,
     status interrupted / terminated).
 
     \b
     Examples:
-      atrias run                              # paper's rough terrain, 10 s
-      atrias run --terrain flat --duration 30 --out runs/flat30
-      atrias run --terrain profile.csv --seed 3
-      atrias run --actuators sea --torque-limit upgrade-700
+      atrias run                              # running on flat ground, paper-300, 10 s
+      atrias run --duration 30 --out runs/flat30
+      atrias run --terrain tiles --amplitude 0.04 --seed 3
+      atrias run --terrain tiles --amplitude 0.2 --torque-limit upgrade-700
+      atrias run --controller hop             # hopping from the authors' drop start
+      atrias run --controller run --start drop   # drop, hop, speed up, then the policy
     """
     from .interrupts import EXIT_SIGINT, EXIT_SIGTERM
     from .logs import RunDirectoryError
@@ -111,7 +117,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out
     inputs, _ = normalise_run_options({
         "controller": controller, "policy": policy, "terrain": terrain_spec, "amplitude": amplitude,
         "duration": duration, "actuators": actuator_mode, "torque_limit": torque_limit, "dt": dt,
-        "preset": preset, "seed": seed})
+        "preset": preset, "seed": seed, "start": start})
     setup = build_run(inputs, normalised=True)
     if out_dir is None:
         out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -134,6 +140,8 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, out
         result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
                           seed=setup.seed, out_dir=out_dir, params=setup.sim_params, progress=progress,
                           actuators=actuators, overwrite=overwrite,
+                          initial_configuration=setup.initial_configuration,
+                          initial_velocity=setup.initial_velocity,
                           metadata={"scenario": f"{inputs['controller']} on {inputs['terrain']}", "command": sys.argv,
                                     "run_options": inputs, "torque_limit": inputs["torque_limit"],
                                     "actuator_parameters": actuators.to_dict()})

@@ -42,7 +42,7 @@ __all__ = [
     "ResolveError", "UnknownNameError", "NotApplicableError", "ResolveTypeError",
     "CONTROLLERS", "POLICIES", "register_controller", "register_policy", "available_controllers",
     "available_policies", "controller_options", "controller_accepts_policy",
-    "RUN_OPTIONS", "RUN_DEFAULTS", "TERRAIN_NAMES",
+    "RUN_OPTIONS", "RUN_DEFAULTS", "TERRAIN_NAMES", "STARTS", "start_state",
     "check_seed", "check_duration", "check_amplitude", "terrain_kind",
     "resolve_terrain", "resolve_torque_limit", "resolve_actuators", "resolve_policy",
     "resolve_controller", "resolve_preset", "resolve_sim_params", "load_robot_cached",
@@ -231,7 +231,7 @@ _hop_factory = _running_factory("hop")
 
 
 def _running_options(policy: bool) -> tuple[str, ...]:
-    return (("policy",) if policy else ()) + ("params", "primary")
+    return (("policy",) if policy else ()) + ("params", "primary", "start")
 
 
 register_controller("stand", _standing_factory, options=_standing_options())
@@ -521,14 +521,22 @@ def resolve_preset(preset: str | Path = "paper", dt: float | None = None):
 
 #: The options of a run, as ``atrias run`` and sweep specs name them.
 RUN_OPTIONS = ("controller", "controller_options", "policy", "terrain", "amplitude", "duration",
-               "actuators", "torque_limit", "dt", "preset", "seed")
+               "actuators", "torque_limit", "dt", "preset", "seed", "start")
 #: Their defaults (those of ``atrias run``); ``amplitude`` 0.2 applies to tiles only and
 #: ``torque_limit`` ``paper-300`` to sea actuators only; ``dt`` None is the preset's plant step.
 RUN_DEFAULTS: dict[str, Any] = {
-    "controller": "stand", "controller_options": {}, "policy": None, "terrain": "tiles",
+    "controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
     "amplitude": 0.2, "duration": 10.0, "actuators": "sea", "torque_limit": "paper-300", "dt": None,
-    "preset": "paper", "seed": 0,
+    "preset": "paper", "seed": 0, "start": None,
 }
+
+#: How a run starts: ``standing`` (both feet on the ground, at rest), ``drop`` (the authors'
+#: simulator start: released at rest with the COM 1.187 m up, :func:`atrias_pin.model.drop_configuration`)
+#: or ``running`` (in flight at the policy's apex at 1.5 m/s, :func:`atrias_pin.model.running_start`;
+#: the ``run`` controller is told so). Default per controller: ``stand`` standing, ``hop`` drop,
+#: ``run`` running.
+STARTS = ("standing", "drop", "running")
+_DEFAULT_START = {"stand": "standing", "hop": "drop", "run": "running"}
 
 
 def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | None = None,
@@ -628,6 +636,14 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
             not_applicable("policy", f"policy = {out['policy']!r} does not apply to controller "
                            f"{controller!r} (it takes no swing-leg policy)")
     out["controller_options"] = check_controller_options(controller, out["controller_options"])
+    start = out["start"]
+    if start is None:
+        out["start"] = _DEFAULT_START.get(controller, "standing")
+    elif not isinstance(start, str) or start not in STARTS:
+        raise UnknownNameError("start", start, list(STARTS))
+    elif start == "running" and controller != "run":
+        not_applicable("start", f"start = 'running' does not apply to controller {controller!r}: only "
+                       "'run' can start in flight at the policy's apex")
     return out, dropped
 
 
@@ -643,6 +659,8 @@ class RunSetup:
     duration: float
     seed: int
     inputs: dict
+    initial_configuration: Any = None
+    initial_velocity: Any = None
 
 
 def build_run(inputs: Mapping[str, Any], *, normalised: bool = False) -> RunSetup:
@@ -655,7 +673,26 @@ def build_run(inputs: Mapping[str, Any], *, normalised: bool = False) -> RunSetu
     terrain = resolve_terrain(inputs["terrain"], robot, amplitude=inputs["amplitude"], seed=inputs["seed"])
     actuators = resolve_actuators(inputs["actuators"], robot, torque_limit=inputs["torque_limit"],
                                   preset=inputs["preset"])
+    start = inputs.get("start") or _DEFAULT_START.get(inputs["controller"], "standing")
+    options = dict(inputs["controller_options"] or {})
+    if inputs["controller"] == "run":
+        options.setdefault("start", "running" if start == "running" else "rest")
     controller = resolve_controller(inputs["controller"], robot, params, actuators,
-                                    policy=inputs["policy"], options=inputs["controller_options"])
+                                    policy=inputs["policy"], options=options)
+    q0, v0 = start_state(robot, start, float(terrain.height(0.0)))
     return RunSetup(robot, params, terrain, actuators, controller, float(inputs["duration"]),
-                    int(inputs["seed"]), inputs)
+                    int(inputs["seed"]), inputs, q0, v0)
+
+
+def start_state(robot, start: str, ground_height: float = 0.0):
+    """(q, v or None) of a run's :data:`STARTS` entry over ground at ``ground_height`` (m)."""
+    from .model import drop_configuration, running_start, standing_configuration
+
+    if start == "running":
+        rs = running_start(robot, ground_height=ground_height)
+        return rs.q, rs.v
+    if start == "drop":
+        return drop_configuration(robot, ground_height=ground_height), None
+    if start == "standing":
+        return standing_configuration(robot, ground_height=ground_height), None
+    raise UnknownNameError("start", start, list(STARTS))

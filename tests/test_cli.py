@@ -37,7 +37,9 @@ def test_bad_inputs_exit_2_without_traceback(tmp_path):
         ["run", "--terrain", "flat", "--amplitude", "0.1"],
         ["run", "--actuators", "ideal", "--torque-limit", "upgrade-700"],
         ["run", "--controller", "nope"],
-        ["run", "--policy", "paper"],
+        ["run", "--controller", "stand", "--policy", "paper"],
+        ["run", "--start", "flying"],
+        ["run", "--controller", "hop", "--start", "running"],
     ]
     for args in cases:
         r = CliRunner().invoke(main, args)

@@ -41,26 +41,59 @@ def test_protocol_and_signals(robot):
 
 @pytest.fixture(scope="module")
 def hop_run(robot, tmp_path_factory):
-    """2.5 s of ``hop`` on the SEA plant with the paper's 300 N m limit, from single-leg standing."""
+    """4 s of ``hop`` on the SEA plant with the paper's 300 N m limit, from the authors' drop start
+    (released at rest with the COM 1.187 m up)."""
+    from atrias_pin.model import drop_configuration
+
     out = tmp_path_factory.mktemp("hop") / "run"
     ctrl = RunningController(robot, mode="hop", actuators="sea", torque_limit=300.0)
-    r = simulate(robot, ctrl, FlatTerrain(), duration=2.5, actuators=make_actuators(robot, "sea", "paper-300"),
-                 out_dir=out, initial_configuration=_single_leg_start(robot))
+    r = simulate(robot, ctrl, FlatTerrain(), duration=4.0, actuators=make_actuators(robot, "sea", "paper-300"),
+                 out_dir=out, initial_configuration=drop_configuration(robot))
     return r, pd.read_parquet(out / "log.parquet"), pd.read_parquet(out / "events.parquet")
 
 
 def test_hops_on_the_sea_plant(hop_run):
-    """From standing, the energy regulation of eq. (2) pumps the robot into hopping: the run does not
-    fall, there are at least three flight apexes above 1.03 m (the hop target is 1.091 m; we see
-    ~1.07), the legs alternate (both are primary at some time) and the trunk stays within 10 deg.
-    Measured over 10 s (not asserted here): 15 apexes, 1.069 +- 0.010 m, speed -0.01 +- 0.09 m/s,
-    |pitch| < 2.6 deg."""
+    """Dropped, the robot hops in place on alternating legs: the run does not fall, at least four
+    flight apexes above 1.03 m (the hop target is the hardware's 1.091 m; 15 s measured 1.073 +- 0.017
+    m), the legs alternate (both are primary at some time), the forward speed stays within 0.3 m/s of
+    zero and the trunk within 10 deg."""
     r, log, events = hop_run
     assert r.status == "completed", r.reason
     apex = events[events.event == "apex"]
-    assert (apex.com_z > 1.03).sum() >= 3, apex
+    assert (apex.com_z > 1.03).sum() >= 4, apex
     assert set(log["ctrl.primary"].unique()) == {0.0, 1.0}
+    assert apex.com_vx.abs().max() < 0.3
     assert np.degrees(log.torso_pitch.abs().max()) < 10.0
+
+
+@pytest.fixture(scope="module")
+def flat_run(robot, tmp_path_factory):
+    """6 s of running on flat ground from the flying start (the policy's apex, 1.5 m/s), SEA
+    actuators at the paper's 300 N m, sensor noise on, 1 kHz."""
+    from atrias_pin.model import running_start
+
+    out = tmp_path_factory.mktemp("run") / "run"
+    start = running_start(robot)
+    ctrl = RunningController(robot, mode="run", actuators="sea", torque_limit=300.0, start="running")
+    r = simulate(robot, ctrl, FlatTerrain(), duration=6.0, actuators=make_actuators(robot, "sea", "paper-300"),
+                 out_dir=out, initial_configuration=start.q, initial_velocity=start.v)
+    return r, pd.read_parquet(out / "log.parquet"), pd.read_parquet(out / "events.parquet")
+
+
+def test_runs_on_flat_ground_at_300_nm(flat_run):
+    """The paper's running controller on the SEA plant at 300 N m: no fall in 6 s, at least nine
+    apexes, both legs take turns, apex heights within [0.98, 1.12] m and speeds within [0.9, 2.1] m/s
+    (the policy's fixed point: 1.057 m, 1.5 m/s; 30 s runs, in docs/control.md, average 1.04-1.05 m
+    and 1.4-1.6 m/s), the trunk within 20 deg, the sagittal motor torque never beyond the limit."""
+    r, log, events = flat_run
+    assert r.status == "completed", r.reason
+    apex = events[events.event == "apex"]
+    assert len(apex) >= 9, apex
+    assert apex.com_z.between(0.98, 1.12).all() and apex.com_vx.between(0.9, 2.1).all(), apex
+    assert set(log["ctrl.primary"].unique()) == {0.0, 1.0}
+    assert np.degrees(log.torso_pitch.abs().max()) < 20.0
+    for a in ACTUATORS[:4]:
+        assert log[f"motor_torque.{a}"].abs().max() <= 300.0 * (1 + 1e-9)
 
 
 def test_contact_detection_against_the_plant(hop_run):

@@ -19,17 +19,25 @@ NOISE = 2e-4  # rad, the preset's encoder noise
 
 
 def test_gain_schedule_is_eq5_and_the_code_table():
-    loop = SeaTorqueLoop(P)
+    """With no kd floor (kd_min = 0) the schedule is the paper's eq. (5) and the code's table to
+    1e-12; the preset's floor (ours) lifts kd to kd_min + (kd_max - kd_min) s."""
+    paper = P.with_(sea={"kd_min": 0.0})
+    loop = SeaTorqueLoop(paper)
     m = np.array([0.0, 40.0, 80.0, 120.0, 400.0])
     kp, kd = loop.gains(m)
     logistic = 1.0 / (1.0 + np.exp(80.0 - m))
     np.testing.assert_allclose(kp, 6.0 * logistic, rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(kd, 0.1 * logistic, rtol=1e-12, atol=1e-300)
     assert kp[2] == pytest.approx(3.0) and kp[-1] == pytest.approx(6.0)
-    table = SeaTorqueLoop(P.with_(sea={"schedule": "table"}))
+    table = SeaTorqueLoop(paper.with_(sea={"schedule": "table"}))
     kp, kd = table.gains(np.array([0.0, 65.0, 207.5, 350.0, 900.0]))
     np.testing.assert_allclose(kp, [0.3, 0.3, 3.15, 6.0, 6.0])
     np.testing.assert_allclose(kd, [0.0025, 0.0025, 0.05125, 0.1, 0.1])
+    floor = P.sea.kd_min
+    assert floor > 0.0
+    kp_f, kd_f = SeaTorqueLoop(P).gains(m)
+    np.testing.assert_allclose(kp_f, 6.0 * logistic, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(kd_f, floor + (0.1 - floor) * logistic, rtol=1e-12)
 
 
 def _amplitude(t, y, f):
@@ -43,7 +51,7 @@ def test_notch_only_while_unloaded_and_saturation():
     (within 1 %) when loaded; the output never exceeds the torque limit."""
     t = np.arange(0, 2.0, 1e-3)
     for measured, expect_pass in ((0.0, False), (200.0, True)):
-        loop = SeaTorqueLoop(P.with_(sea={"kp_max": 0.0, "kd_max": 0.0,
+        loop = SeaTorqueLoop(P.with_(sea={"kp_max": 0.0, "kd_max": 0.0, "kd_min": 0.0,
                                           "friction_coulomb": {n: 0.0 for n in ACTUATORS[:4]}}))
         out = np.array([loop.step(np.full(4, 10 * math.sin(2 * np.pi * 27 * tt)), np.full(4, measured),
                                   np.zeros(4))[0] for tt in t])

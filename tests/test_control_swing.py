@@ -14,7 +14,9 @@ from atrias_pin.model import foot_in_hip_frame, leg_length_and_angle, swing_leg_
 from atrias_pin.smm import PAPER_POLICY
 
 P = load_control_params()
-SW = P.swing
+# The geometry tests draw whole virtual legs of length l0 (~0.94 m from the hip): the preset's tuned
+# swing length limit (0.93 m) would clip every draw, so they use the hardware code's limits.
+SW = P.with_(swing={"leg_length_limits": (0.4, 0.97)}).swing
 L0 = P.stance.rest_length
 D = SW.com_hip_distance
 
@@ -33,7 +35,9 @@ def test_targets_place_the_foot_on_the_virtual_leg(rng):
     direct computation and through virtual_leg). Random alpha in [1.0, 1.9] rad, pitch +-0.3 rad,
     only draws inside the limits (checked: the limits did not act)."""
     n = 0
-    while n < 200:
+    for _ in range(20000):
+        if n == 200:
+            break
         alpha, pitch = rng.uniform(1.0, 1.9), rng.uniform(-0.3, 0.3)
         L, phi, tf, tb = alpha_joint_targets(alpha, pitch, SW, L0)
         Lu, phiu = leg_length_and_angle(tf, tb)
@@ -49,6 +53,7 @@ def test_targets_place_the_foot_on_the_virtual_leg(rng):
         assert math.hypot(rx, rz) == pytest.approx(L0, abs=1e-9)
         a2, l2 = virtual_leg(Lu, phiu, pitch, D)
         assert float(a2) == pytest.approx(alpha, abs=1e-9) and float(l2) == pytest.approx(L0, abs=1e-9)
+    assert n == 200, f"only {n} of 200 draws were inside the limits"
 
 
 def test_generalised_targets_reduce_to_eqs_7_8_and_place_the_contact_point(rng):

@@ -56,7 +56,9 @@ def test_options_that_do_not_apply_are_errors(robot, tmp_path):
     with pytest.raises(NotApplicableError, match="torque_limit"):
         resolve_actuators(make_actuators(robot, "sea"), robot, torque_limit="paper-300")
     with pytest.raises(NotApplicableError, match="policy = 'paper' does not apply to controller 'stand'"):
-        normalise_run_options({"policy": "paper"})
+        normalise_run_options({"policy": "paper", "controller": "stand"})
+    with pytest.raises(NotApplicableError, match="start = 'running' does not apply to controller 'hop'"):
+        normalise_run_options({"start": "running", "controller": "hop"})
     with pytest.raises(NotApplicableError, match=r"controller_options \['gain'\] do not apply"):
         normalise_run_options({"controller_options": {"gain": 1.0}})
     # ... and they are library errors and ValueErrors
@@ -73,12 +75,13 @@ def test_options_that_do_not_apply_are_errors(robot, tmp_path):
     ({"actuators": "hydraulic"}, r"actuators = 'hydraulic': unknown; available: 'ideal', 'sea'"),
     ({"torque_limit": "paper-301"}, r"torque_limit = 'paper-301': unknown; available: .*'paper-300'.*'upgrade-700'"),
     ({"controller": "sprint"}, r"controller = 'sprint': unknown; available: 'hop', 'run', 'stand'"),
-    ({"policy": "deadbeat", "controller": "stand"}, r"policy = 'deadbeat': unknown; available: 'paper'"),
+    ({"policy": "sprint", "controller": "run"}, r"policy = 'sprint': unknown; available: 'deadbeat', 'paper'"),
+    ({"start": "flying"}, r"start = 'flying': unknown; available: 'standing', 'drop', 'running'"),
     ({"preset": "nope"}, r"preset = 'nope': unknown"),
     ({"seed": -1}, r"seed = -1: must be a whole number >= 0"),
     ({"seed": 1.5}, r"seed = 1\.5: must be a whole number >= 0"),
     ({"duration": -1}, r"duration = -1: must be a finite number of seconds > 0"),
-    ({"amplitude": 1.5}, r"amplitude = 1\.5: must be a fraction of the leg rest length in \[0, 1\)"),
+    ({"amplitude": 1.5, "terrain": "tiles"}, r"amplitude = 1\.5: must be a fraction of the leg rest length in \[0, 1\)"),
     ({"dt": 3e-4}, r"sim\.dt = 0\.0003: must divide sim\.control_dt"),
     ({"wind": 3}, r"unknown run option\(s\) \['wind'\]; allowed: \['controller'"),
     ({"terrain": "missing.csv"}, r"missing\.csv'?: no such file"),
@@ -91,11 +94,14 @@ def test_bad_names_and_values_are_named(options, match):
 def test_normalised_inputs_are_complete_and_canonical():
     inputs, dropped = normalise_run_options({"terrain": "flat", "duration": 1, "dt": 1e-3})
     assert dropped == [] and list(inputs) == list(resolve.RUN_OPTIONS)
-    assert inputs == {"controller": "stand", "controller_options": {}, "policy": None, "terrain": "flat",
+    assert inputs == {"controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
                       "amplitude": None, "duration": 1.0, "actuators": "sea", "torque_limit": "paper-300",
-                      "dt": 0.001, "preset": "paper", "seed": 0}
+                      "dt": 0.001, "preset": "paper", "seed": 0, "start": "running"}
+    stand, _ = normalise_run_options({"controller": "stand"})
+    assert stand["start"] == "standing" and stand["policy"] is None
+    assert normalise_run_options({"controller": "hop"})[0]["start"] == "drop"
     assert isinstance(inputs["duration"], float)
-    tiles, _ = normalise_run_options({"actuators": "ideal"})
+    tiles, _ = normalise_run_options({"actuators": "ideal", "terrain": "tiles"})
     assert tiles["amplitude"] == 0.2 and tiles["torque_limit"] is None and tiles["dt"] == 5e-4
 
 

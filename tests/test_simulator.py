@@ -84,7 +84,7 @@ def _controller(name):
 
 CASES = {
     # hopping on flat ground: flight phases, touchdowns, take-offs, apexes, controller signals
-    "hop-flat-sea": dict(controller="hop", terrain="flat", duration=1.0, seed=1),
+    "hop-flat-sea": dict(controller="hop", terrain="flat", duration=1.0, seed=1, start="drop"),
     # standing on random tiles with ideal sources (the other actuator model, tiles from the seed)
     "stand-tiles-ideal": dict(controller="stand", terrain="tiles", duration=0.3, seed=7,
                               actuators="ideal", amplitude=0.1),

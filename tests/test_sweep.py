@@ -26,6 +26,7 @@ pytest.importorskip("distributed")
 SPEC = """\
 description = "standing, two actuator models, five seeds"
 [base]
+controller = "stand"
 terrain = "flat"
 duration = 0.4
 dt = 0.001

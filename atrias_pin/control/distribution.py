@@ -64,14 +64,18 @@ class Distribution:
 def distribute_torques(x1_target: float, x2_target: float, limit: float, hip_weight: float = 10.0,
                        leg_force_weight: float = 1.0) -> Distribution:
     """The paper's nine-case closed form (III-B1). ``x1_target`` = tau_H*/2 and ``x2_target`` =
-    F_l* l_s sin(rho/2) (N m), ``limit`` s (N m, > 0), ``hip_weight`` lambda1 and
-    ``leg_force_weight`` lambda2 (> 0). See the module docstring."""
+    F_l* l_s sin(rho/2) (N m), ``limit`` s (N m, > 0; ``inf`` for ideal sources without a limit: then
+    the targets themselves), ``hip_weight`` lambda1 and ``leg_force_weight`` lambda2 (> 0). See the
+    module docstring."""
     a, b, s = float(x1_target), float(x2_target), float(limit)
     l1, l2 = float(hip_weight), float(leg_force_weight)
-    if not (s > 0 and l1 > 0 and l2 > 0) or not all(map(math.isfinite, (a, b, s, l1, l2))):
-        raise ValueError(f"distribute_torques: limit = {limit!r}, hip_weight = {hip_weight!r}, "
-                         f"leg_force_weight = {leg_force_weight!r} must be finite and > 0; targets "
-                         f"({x1_target!r}, {x2_target!r}) finite")
+    if (not (s > 0 and l1 > 0 and l2 > 0) or math.isnan(s)
+            or not all(map(math.isfinite, (a, b, l1, l2)))):
+        raise ValueError(f"distribute_torques: limit = {limit!r} must be > 0 (inf: no limit), "
+                         f"hip_weight = {hip_weight!r} and leg_force_weight = {leg_force_weight!r} "
+                         f"finite and > 0; targets ({x1_target!r}, {x2_target!r}) finite")
+    if math.isinf(s):
+        return Distribution(a, b, a + b, a - b, 0.0, "interior")
     tol = 1e-12 * s
 
     def feasible(x1, x2):

@@ -159,6 +159,8 @@ def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = Non
         result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
                           seed=setup.seed, out_dir=target, params=setup.sim_params,
                           actuators=setup.actuators, overwrite=True,
+                          initial_configuration=setup.initial_configuration,
+                          initial_velocity=setup.initial_velocity,
                           metadata={"scenario": "sweep point", "sweep_inputs": options})
         out.update(run_metrics(result.path))
         out["status"], out["reason"] = result.status, result.reason

@@ -13,7 +13,7 @@ from .robot import (INDEPENDENT_JOINTS, SEA_ACTUATORS, Closure, ClosureError, Ro
 from .stance import (STANCE_COORDINATES, StanceSolution, StanceTerms, solve_stance_inverse_dynamics,
                      stance_terms)
 from .urdf import SIDES, generate_urdf
-from .wholebody import (ComState, EffectivePointMass, RunningStart, running_start, com_jacobian, com_state, counterweight_force,
+from .wholebody import (ComState, EffectivePointMass, RunningStart, drop_configuration, running_start, com_jacobian, com_state, counterweight_force,
                         effective_point_mass, foot_bottom_heights, frame_sagittal, full_configuration,
                         full_velocity, generalized_gravity, independent_coordinates,
                         leg_configuration, mechanical_energy, nonlinear_effects, potential_energy,

@@ -363,6 +363,43 @@ def standing_configuration(robot, leg_length: float = 0.9, ground_height: float 
     return full_configuration(robot, coords)
 
 
+def drop_configuration(robot, com_height: float = 1.187112, leg_length: float = 0.96,
+                       swing_leg_length: float = 0.7, swing_side: str = "right",
+                       ground_height: float = 0.0) -> np.ndarray:
+    """The authors' simulator start (SIM-2015 initial state): both legs straight down (phi = pi),
+    the stance leg at ``leg_length`` (0.96 m), the other at ``swing_leg_length`` (0.7 m), trunk
+    upright, the COM ``com_height`` (1.187112 m) above ``ground_height``: released at rest, the
+    robot drops onto the longer leg. Motors at zero spring deflection."""
+    check_robot(robot)
+    check_side(swing_side, "swing_side")
+    ls = robot.params.geometry.segment_length
+    for name, value in (("leg_length", leg_length), ("swing_leg_length", swing_leg_length)):
+        finite_number(name, value, minimum=0.0, maximum=2 * ls, unit="m", error=ModelInputError)
+    com_height = finite_number("com_height", com_height, minimum=0.3, maximum=3.0, unit="m",
+                               error=ModelInputError)
+    ground_height = finite_number("ground_height", ground_height, unit="m", error=ModelInputError)
+    other = "left" if swing_side == "right" else "right"
+
+    def build(roll):
+        c = {"boom_roll": roll, "torso_pitch": 0.0}
+        c.update(leg_configuration(robot, other, leg_length, np.pi))
+        c.update(leg_configuration(robot, swing_side, swing_leg_length, np.pi))
+        return full_configuration(robot, c)
+
+    lo, hi = robot.model.lowerPositionLimit[robot.q_index["boom_roll"]], \
+        robot.model.upperPositionLimit[robot.q_index["boom_roll"]]
+
+    def gap(roll):
+        return com_state(robot, build(roll)).z - (ground_height + com_height)
+
+    if gap(lo) > 0 or gap(hi) < 0:
+        raise ModelInputError(f"com_height = {com_height} m: the boom cannot lift the COM there")
+    q = build(brentq(gap, lo, hi, xtol=1e-13))
+    if min(foot_bottom_heights(robot, q).values()) < ground_height:
+        raise ModelInputError(f"com_height = {com_height} m: the feet would start below the ground")
+    return q
+
+
 @dataclass(frozen=True)
 class RunningStart:
     """A flying start at a spring-mass apex (:func:`running_start`): full configuration ``q`` and

@@ -44,7 +44,8 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
              params: SimParams | None = None, initial_configuration: np.ndarray | None = None,
              actuators="sea", progress: Callable[[float, float], None] | None = None,
              metadata: dict | None = None, overwrite: bool = False, *,
-             amplitude: float | None = None, torque_limit: str | None = None) -> RunResult:
+             amplitude: float | None = None, torque_limit: str | None = None,
+             initial_velocity: np.ndarray | None = None, start: str | None = None) -> RunResult:
     """Simulate ``controller`` on ATRIAS for ``duration`` s and write a run directory.
 
     ``controller``, ``terrain`` and ``actuators`` are objects or names resolved by
@@ -66,7 +67,12 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
     and the previous one is restored, see :mod:`atrias_pin.interrupts`); every stop leaves a valid
     run directory with its status. ``seed`` is a whole number >= 0.
     ``out_dir`` None runs without writing anything. ``params`` default: the ``paper`` preset's
-    simulator tables. ``progress(sim_time, wall_time)`` is called
+    simulator tables. ``initial_configuration`` / ``initial_velocity``: the start (default standing
+    at rest; :func:`atrias_pin.model.running_start` gives a flying start), or ``start`` instead:
+    ``"standing"``, ``"drop"`` or ``"running"`` (:data:`atrias_pin.resolve.STARTS`). A controller
+    given by name with none of the three starts as ``atrias run`` does (``stand`` standing, ``hop``
+    dropped, ``run`` in flight, and the ``run`` controller is told which).
+    ``progress(sim_time, wall_time)`` is called
     about every 0.1 s of simulated time.
     """
     from ..resolve import resolve_controller
@@ -75,10 +81,19 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
     if progress is not None and not callable(progress):
         raise SimulationTypeError(f"progress = {progress!r}: must be None or a callable "
                                   "progress(sim_time, wall_time)")
+    options = {}
+    if isinstance(controller, str):
+        from ..resolve import _DEFAULT_START
+
+        if start is None and initial_configuration is None and initial_velocity is None:
+            start = _DEFAULT_START.get(controller)
+        if controller == "run":
+            options["start"] = "running" if start == "running" else "rest"
     sim = Simulator(robot, terrain, actuators=actuators, params=params,
-                    initial_configuration=initial_configuration, seed=seed, duration=duration,
+                    initial_configuration=initial_configuration, initial_velocity=initial_velocity,
+                    start=start, seed=seed, duration=duration,
                     amplitude=amplitude, torque_limit=torque_limit, metadata=metadata)
-    controller = resolve_controller(controller, sim.robot, sim.params, sim.actuators)
+    controller = resolve_controller(controller, sim.robot, sim.params, sim.actuators, options=options)
     if out_dir is not None:
         meta = dict(metadata or {})
         meta["controller"] = getattr(controller, "name", type(controller).__name__)

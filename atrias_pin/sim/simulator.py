@@ -154,6 +154,22 @@ def _check_configuration(robot: Robot, value: Any) -> np.ndarray:
     return q
 
 
+def _check_velocity(robot: Robot, value: Any) -> np.ndarray:
+    """A full velocity (nv finite numbers, a copy) that satisfies the loop closures."""
+    from ..model.wholebody import _joint_labels, independent_coordinates
+
+    v = as_vector("initial_velocity", value, robot.model.nv, labels=_joint_labels(robot),
+                  hint="; a full velocity in joint order (robot.v_index): build one with "
+                       "atrias_pin.model.full_velocity",
+                  error=SimulationInputError).copy()
+    residual = float(np.max(np.abs(robot.independent_matrix @ independent_coordinates(robot, v) - v)))
+    if residual > 1e-9:
+        raise SimulationInputError(f"initial_velocity = {short_repr(v)}: does not satisfy the loop "
+                                   f"closures (largest residual {residual:.3g} rad/s > 1e-9); build it "
+                                   "with atrias_pin.model.full_velocity")
+    return v
+
+
 class _Recorder:
     """Writes log rows and events from the plant's true state into a :class:`RunWriter`."""
 
@@ -229,7 +245,10 @@ class Simulator:
       ``paper-300``), ``"ideal"`` or an actuator object;
     * ``params``: :class:`SimParams` (default: the ``paper`` preset's simulator tables);
     * ``initial_configuration``: a full configuration satisfying the closures (default: standing
-      on the ground under the start);
+      on the ground under the start); ``initial_velocity``: its full velocity (rad/s, closure-
+      consistent; default at rest), e.g. :func:`atrias_pin.model.running_start`'s; or ``start``
+      instead of both: ``"standing"``, ``"drop"`` or ``"running"`` (:data:`atrias_pin.resolve.STARTS`,
+      over the terrain's height at the start);
     * ``seed``: a whole number >= 0; it seeds the sensor noise (and draws the tiles);
     * ``duration``: simulated time (s) after which the run is ``completed`` (None: no limit, you
       stop when you like);
@@ -254,7 +273,8 @@ class Simulator:
 
     def __init__(self, robot: Robot, terrain: Terrain | str | Path | None = "flat", *,
                  actuators="sea", params: SimParams | None = None,
-                 initial_configuration: np.ndarray | None = None, seed: int = 0,
+                 initial_configuration: np.ndarray | None = None,
+                 initial_velocity: np.ndarray | None = None, start: str | None = None, seed: int = 0,
                  duration: float | None = None, amplitude: float | None = None,
                  torque_limit: str | None = None, out_dir: str | Path | None = None,
                  overwrite: bool = False, metadata: Mapping[str, Any] | None = None):
@@ -277,10 +297,25 @@ class Simulator:
                                       torque_limit=torque_limit)
         self.robot, self.params = robot, params
         self.plant = Plant(robot, params, terrain, actuators)
+        if start is not None:
+            from ..resolve import STARTS, UnknownNameError, start_state
+
+            if not isinstance(start, str) or start not in STARTS:
+                raise UnknownNameError("start", start, list(STARTS))
+            if initial_configuration is not None or initial_velocity is not None:
+                raise SimulationInputError(f"start = {start!r} together with initial_configuration or "
+                                           "initial_velocity: give one or the other")
+            initial_configuration, initial_velocity = start_state(robot, start,
+                                                                  float(terrain.height(0.0)))
+        #: how the run starts: a :data:`~atrias_pin.resolve.STARTS` name, or "custom" (a given
+        #: initial configuration or velocity)
+        self.start = start or ("standing" if initial_configuration is None and initial_velocity is None
+                               else "custom")
         if initial_configuration is None:
             self._q0 = standing_configuration(robot, ground_height=float(terrain.height(0.0)))
         else:
             self._q0 = _check_configuration(robot, initial_configuration)
+        self._v0 = None if initial_velocity is None else _check_velocity(robot, initial_velocity)
         step = params.step
         self._substeps = step.substeps
         self._log_every = step.log_every
@@ -416,7 +451,7 @@ class Simulator:
 
     def _reset(self, seed: int) -> None:
         self._seed = seed
-        self._state = self.plant.initial_state(self._q0)
+        self._state = self.plant.initial_state(self._q0, self._v0)
         self._rng = np.random.default_rng(seed)
         self._tick = 0
         self.plant.last = {}
@@ -610,6 +645,7 @@ class Simulator:
             "actuator_parameters": actuators.to_dict() if hasattr(actuators, "to_dict") else {},
             "seed": self._seed,
             "duration_s": self._duration,
+            "start": self.start,
             "integrator": params.step.integrator,
             "rotor_model": params.step.rotor_model,
             "terrain": self.plant.terrain.describe(),

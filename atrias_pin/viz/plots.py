@@ -7,7 +7,7 @@
 ``apex_height``    COM height at each step's apex (m) with the mean and a +-1 std band
 ``forward_speed``  forward speed at each apex (m/s) with the mean and a +-1 std band
 ``terrain``        terrain height under each foot, ``terrain_height.<side>`` (m)
-``leg_angle``      virtual leg angle ``ctrl.alpha`` against the policy ``ctrl.alpha_desired``
+``leg_angle``      virtual leg angle ``ctrl.alpha`` against the policy ``ctrl.alpha_star`` (or ``ctrl.alpha_desired``)
                    (alpha*(t), rad) in flight (samples with every ``contact.<side>`` "none")
 ``grf_z``          vertical ground reaction force per foot, ``grf.<side>.z`` (N)
 ``motor_torque``   motor torques ``tau.<actuator>`` (N m) and the +-limit lines
@@ -310,11 +310,13 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
 
     ax = panels["leg_angle"]
     ax.set_title("virtual leg angle in flight vs α*(t)", fontsize=10)
-    have = [c for c in ("ctrl.alpha", "ctrl.alpha_desired") if c in log.columns]
+    # the running controller logs alpha* as ctrl.alpha_star (ctrl.alpha_desired: older logs)
+    desired = next((c for c in ("ctrl.alpha_star", "ctrl.alpha_desired") if c in log.columns), None)
+    have = [c for c in ("ctrl.alpha", desired) if c is not None and c in log.columns]
     if have:
         flight = _flight_mask(log)
         styles = {"ctrl.alpha": dict(color="k", lw=1.2, label="α (virtual leg)"),
-                  "ctrl.alpha_desired": dict(color="C2", lw=1.2, ls="--", label="α*(t) policy")}
+                  desired: dict(color="C2", lw=1.2, ls="--", label="α*(t) policy")}
         for c in have:
             y = np.where(flight, _column(log, c), np.nan)
             (line,) = ax.plot(t, y, **styles[c])
