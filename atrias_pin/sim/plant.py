@@ -183,10 +183,16 @@ class Plant:
     ``step.integrator`` and ``step.rotor_model`` choose the scheme and the rotor model);
     ``terrain``: a :class:`Terrain`; ``actuators``: an actuator model (default
     :class:`IdealActuators`).
+
+    ``backend``: who runs :meth:`step` and :meth:`step_n`: ``"python"`` (:meth:`step_python`, the
+    reference, this file), ``"compiled"`` (the C++ port of it, :mod:`atrias_pin.sim.compiled`) or
+    ``"auto"`` (compiled when it is built and supports the terrain, else python); None reads
+    ``$ATRIAS_PLANT_BACKEND`` (default ``auto``). ``plant.backend`` is the one in use and
+    ``plant.backend_reason`` why ``auto`` chose python (None otherwise).
     """
 
     def __init__(self, robot: Robot, params: SimParams, terrain: Terrain | None = None,
-                 actuators=None):
+                 actuators=None, backend: str | None = None):
         self.robot = robot
         self.params = params
         self.terrain = terrain if terrain is not None else FlatTerrain()
@@ -221,6 +227,10 @@ class Plant:
         self._cw_frame = robot.counterweight_frame if cw else None
         self._cw_force = np.array([0.0, 0.0, -robot.counterweight_mass * robot.gravity])
         self.last: dict = {}
+        from . import compiled
+
+        self.backend, self.backend_reason = compiled.select_backend(self, backend)
+        self._core = compiled.CompiledCore(self) if self.backend == "compiled" else None
 
     # ----------------------------------------------------------------------------- state
     def initial_state(self, q_full: np.ndarray, v_full: np.ndarray | None = None,
@@ -275,7 +285,27 @@ class Plant:
         return self.foot_radius * np.array([w[1], -w[0]])
 
     def step(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
-        """Advance ``state`` in place by one plant step ``dt`` (s) under ``command`` and return it.
+        """Advance ``state`` in place by one plant step ``dt`` (s; default ``params.step.dt``)
+        under ``command`` and return it (:meth:`step_python` or its compiled port)."""
+        if self._core is not None:
+            return self._core.step(self, state, command, 1, dt)
+        return self.step_python(state, command, dt)
+
+    def step_n(self, state: PlantState, command: Command, n: int,
+               dt: float | None = None) -> PlantState:
+        """Advance ``state`` in place by ``n`` plant steps under the held ``command`` (a control
+        period's substeps) and return it. Compiled: one call, no Python between the steps and the
+        GIL released. ``plant.last`` describes the last step. On a :class:`PlantError` the state
+        is the one after the failing step, as with ``n`` calls of :meth:`step`."""
+        if self._core is not None:
+            return self._core.step(self, state, command, n, dt)
+        for _ in range(n):
+            self.step_python(state, command, dt)
+        return state
+
+    def step_python(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
+        """The reference plant step: advance ``state`` in place by one plant step ``dt`` (s) under
+        ``command`` and return it.
 
         Every force and Jacobian is summed in the plant model's full coordinates (17) and projected
         once onto the 13 independent ones: A_p^T (M - w_D D - w_K K) A_p.

@@ -1,0 +1,336 @@
+// nanobind module atrias_pin.sim._plant_core: the compiled plant core (see plant_core.hpp) and its
+// force laws, for atrias_pin/sim/compiled.py (which is the only intended user: the arguments are
+// checked there, not here).
+#include "plant_core.hpp"
+
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <optional>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace atrias_core;
+
+using Vec1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Mat2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using IVec1 = nb::ndarray<int32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+namespace
+{
+  void need(bool ok, const char * what)
+  {
+    if (!ok)
+      throw nb::value_error(what);
+  }
+
+  template<class Array>
+  double * data_of(Array & a, size_t size, const char * name)
+  {
+    if (a.size() != size)
+      throw nb::value_error((std::string(name) + ": wrong size").c_str());
+    return a.data();
+  }
+
+  // contact modes and anchors between the Python arrays and FootContact
+  void load_feet(IVec1 & modes, Mat2 & anchors, FootContact * feet)
+  {
+    need(modes.size() == 2 && anchors.size() == 4, "modes (2) and anchors (2 x 2) expected");
+    for (int s = 0; s < 2; ++s)
+    {
+      feet[s].mode = modes.data()[s];
+      feet[s].anchor[0] = anchors.data()[2 * s];
+      feet[s].anchor[1] = anchors.data()[2 * s + 1];
+    }
+  }
+  void store_feet(const FootContact * feet, IVec1 & modes, Mat2 & anchors)
+  {
+    for (int s = 0; s < 2; ++s)
+    {
+      modes.data()[s] = feet[s].mode;
+      anchors.data()[2 * s] = feet[s].anchor[0];
+      anchors.data()[2 * s + 1] = feet[s].anchor[1];
+    }
+  }
+
+  // the last step's Plant.last, flat: per foot force (3), dF_dp (3 x 3, row-major), dF_dv
+  // (3 x 3), penetration, terrain height, contact point (3), its velocity (3); then 1.0 when a stop
+  // was touched, and the stop penetrations
+  constexpr size_t FOOT = 29;
+  void fill_report(const PlantCore & c, Vec1 & report)
+  {
+    const size_t m = static_cast<size_t>(c.stop_rows.rows());
+    need(report.size() == 2 * FOOT + 1 + m, "report: 2 * 29 + 1 + number of stops");
+    double * r = report.data();
+    for (int s = 0; s < 2; ++s)
+    {
+      const FootReport & f = c.last_feet[s];
+      double * o = r + s * FOOT;
+      for (int i = 0; i < 3; ++i)
+      {
+        o[i] = f.applied.force[i];
+        for (int j = 0; j < 3; ++j)
+        {
+          o[3 + 3 * i + j] = f.applied.dF_dp(i, j);
+          o[12 + 3 * i + j] = f.applied.dF_dv(i, j);
+        }
+        o[23 + i] = f.point[i];
+        o[26 + i] = f.velocity[i];
+      }
+      o[21] = f.applied.penetration;
+      o[22] = f.height;
+    }
+    r[2 * FOOT] = c.last_stops_touched ? 1.0 : 0.0;
+    for (size_t j = 0; j < m; ++j)
+      r[2 * FOOT + 1 + j] = c.last_stops_touched ? c.last_stop_penetration[static_cast<long>(j)] : 0.0;
+  }
+
+  nb::tuple result_tuple(const StepResult & r, double time)
+  {
+    return nb::make_tuple(r.code, r.steps, r.stop, r.value, time);
+  }
+} // namespace
+
+NB_MODULE(_plant_core, m)
+{
+  m.doc() = "Compiled plant core of atrias_pin (C++ port of atrias_pin.sim.plant.Plant.step; see "
+            "atrias_pin/sim/compiled.py)";
+  m.attr("PINOCCHIO_BUILT_AGAINST") = ATRIAS_PINOCCHIO_VERSION;
+
+  nb::class_<PlantCore>(m, "PlantCore")
+    .def(nb::init<const std::string &>(), "model_text"_a)
+    .def_prop_ro("nv", &PlantCore::nv)
+    .def_prop_ro("nq", &PlantCore::nq)
+    .def(
+      "configure_kinematics",
+      [](
+        PlantCore & c, const Mat & A, const Mat & Ap, const Vec & unscale,
+        std::array<int, 2> foot_ids, double foot_radius, double travel_radius, int cw_frame,
+        const Vec3 & cw_force, bool midpoint) {
+        need(A.rows() == c.nv() && Ap.rows() == c.nv() && A.cols() == Ap.cols(), "A, Ap: nv x n");
+        need(unscale.size() == c.nv(), "unscale: nv");
+        c.A = A;
+        c.Ap = Ap;
+        c.Apt = Ap.transpose();
+        c.unscale = unscale;
+        c.unscale2 = unscale * unscale.transpose();
+        c.foot_ids = foot_ids;
+        c.foot_radius = foot_radius;
+        c.travel_radius = travel_radius;
+        c.cw_frame = cw_frame;
+        c.cw_force = cw_force;
+        c.midpoint = midpoint;
+        c.prepare_projection();
+      },
+      "A"_a, "Ap"_a, "unscale"_a, "foot_ids"_a, "foot_radius"_a, "travel_radius"_a, "cw_frame"_a,
+      "cw_force"_a, "midpoint"_a)
+    .def(
+      "configure_ground",
+      [](
+        PlantCore & c, double kn, double vmax, double kt, double vtmax, double mu_stick,
+        double mu_slide, double v_limit) {
+        c.ground = GroundParams{kn, vmax, kt, vtmax, mu_stick, mu_slide, v_limit};
+      },
+      "normal_stiffness"_a, "normal_vmax"_a, "tangential_stiffness"_a, "tangential_vmax"_a,
+      "mu_stick"_a, "mu_slide"_a, "v_limit"_a)
+    .def(
+      "configure_stops",
+      [](
+        PlantCore & c, const Mat & rows, const Vec & lower, const Vec & upper, double stiffness,
+        double vmax, double max_penetration) {
+        need(rows.cols() == c.A.cols() || rows.rows() == 0, "stop rows: m x n");
+        need(lower.size() == rows.rows() && upper.size() == rows.rows(), "stop bounds: m");
+        c.stop_rows = rows.rows() == 0 ? Mat::Zero(0, c.A.cols()) : rows;
+        c.stop_lower = lower;
+        c.stop_upper = upper;
+        c.stop_stiffness = stiffness;
+        c.stop_vmax = vmax;
+        c.max_penetration = max_penetration;
+      },
+      "rows"_a, "lower"_a, "upper"_a, "stiffness"_a, "vmax"_a, "max_penetration"_a)
+    .def(
+      "configure_terrain",
+      [](
+        PlantCore & c, std::optional<double> flat_height, const std::vector<double> & xs,
+        const std::vector<double> & hs, std::optional<double> period) {
+        Terrain t;
+        if (flat_height)
+        {
+          t.flat = true;
+          t.flat_height = *flat_height;
+        }
+        else
+        {
+          need(!xs.empty() && xs.size() == hs.size(), "terrain: x_starts and heights");
+          t.flat = false;
+          t.xs = xs;
+          t.hs = hs;
+          t.periodic = period.has_value();
+          t.period = period.value_or(0.0);
+        }
+        c.terrain = t;
+      },
+      "flat_height"_a.none(), "x_starts"_a, "heights"_a, "period"_a.none())
+    .def("terrain_height", [](const PlantCore & c, double x) { return c.terrain.height(x); })
+    .def(
+      "configure_ideal",
+      [](PlantCore & c, const Mat & map) {
+        need(map.rows() == c.nv() && map.cols() == 6, "ideal map: nv x 6");
+        c.ideal_map = map;
+        c.actuator_kind = ACT_IDEAL;
+      },
+      "map"_a)
+    .def(
+      "configure_external", [](PlantCore & c) { c.actuator_kind = ACT_EXTERNAL; })
+    .def(
+      "configure_sea",
+      [](
+        PlantCore & c, std::array<int, 4> rotor_v, std::array<int, 4> rotor_q,
+        std::array<int, 4> segment_v, std::array<int, 4> segment_q, std::array<int, 6> out_v,
+        std::array<double, 6> R, std::array<double, 6> L, std::array<double, 6> torque_per_amp,
+        std::array<double, 6> emf_per_speed, std::array<double, 6> current_limit,
+        std::array<double, 4> k, double b, std::array<double, 5> friction, double bandwidth,
+        double bus, bool current_mode, const Mat & K, const Mat & D0) {
+        need(K.rows() == c.nv() && K.cols() == c.nv() && D0.rows() == c.nv() && D0.cols() == c.nv(),
+             "K, D0: nv x nv");
+        SeaParams p;
+        p.rotor_v = rotor_v;
+        p.rotor_q = rotor_q;
+        p.segment_v = segment_v;
+        p.segment_q = segment_q;
+        p.out_v = out_v;
+        p.R = R;
+        p.L = L;
+        p.torque_per_amp = torque_per_amp;
+        p.emf_per_speed = emf_per_speed;
+        p.current_limit = current_limit;
+        p.k = k;
+        p.b = b;
+        p.brk = friction[0];
+        p.cou = friction[1];
+        p.visc = friction[2];
+        p.ws = friction[3];
+        p.wl = friction[4];
+        p.bandwidth = bandwidth;
+        p.bus = bus;
+        p.current_mode = current_mode;
+        p.K = K;
+        p.D0 = D0;
+        c.sea = p;
+        c.actuator_kind = ACT_SEA;
+      },
+      "rotor_v"_a, "rotor_q"_a, "segment_v"_a, "segment_q"_a, "out_v"_a, "R"_a, "L"_a,
+      "torque_per_amp"_a, "emf_per_speed"_a, "current_limit"_a, "k"_a, "b"_a, "friction"_a,
+      "bandwidth"_a, "bus"_a, "current_mode"_a, "K"_a, "D0"_a)
+    .def(
+      "step_n",
+      [](
+        PlantCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
+        int n, double dt, Vec1 report, std::optional<Vec1> current, std::optional<Vec1> voltage,
+        std::optional<Vec1> current_command, std::optional<Vec1> motor_torque) {
+        const size_t nind = static_cast<size_t>(c.A.cols());
+        double * qp = data_of(q, nind, "q");
+        double * vp = data_of(v, nind, "v");
+        const double * cmd = data_of(command, 6, "command");
+        FootContact feet[2];
+        load_feet(modes, anchors, feet);
+        SeaState sea;
+        if (c.actuator_kind == ACT_SEA)
+        {
+          need(current && voltage && current_command && motor_torque, "SEA state arrays");
+          sea.current = data_of(*current, 6, "current");
+          sea.voltage = data_of(*voltage, 6, "voltage");
+          sea.current_command = data_of(*current_command, 6, "current_command");
+          sea.motor_torque = data_of(*motor_torque, 6, "motor_torque");
+        }
+        need(c.actuator_kind != ACT_EXTERNAL, "external actuators: use step_external");
+        StepResult r;
+        {
+          nb::gil_scoped_release release; // no Python between the substeps
+          r = c.step_n(qp, vp, time, feet, sea, cmd, n, dt, nullptr);
+        }
+        store_feet(feet, modes, anchors);
+        if (r.steps > 0)
+          fill_report(c, report);
+        return result_tuple(r, time);
+      },
+      "q"_a.noconvert(), "v"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
+      "anchors"_a.noconvert(), "command"_a, "n"_a, "dt"_a, "report"_a.noconvert(), "current"_a.noconvert().none() = nb::none(),
+      "voltage"_a.noconvert().none() = nb::none(), "current_command"_a.noconvert().none() = nb::none(),
+      "motor_torque"_a.noconvert().none() = nb::none())
+    .def(
+      "step_external",
+      [](
+        PlantCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
+        double dt, Vec1 report, Vec1 tau, std::optional<Mat2> K, std::optional<Mat2> D) {
+        const size_t nind = static_cast<size_t>(c.A.cols());
+        const size_t nv = static_cast<size_t>(c.nv());
+        double * qp = data_of(q, nind, "q");
+        double * vp = data_of(v, nind, "v");
+        const double * cmd = data_of(command, 6, "command");
+        need(c.actuator_kind == ACT_EXTERNAL, "step_external needs configure_external");
+        ExternalForces ext;
+        ext.tau = data_of(tau, nv, "tau");
+        if (K)
+          ext.K = data_of(*K, nv * nv, "K");
+        if (D)
+          ext.D = data_of(*D, nv * nv, "D");
+        FootContact feet[2];
+        load_feet(modes, anchors, feet);
+        StepResult r;
+        {
+          nb::gil_scoped_release release;
+          r = c.step_n(qp, vp, time, feet, SeaState{}, cmd, 1, dt, &ext);
+        }
+        store_feet(feet, modes, anchors);
+        if (r.steps > 0)
+          fill_report(c, report);
+        return result_tuple(r, time);
+      },
+      "q"_a.noconvert(), "v"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
+      "anchors"_a.noconvert(), "command"_a, "dt"_a, "report"_a.noconvert(), "tau"_a, "K"_a.none(), "D"_a.none())
+    .def(
+      "stops",
+      [](const PlantCore & c, const Vec & q, const Vec & v) {
+        Vec tau, kd, dd, pen;
+        c.stops(q, v, tau, kd, dd, pen);
+        return nb::make_tuple(tau, kd, dd, pen);
+      },
+      "q"_a, "v"_a);
+
+  m.def(
+    "drive_current",
+    [](
+      double i, double i_cmd, double emf, double dt, double R, double L, double wc, double vbus,
+      double imax, bool current_mode) {
+      return drive_one(i, i_cmd, emf, dt, R, L, wc, vbus, imax, current_mode);
+    },
+    "i0"_a, "i_cmd"_a, "emf"_a, "dt"_a, "resistance"_a, "inductance"_a, "bandwidth"_a,
+    "bus_voltage"_a, "current_limit"_a, "current_mode"_a = true,
+    "The exact current of actuators._drive_one: (i_end, i_avg, v_avg, di_avg_demf).");
+
+  m.def(
+    "evaluate_contact",
+    [](
+      std::array<double, 7> ground, int mode, std::array<double, 2> anchor, const Vec3 & point,
+      const Vec3 & velocity, double ground_height) {
+      GroundParams g{ground[0], ground[1], ground[2], ground[3], ground[4], ground[5], ground[6]};
+      FootContact st;
+      st.mode = mode;
+      st.anchor[0] = anchor[0];
+      st.anchor[1] = anchor[1];
+      const ContactForce cf = evaluate_contact(g, st, point, velocity, ground_height);
+      return nb::make_tuple(
+        st.mode, std::array<double, 2>{st.anchor[0], st.anchor[1]}, Vec3(cf.force), Mat3(cf.dF_dp),
+        Mat3(cf.dF_dv), cf.penetration);
+    },
+    "ground"_a, "mode"_a, "anchor"_a, "point"_a, "velocity"_a, "ground_height"_a,
+    "ground.evaluate_contact: (mode, anchor, force, dF_dp, dF_dv, penetration); ground = "
+    "(k_n, v_max, k_t, v_max_t, mu_stick, mu_slide, v_limit), mode 0/1/2 = none/stick/slip.");
+}

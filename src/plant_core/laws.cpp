@@ -1,0 +1,268 @@
+// The plant's force laws without the multibody part: ground contact, motor current, terrain.
+// Line-by-line ports of atrias_pin/sim/ground.py (evaluate_contact), atrias_pin/sim/actuators.py
+// (_drive_one) and atrias_pin/sim/terrain.py (height); the Python comments are not repeated.
+#include "plant_core.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace atrias_core
+{
+
+  // Python's min/max on two floats (min(a, b) keeps a unless b < a; max(a, b) keeps a unless b > a)
+  static inline double pmin(double a, double b)
+  {
+    return b < a ? b : a;
+  }
+  static inline double pmax(double a, double b)
+  {
+    return b > a ? b : a;
+  }
+  static inline double npsign(double x)
+  {
+    return x > 0 ? 1.0 : (x < 0 ? -1.0 : (x == 0 ? 0.0 : x));
+  }
+
+  ContactForce evaluate_contact(
+    const GroundParams & params, FootContact & state, const Vec3 & p, const Vec3 & v,
+    double ground_height)
+  {
+    ContactForce out;
+    const double d = ground_height - p[2];
+    if (d <= 0.0)
+    {
+      state.mode = NONE;
+      out.penetration = d;
+      return out;
+    }
+    const double kn = params.normal_stiffness, vmax = params.normal_vmax;
+    const double ddot = -v[2];
+    double fn = kn * d * (1.0 + ddot / vmax);
+    double dfn_dpz = 0.0, dfn_dvz = 0.0;
+    if (fn <= 0.0)
+      fn = 0.0;
+    else
+    {
+      dfn_dpz = -kn * (1.0 + ddot / vmax);
+      dfn_dvz = -kn * d / vmax;
+    }
+    out.force << 0.0, 0.0, fn;
+    out.dF_dp(2, 2) = dfn_dpz;
+    out.dF_dv(2, 2) = dfn_dvz;
+    const double vt0 = v[0], vt1 = v[1];
+    if (state.mode == NONE)
+    {
+      state.mode = STICK;
+      state.anchor[0] = p[0];
+      state.anchor[1] = p[1];
+    }
+    else if (state.mode == SLIP && std::hypot(vt0, vt1) < params.v_limit)
+    {
+      state.mode = STICK;
+      state.anchor[0] = p[0];
+      state.anchor[1] = p[1];
+    }
+    if (state.mode == STICK)
+    {
+      const double kt = params.tangential_stiffness, vt_max = params.tangential_vmax;
+      const double disp0 = p[0] - state.anchor[0], disp1 = p[1] - state.anchor[1];
+      const double ft0 = -kt * disp0 - kt * std::abs(disp0) * vt0 / vt_max;
+      const double ft1 = -kt * disp1 - kt * std::abs(disp1) * vt1 / vt_max;
+      if (std::hypot(ft0, ft1) > params.mu_stick * fn)
+        state.mode = SLIP;
+      else
+      {
+        out.force[0] = ft0;
+        out.force[1] = ft1;
+        out.dF_dp(0, 0) = -kt - kt * npsign(disp0) * vt0 / vt_max;
+        out.dF_dp(1, 1) = -kt - kt * npsign(disp1) * vt1 / vt_max;
+        out.dF_dv(0, 0) = -kt * std::abs(disp0) / vt_max;
+        out.dF_dv(1, 1) = -kt * std::abs(disp1) / vt_max;
+      }
+    }
+    if (state.mode == SLIP)
+    {
+      const double speed = std::hypot(vt0, vt1);
+      const double reg = pmax(speed, 0.5 * params.v_limit);
+      const double dir[2] = {vt0 / reg, vt1 / reg};
+      const double mu = params.mu_slide;
+      out.force[0] = -mu * fn * dir[0];
+      out.force[1] = -mu * fn * dir[1];
+      for (int r = 0; r < 2; ++r)
+      {
+        for (int c = 0; c < 2; ++c)
+          out.dF_dv(r, c) = -mu * fn * ((r == c ? 1.0 : 0.0) - dir[r] * dir[c]) / reg;
+        out.dF_dv(r, 2) = -mu * dir[r] * dfn_dvz;
+        out.dF_dp(r, 2) = -mu * dir[r] * dfn_dpz;
+      }
+    }
+    out.penetration = d;
+    return out;
+  }
+
+  enum Regime : int
+  {
+    UNSAT = 0,
+    SATP = 1,
+    SATN = -1,
+    CLAMP = 2,
+    OPEN = 3
+  };
+
+  std::array<double, 4> drive_one(
+    double i, double i_cmd, double emf, double dt, double R, double L, double wc, double vbus,
+    double imax, bool current_mode)
+  {
+    const double inf = std::numeric_limits<double>::infinity();
+    const double lwc = L * wc;
+    const double lam_rl = R / L;
+    const double v_open = pmin(pmax(R * i_cmd, -vbus), vbus);
+    int regime;
+    if (current_mode)
+    {
+      const double vd = R * i + emf + lwc * (i_cmd - i);
+      if (-vbus <= vd && vd <= vbus)
+      {
+        const double vf = R * i_cmd + emf;
+        if (-vbus <= vf && vf <= vbus)
+        {
+          const double e = std::exp(-wc * dt);
+          const double avg = i_cmd + (i - i_cmd) * (1.0 - e) / (wc * dt);
+          return {i_cmd + (i - i_cmd) * e, avg, (R - lwc) * avg + emf + lwc * i_cmd, 0.0};
+        }
+        regime = UNSAT;
+      }
+      else
+        regime = vd > vbus ? SATP : SATN;
+    }
+    else
+      regime = OPEN;
+    if (regime != UNSAT && std::abs(i) >= imax)
+    {
+      const double vs = regime == SATP ? vbus : (regime == SATN ? -vbus : v_open);
+      if ((vs - emf - R * i) * i > 0)
+      {
+        regime = CLAMP;
+        i = std::copysign(imax, i);
+      }
+    }
+    double t_left = dt;
+    double int_i = 0.0, int_v = 0.0, dint = 0.0;
+    double c = 0.0;
+    for (int it = 0; it < 6; ++it)
+    {
+      if (t_left <= 0.0)
+        break;
+      if (regime == CLAMP)
+      {
+        int_i += i * t_left;
+        int_v += pmin(pmax(R * i + emf, -vbus), vbus) * t_left;
+        break;
+      }
+      double t_exit = inf;
+      int nxt = regime;
+      double lam, i_inf, vs;
+      if (regime == UNSAT)
+      {
+        lam = wc;
+        i_inf = i_cmd;
+        vs = 0.0;
+        const double vf = R * i_cmd + emf;
+        if (vf > vbus || vf < -vbus)
+        {
+          const double s = vf > 0 ? vbus : -vbus;
+          const double va = R * i + emf + lwc * (i_cmd - i);
+          const double r = (va - vf) / (s - vf);
+          t_exit = r > 1.0 ? std::log(r) / wc : 0.0;
+          nxt = vf > 0 ? SATP : SATN;
+        }
+      }
+      else
+      {
+        vs = regime == SATP ? vbus : (regime == SATN ? -vbus : v_open);
+        lam = lam_rl;
+        i_inf = (vs - emf) / R;
+        const double den = i - i_inf;
+        if (regime != OPEN && den != 0.0)
+        {
+          const double i_b = (vs - emf - lwc * i_cmd) / (R - lwc);
+          const double r = (i_b - i_inf) / den;
+          if (0.0 < r && r < 1.0)
+          {
+            t_exit = -std::log(r) / lam;
+            nxt = UNSAT;
+          }
+        }
+        if (std::abs(i_inf) > imax && den != 0.0)
+        {
+          c = std::copysign(imax, i_inf);
+          const double r = (c - i_inf) / den;
+          if (0.0 < r && r <= 1.0)
+          {
+            const double t = -std::log(r) / lam;
+            if (t < t_exit)
+            {
+              t_exit = t;
+              nxt = CLAMP;
+            }
+          }
+        }
+      }
+      if (it == 5)
+        t_exit = inf;
+      const double h = t_exit < t_left ? t_exit : t_left;
+      const double e = std::exp(-lam * h);
+      const double seg = i_inf * h + (i - i_inf) * (1.0 - e) / lam;
+      int_i += seg;
+      if (regime == UNSAT)
+        int_v += (R - lwc) * seg + (emf + lwc * i_cmd) * h;
+      else
+      {
+        int_v += vs * h;
+        dint -= (h - (1.0 - e) / lam) / R;
+      }
+      i = i_inf + (i - i_inf) * e;
+      if (t_exit <= t_left)
+      {
+        regime = nxt;
+        t_left -= h;
+        if (nxt == CLAMP)
+          i = c;
+      }
+      else
+        t_left = 0.0;
+    }
+    i = pmin(pmax(i, -imax), imax);
+    const double avg = pmin(pmax(int_i / dt, -imax), imax);
+    return {i, avg, int_v / dt, dint / dt};
+  }
+
+  // numpy's float remainder (np.mod): the sign of the divisor
+  static double np_mod(double a, double b)
+  {
+    double m = std::fmod(a, b);
+    if (m != 0.0)
+    {
+      if ((b < 0) != (m < 0))
+        m += b;
+    }
+    else
+      m = std::copysign(0.0, b);
+    return m;
+  }
+
+  double Terrain::height(double x) const
+  {
+    if (flat)
+      return flat_height;
+    double xa = x;
+    if (periodic)
+      xa = xs[0] + np_mod(xa - xs[0], period);
+    // np.clip(np.searchsorted(xs, xa, side="right") - 1, 0, len(hs) - 1)
+    long idx = static_cast<long>(std::upper_bound(xs.begin(), xs.end(), xa) - xs.begin()) - 1;
+    idx = std::min(std::max(idx, 0L), static_cast<long>(hs.size()) - 1);
+    return hs[static_cast<size_t>(idx)];
+  }
+
+} // namespace atrias_core
