@@ -25,3 +25,27 @@ def robot():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# ------------------------------------------------------------------------------ plant backends
+def require_compiled_core():
+    """Skip (or fail, with ATRIAS_REQUIRE_COMPILED=1 as in CI) when the compiled plant core is not
+    built."""
+    from atrias_pin.sim import compiled
+
+    if compiled.available():
+        return
+    reason = f"the compiled plant core is not built ({compiled.unavailable_reason()})"
+    if os.environ.get("ATRIAS_REQUIRE_COMPILED") == "1":
+        pytest.fail(f"{reason}, and ATRIAS_REQUIRE_COMPILED=1")
+    pytest.skip(reason)
+
+
+@pytest.fixture(params=["python", "compiled"])
+def backend(request, monkeypatch):
+    """Run the test on both plant backends: every Plant it builds (directly or through simulate)
+    takes its default backend from $ATRIAS_PLANT_BACKEND."""
+    if request.param == "compiled":
+        require_compiled_core()
+    monkeypatch.setenv("ATRIAS_PLANT_BACKEND", request.param)
+    return request.param

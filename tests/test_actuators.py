@@ -1,5 +1,9 @@
 """Actuators: series-elastic leg actuators, DC-motor electrics and amplifiers, gearbox friction,
-torque limits; against analytic results, an ODE solver, and in full-plant runs."""
+torque limits; against analytic results, an ODE solver, and in full-plant runs.
+
+Full-plant tests (the ``backend`` fixture of conftest.py) and the current-integration tests
+(``impl``) run on both the Python reference and the compiled core; the test-stand tests (``Bench``)
+drive SeaActuators' Python laws, whose ports the compiled core's tests compare directly."""
 
 import json
 import math
@@ -13,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+from conftest import require_compiled_core
 from atrias_pin.control import StandingController
 from atrias_pin.interface import ACTUATORS, Command
 from atrias_pin.model import standing_configuration
@@ -207,7 +212,8 @@ def test_no_load_speed(robot, inertias, dt):
     assert nf.speed() == pytest.approx(expected, rel=1e-3)
 
 
-def test_back_emf_limits_the_torque_at_speed():
+@pytest.mark.parametrize("impl", ["python", "compiled"])
+def test_back_emf_limits_the_torque_at_speed(impl):
     """Torque-speed curve: at output speed w the available current is min(I_max, (V_bus - Kb N w)/R)."""
     p = PARAMS
     R, L = p.sagittal_motor.resistance, p.sagittal_motor.inductance
@@ -217,7 +223,7 @@ def test_back_emf_limits_the_torque_at_speed():
         emf = frac * vbus
         i = 0.0
         for _ in range(100):  # 50 ms = 25 L/R
-            i, avg, _, _ = drive_current(i, imax, emf, 5e-4, R, L, wc, vbus, imax)
+            i, avg, _, _ = _drive(impl)(i, imax, emf, 5e-4, R, L, wc, vbus, imax)
         assert float(i) == pytest.approx(min(imax, (vbus - emf) / R), rel=1e-9)
     assert min(imax, (vbus - 0.98 * vbus) / R) < 0.4 * imax  # the torque really drops at speed
 
@@ -254,6 +260,16 @@ def test_current_loop_bandwidth(robot, inertias):
     assert b.state["current"][b.n] == pytest.approx(i_cmd * (1 - math.exp(-wc * b.t)), rel=1e-9)
 
 
+def _drive(impl):
+    """The exact current integration: ``drive_current`` (Python) or the compiled core's port."""
+    if impl == "python":
+        return drive_current
+    require_compiled_core()
+    from atrias_pin.sim import compiled
+
+    return compiled._load().drive_current
+
+
 def _reference_current(i0, i_cmd, emf, dt, p, current_mode):
     """The amplifier and winding as an ODE (scipy, tight tolerances)."""
     R, L = p.sagittal_motor.resistance, p.sagittal_motor.inductance
@@ -275,7 +291,8 @@ def _reference_current(i0, i_cmd, emf, dt, p, current_mode):
     return s.y[0, -1], s.y[1, -1] / dt, s.y[2, -1] / dt
 
 
-def test_exact_current_integration_against_an_ode_solver():
+@pytest.mark.parametrize("impl", ["python", "compiled"])
+def test_exact_current_integration_against_an_ode_solver(impl):
     """Random states, commands and back-EMFs (up to beyond the bus), both amplifier modes: the
     closed-form piecewise solution (loop / bus-saturated / current-limited) matches the ODE."""
     p = PARAMS
@@ -288,21 +305,22 @@ def test_exact_current_integration_against_an_ode_solver():
         emf = rng.uniform(-70, 70)
         dt = [5e-4, 1e-3, 3e-5][n % 3]
         mode = n % 4 != 0
-        got = drive_current(i0, i_cmd, emf, dt, R, L, wc, vbus, imax, mode)[:3]
+        got = _drive(impl)(i0, i_cmd, emf, dt, R, L, wc, vbus, imax, mode)[:3]
         ref = _reference_current(i0, i_cmd, emf, dt, p, mode)
         assert np.allclose([float(x) for x in got], ref, rtol=1e-5, atol=1e-4), (i0, i_cmd, emf, dt, mode)
 
 
+@pytest.mark.parametrize("impl", ["python", "compiled"])
 @settings(max_examples=300, deadline=None)
 @given(i0=st.floats(-1, 1), cmd=st.floats(-3, 3), emf=st.floats(-120, 120),
        dt=st.floats(1e-5, 2e-3), mode=st.booleans())
-def test_current_never_exceeds_the_limit(i0, cmd, emf, dt, mode):
+def test_current_never_exceeds_the_limit(impl, i0, cmd, emf, dt, mode):
     """Whatever the command and the speed (also back-driven beyond the no-load speed), the current
     and its step average stay within I_max and the voltage within the bus."""
     p = PARAMS
     imax, vbus = p.limit.sagittal_current, p.amplifier.bus_voltage
     i_cmd = np.clip(cmd * imax, -imax, imax) if mode else cmd * imax
-    i, avg, v, _ = drive_current(i0 * imax, i_cmd, emf, dt, p.sagittal_motor.resistance,
+    i, avg, v, _ = _drive(impl)(i0 * imax, i_cmd, emf, dt, p.sagittal_motor.resistance,
                                  p.sagittal_motor.inductance, 2 * math.pi * p.amplifier.current_bandwidth_hz,
                                  vbus, imax, mode)
     assert abs(float(i)) <= imax * (1 + 1e-12) and abs(float(avg)) <= imax * (1 + 1e-12)
@@ -311,7 +329,7 @@ def test_current_never_exceeds_the_limit(i0, cmd, emf, dt, mode):
 
 
 @pytest.mark.parametrize("limit", ["paper-300", "upgrade-700"])
-def test_torque_limit_never_exceeded_in_a_run(robot, limit):
+def test_torque_limit_never_exceeded_in_a_run(robot, backend, limit):
     """Property test on the full plant: random commands up to 3x the limit (a new draw every 10 ms,
     on all six motors) on the standing robot; at every plant step |Kt N eta i| <= the preset's
     limit for the sagittal motors and the abduction limit (566 N m) for the abduction motors."""
@@ -403,7 +421,7 @@ def test_friction_law_derivative():
 
 
 # ------------------------------------------------------------------------------ runs
-def test_standing_30s_on_sea_with_paper_300(robot, tmp_path):
+def test_standing_30s_on_sea_with_paper_300(robot, backend, tmp_path):
     """The standing controller stands 30 s on flat ground on the SEA plant (paper-300); the log has
     per actuator the commanded torque, current, voltage, spring torque, motor angle and speed."""
     acts = make_actuators(robot, "sea", torque_limit="paper-300")
@@ -433,7 +451,7 @@ def test_standing_30s_on_sea_with_paper_300(robot, tmp_path):
 
 
 @pytest.mark.parametrize("terrain", ["flat", "tiles"])
-def test_sea_stands_30s_at_one_millisecond(robot, tmp_path, terrain):
+def test_sea_stands_30s_at_one_millisecond(robot, backend, tmp_path, terrain):
     """The springs, the electrics and the second-order scheme (which leaves the leaf springs their
     ringing) do not shrink the stable plant step: 30 s of standing on SEA actuators at dt = 1 ms (one
     plant step per control tick), on flat ground and on the paper's random tiles (+-20 % of l0; the
@@ -453,7 +471,7 @@ def test_sea_stands_30s_at_one_millisecond(robot, tmp_path, terrain):
     assert late["com_z"].std() < 2e-3 and late["torso_pitch"].abs().max() < 0.05
 
 
-def test_ideal_mode_same_dynamics_and_same_log_columns(robot, tmp_path):
+def test_ideal_mode_same_dynamics_and_same_log_columns(robot, backend, tmp_path):
     """``ideal`` (IdealSources) drives the plant exactly as the plant's IdealActuators and logs the
     same per-actuator columns as ``sea`` (rigid-motor equivalents, no limits)."""
     a = simulate(robot, StandingController(), FlatTerrain(), duration=0.2, seed=3,
@@ -472,7 +490,7 @@ def test_ideal_mode_same_dynamics_and_same_log_columns(robot, tmp_path):
     assert isinstance(make_actuators(robot, "ideal"), IdealSources)
 
 
-def test_abduction_holds_against_the_boom_roll_load(robot):
+def test_abduction_holds_against_the_boom_roll_load(robot, backend):
     """The abduction motors (own transmission 57:1, Kt 0.184, 60 A, no spring) hold the hips near
     zero under the standing controller's lateral PD: peak |abduction| stays below 1 deg."""
     plant = Plant(robot, load_sim_params(), FlatTerrain(), SeaActuators(robot))
@@ -565,6 +583,6 @@ class _NonFinite:
         return {}
 
 
-def test_non_finite_command_is_a_diverged_run(robot):
+def test_non_finite_command_is_a_diverged_run(robot, backend):
     res = simulate(robot, _NonFinite(), duration=0.05, actuators=SeaActuators(robot))
     assert res.status == "diverged" and "not finite" in res.reason

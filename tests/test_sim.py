@@ -1,4 +1,7 @@
-"""Simulator core: physics against analytic results and conservation laws, runs, stops, bad input."""
+"""Simulator core: physics against analytic results and conservation laws, runs, stops, bad input.
+
+Tests with the ``backend`` fixture (conftest.py) run on both plant backends (the Python reference
+and the compiled core)."""
 
 import json
 import math
@@ -60,7 +63,7 @@ def _energy_drift(robot, dt, duration=0.4, integrator="midpoint"):
 
 @pytest.mark.parametrize("integrator, order_range, bound", [("midpoint", (1.8, 2.3), 1e-6),
                                                             ("euler", (0.8, 1.3), 2e-3)])
-def test_passive_fall_energy_error_order(robot, integrator, order_range, bound):
+def test_passive_fall_energy_error_order(robot, backend, integrator, order_range, bound):
     """No contact, no damping, no torque: the boom falls and the legs swing. Max |E - E0| over 0.4 s
     of fall (before the feet reach the ground) at 1 ms and 0.5 ms; order = log2 of their ratio:
     midpoint 2 (measured 8.5e-5 and 2.1e-5 J of |E0| = 1227 J: order 2.00), euler 1 (0.53 and 0.27 J);
@@ -119,7 +122,7 @@ def test_ground_stick_then_slide():
     assert st.mode == "stick" and np.allclose(st.anchor, [1.0, 0.0])
 
 
-def test_standing_statics(robot):
+def test_standing_statics(robot, backend):
     """Standing on flat ground: over the last 2 s of a 4 s stand, each foot's mean penetration is its
     mean normal force / k_n within 1 % (the damping term k d ddot / v_max averages out for a bounded
     motion), and the GRFs carry the weight on the boom: the mean of sum_i (J_i^T F_i) on boom_roll
@@ -158,7 +161,7 @@ def test_standing_statics(robot):
     assert np.mean(grf) == pytest.approx(np.mean(grav), rel=0.01)
 
 
-def test_drop_from_5cm_gains_no_energy(robot):
+def test_drop_from_5cm_gains_no_energy(robot, backend):
     """Dropped from 5 cm with the standing controller: the ground and the hard stops only
     dissipate, so E(t) - E(0) never exceeds the work the actuators did. Tolerance 1e-3 J: the
     second-order scheme's energy error (2e-5 J over 0.4 s of passive fall at dt = 0.5 ms) and the
@@ -191,7 +194,7 @@ def test_drop_from_5cm_gains_no_energy(robot):
     assert np.max(np.abs(v)) < 0.1  # settled
 
 
-def test_euler_convergence_order_of_torso_height(robot):
+def test_euler_convergence_order_of_torso_height(robot, backend):
     """The first-order scheme (``integrator = "euler"``, kept selectable): torso (COM) height at
     t = 1 s versus dt, against dt = 1/16 ms, for the robot set down on the ground (feet just touching)
     and settling under the standing controller: the error halves with dt (measured errors 1.1e-4,
@@ -223,7 +226,7 @@ def test_euler_convergence_order_of_torso_height(robot):
 # ---------------------------------------------------------------------------------- runs
 
 
-def test_standing_30s_on_tiles(robot, tmp_path):
+def test_standing_30s_on_tiles(robot, backend, tmp_path):
     terr = random_tiles(robot.travel_radius, 1.037112, 0.2, seed=3)
     res = simulate(robot, StandingController(), terr, duration=30.0, seed=3, out_dir=tmp_path / "run")
     assert res.status == "completed", res.reason
@@ -276,7 +279,7 @@ def _read(path):
     return read_run(path)
 
 
-def test_stops_leave_valid_logs(robot, tmp_path):
+def test_stops_leave_valid_logs(robot, backend, tmp_path):
     r = simulate(robot, _Raises(KeyboardInterrupt()), duration=1.0, out_dir=tmp_path / "ctrlc")
     assert r.status == "interrupted" and _read(tmp_path / "ctrlc").status == "interrupted"
     assert len(_read(tmp_path / "ctrlc").log) > 10
@@ -291,7 +294,7 @@ def test_stops_leave_valid_logs(robot, tmp_path):
     assert run.status == "error" and "boom" in run.status_reason
 
 
-def test_same_seed_same_log(robot, tmp_path):
+def test_same_seed_same_log(robot, backend, tmp_path):
     terr = random_tiles(robot.travel_radius, 1.037112, 0.2, seed=5)
     a = simulate(robot, StandingController(), terr, duration=0.3, seed=7, out_dir=tmp_path / "a")
     b = simulate(robot, StandingController(), terr, duration=0.3, seed=7, out_dir=tmp_path / "b")

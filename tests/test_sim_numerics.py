@@ -2,7 +2,9 @@
 results and converged references (the plant-numerics issue).
 
 The two schemes are ``midpoint`` (second order, the default) and ``euler`` (linearly implicit Euler,
-first order); see atrias_pin/sim/plant.py and docs/architecture.md.
+first order); see atrias_pin/sim/plant.py and docs/architecture.md. Tests with the ``backend``
+fixture (conftest.py) run on both plant backends; the joint springs below are a custom actuator
+model, which the compiled core calls from Python at every step.
 """
 
 import dataclasses
@@ -62,7 +64,7 @@ def _ringing_energy(robot, dt, integrator, seconds=0.3):
 
 
 @pytest.mark.parametrize("dt", [5e-4, 1e-3])
-def test_undamped_leaf_springs_keep_their_energy(weightless, dt):
+def test_undamped_leaf_springs_keep_their_energy(weightless, backend, dt):
     """An undamped linear spring keeps its energy under the trapezoidal velocity update: >= 99 % over
     0.3 s (a running stance) at 0.5 and 1 ms; measured 99.997 % and 99.989 %, the rest being the
     O(dt^2) error of the nonlinear multibody part. The first-order scheme keeps 1.3 % and 0.03 %
@@ -123,7 +125,7 @@ def _swing_plant(robot, dt, integrator):
     return plant, st
 
 
-def test_passive_swing_on_joint_springs_conserves_energy(robot):
+def test_passive_swing_on_joint_springs_conserves_energy(robot, backend):
     """5 s of a conservative swing at dt = 0.5 ms: energy drift (least-squares slope) <= 1e-6 of E
     per second and max deviation <= 2e-5 of E (measured 1.1e-7 /s and 7.0e-7); the first-order
     scheme drifts -1.2e-3 /s."""
@@ -142,7 +144,7 @@ def test_passive_swing_on_joint_springs_conserves_energy(robot):
 
 
 @pytest.mark.parametrize("integrator, order_range", [("midpoint", (1.8, 2.3)), ("euler", (0.8, 1.3))])
-def test_passive_swing_convergence_order(robot, integrator, order_range):
+def test_passive_swing_convergence_order(robot, backend, integrator, order_range):
     """Independent coordinates after 0.5 s of the swing at dt = 1, 0.5, 0.25 ms against the same
     scheme at 1/16 ms: midpoint order 2 (measured 2.00 and 2.02 over 1 s), euler order 1."""
     def final(dt):
@@ -176,7 +178,7 @@ def _drop_and_stand_height(robot, dt, ground, seconds=1.0):
     return com_state(robot, q).z, modes
 
 
-def test_drop_and_stand_with_sea_converges_at_second_order(robot):
+def test_drop_and_stand_with_sea_converges_at_second_order(robot, backend):
     """COM height at 1 s of a drop-and-stand with SEA actuators against a 1/32 ms reference: the
     least-squares order over 0.5, 0.25, 0.125 ms is >= 1.8 (measured errors 1.2e-5, 2.0e-6, 3.9e-7 m:
     order 2.45). Friction is raised (mu 3) so that the feet never slip: a stick <-> slip switch is a
@@ -225,7 +227,7 @@ class _Vault:
         return Command(np.array([float(t[a]) for a in ACTUATORS]))
 
 
-def test_rolling_foot_sticks_and_its_anchor_follows_the_rolling(robot):
+def test_rolling_foot_sticks_and_its_anchor_follows_the_rolling(robot, backend):
     """The robot stands on its left foot, slightly ahead of it, and vaults forward over it for 1 s
     like a running stance: the foot sphere (r = 2 cm) turns by 0.18 rad and rolls 3.6 mm. The contact
     law acts at the sphere's lowest point with the *material* point's velocity, so the foot stays

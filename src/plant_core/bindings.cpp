@@ -316,6 +316,13 @@ NB_MODULE(_plant_core, m)
     "The exact current of actuators._drive_one: (i_end, i_avg, v_avg, di_avg_demf).");
 
   m.def(
+    "friction_torque",
+    [](double w, std::array<double, 5> f) { return friction_one(w, f[0], f[1], f[2], f[3], f[4]); },
+    "speed"_a, "friction"_a,
+    "SeaActuators._friction_torques for one speed: (tau, dtau/dw); friction = (breakaway, "
+    "coulomb, viscous, stribeck speed, linear speed).");
+
+  m.def(
     "evaluate_contact",
     [](
       std::array<double, 7> ground, int mode, std::array<double, 2> anchor, const Vec3 & point,

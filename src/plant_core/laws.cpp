@@ -238,6 +238,16 @@ namespace atrias_core
     return {i, avg, int_v / dt, dint / dt};
   }
 
+  std::array<double, 2> friction_one(double w, double brk, double cou, double visc, double ws,
+                                     double wl)
+  {
+    const double e = std::exp(-std::abs(w) / ws);
+    const double level = cou + (brk - cou) * e;
+    const double th = std::tanh(w / wl);
+    const double dlevel = -(brk - cou) * e * (w > 0 ? 1.0 : (w < 0 ? -1.0 : 0.0)) / ws;
+    return {-(level * th + visc * w), -(dlevel * th + level * (1.0 - th * th) / wl + visc)};
+  }
+
   // numpy's float remainder (np.mod): the sign of the divisor
   static double np_mod(double a, double b)
   {

@@ -245,13 +245,10 @@ namespace atrias_core
         d.tau[p.out_v[k]] += p.torque_per_amp[k] * d.i_avg[k];
       for (int k = 0; k < 4; ++k)
       {
-        const double w = d.v_std[p.rotor_v[k]];
-        const double e = std::exp(-std::abs(w) / p.ws);
-        const double level = p.cou + (p.brk - p.cou) * e;
-        const double th = std::tanh(w / p.wl);
-        const double dlevel = -(p.brk - p.cou) * e * (w > 0 ? 1.0 : (w < 0 ? -1.0 : 0.0)) / p.ws;
-        d.tau[p.rotor_v[k]] += -(level * th + p.visc * w);
-        d.Dact(p.rotor_v[k], p.rotor_v[k]) += -(dlevel * th + level * (1.0 - th * th) / p.wl + p.visc);
+        const std::array<double, 2> tf =
+          friction_one(d.v_std[p.rotor_v[k]], p.brk, p.cou, p.visc, p.ws, p.wl);
+        d.tau[p.rotor_v[k]] += tf[0];
+        d.Dact(p.rotor_v[k], p.rotor_v[k]) += tf[1];
       }
       for (int k = 0; k < 6; ++k)
         d.Dact(p.out_v[k], p.out_v[k]) += p.torque_per_amp[k] * d.di[k] * p.emf_per_speed[k];

@@ -68,6 +68,10 @@ namespace atrias_core
     double i, double i_cmd, double emf, double dt, double R, double L, double wc, double vbus,
     double imax, bool current_mode);
 
+  // SeaActuators._friction_torques for one rotor speed w: (tau, d tau / d w)
+  std::array<double, 2> friction_one(double w, double brk, double cou, double visc, double ws,
+                                     double wl);
+
   // terrain: FlatTerrain (no breakpoints) or PiecewiseTerrain (x_starts, heights, period or none)
   struct Terrain
   {
