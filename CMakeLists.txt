@@ -78,7 +78,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 # The bindings (no Pinocchio header: they only see plant_core.hpp and Eigen).
-nanobind_add_module(_plant_core NB_STATIC src/plant_core/bindings.cpp)
+option(ATRIAS_CORE_NOSTRIP "Keep the symbols of the core (for profiling)" OFF)
+if(ATRIAS_CORE_NOSTRIP)
+  set(_nb_strip NOSTRIP)
+endif()
+nanobind_add_module(_plant_core NB_STATIC ${_nb_strip} src/plant_core/bindings.cpp)
 target_link_libraries(_plant_core PRIVATE atrias_plant_physics)
 target_compile_definitions(_plant_core PRIVATE ATRIAS_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 

@@ -1,48 +1,56 @@
-"""Plant speed: steps per second and real-time factor, ours (each time-stepping scheme) and MuJoCo's
-on the exported model, in one run.
+"""Plant speed: steps per second and real-time factor, ours (each backend and time-stepping scheme)
+and MuJoCo's on the exported model, in one run.
 
-Run: python benchmarks/bench_plant.py [--seconds 2]
+Run: python benchmarks/bench_plant.py [--seconds 2] [--hop-seconds 2]
 
-Every case simulates the robot standing on flat ground under the same standing controller at 1 kHz,
-with ideal torque sources and with series-elastic actuators (the controller reads encoder angles from
-each simulator's state, without noise).
+Standing case: the robot stands on flat ground under the standing controller at 1 kHz, with ideal
+torque sources and with series-elastic actuators (the controller reads encoder angles from each
+simulator's state, without noise).
 
-* Ours: the minimal-coordinate plant with the compliant stick-slip ground, each scheme
-  (``midpoint``: second order, the default; ``euler``: linearly implicit Euler, first order); the
-  ``scheme cost`` column is the plant's time per step with the scheme over the euler scheme's, in
-  this run.
+* Ours: the minimal-coordinate plant with the compliant stick-slip ground, on each backend
+  (``python``: the reference, ``Plant.step_python``; ``compiled``: the C++ core) and each scheme
+  (``midpoint``: second order, the default; ``euler``: linearly implicit Euler, first order). The
+  control period's substeps run in one ``plant.step_n`` call.
 * MuJoCo, run the way its users run it: the MJCF export with the counterweight as a body
   (``to_mjcf(..., counterweight_body=True)``; no Python between steps), the control written into
   ``qfrc_applied`` once per 1 ms tick and ``mujoco.mj_step(m, d, nstep=n)`` for the tick's n steps,
   with its default Euler integrator and with ``implicitfast``.
 
-Columns: "plant steps/s" times the stepping alone (ours: the plant's steps inside the closed loop;
-MuJoCo: the same nstep loop without the controller, pure C stepping); "closed-loop RTF" the whole
-loop with the standing controller (simulated over wall time).
+Columns: "plant steps/s" times the stepping calls alone inside the standing closed loop (ours:
+``step_n``; MuJoCo: ``mj_step(..., nstep=n)``, pure C stepping); "closed-loop RTF" the whole loop
+with the controller (simulated over wall time); the ratios divide by MuJoCo Euler's at the same
+actuators and dt.
 
-The RTF ratio compares our closed loop with MuJoCo's (Euler) closed loop at the same dt.
+Running case (the second table): the closed loop with ``RunningController(robot, mode="hop")`` on
+the SEA plant (paper-300) from single-leg standing at dt = 0.5 ms, on both backends: the
+controller's share of the tick and the loop's real-time factor.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
-from atrias_pin.control import StandingController
+from atrias_pin.control import RunningController, StandingController
 from atrias_pin.interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
 from atrias_pin.model import load_robot, standing_configuration
 from atrias_pin.model.robot import SEA_ACTUATORS
-from atrias_pin.sim import Plant, load_actuator_params, load_sim_params, make_actuators
+from atrias_pin.sim import Plant, compiled, load_actuator_params, load_sim_params, make_actuators
 
 SCHEMES = ("midpoint", "euler")
 
 
-def run_ours(robot, dt, seconds, mode="ideal", integrator="midpoint"):
-    """(plant steps per second, closed-loop real-time factor)."""
+def backends() -> tuple[str, ...]:
+    return ("python", "compiled") if compiled.available() else ("python",)
+
+
+def run_ours(robot, dt, seconds, mode="ideal", integrator="midpoint", backend="compiled"):
+    """(plant steps per second, closed-loop real-time factor) on the standing case."""
     params = load_sim_params().with_step(dt=dt, integrator=integrator)
-    plant = Plant(robot, params, actuators=make_actuators(robot, mode))
+    plant = Plant(robot, params, actuators=make_actuators(robot, mode), backend=backend)
     st = plant.initial_state(standing_configuration(robot))
     ctrl = StandingController()
     ctrl.reset(Measurement(0.0, plant.encoders(st)))
@@ -52,16 +60,15 @@ def run_ours(robot, dt, seconds, mode="ideal", integrator="midpoint"):
     for _ in range(int(round(seconds / 1e-3))):
         cmd = ctrl.step(Measurement(st.time, plant.encoders(st)))
         t1 = time.perf_counter()
-        for _ in range(n):
-            plant.step(st, cmd)
+        plant.step_n(st, cmd, n)
         plant_wall += time.perf_counter() - t1
     wall = time.perf_counter() - t0
     return st.time / dt / plant_wall, st.time / wall
 
 
-def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler", controller=True):
-    """(steps per second, real-time factor) of MuJoCo stepping with ``nstep`` per 1 ms tick; with
-    ``controller`` False the command is held at zero and only the stepping is timed."""
+def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler"):
+    """(steps per second of the ``mj_step(nstep=n)`` calls, closed-loop real-time factor) of
+    MuJoCo on the standing case."""
     import mujoco
 
     from atrias_pin.model import load_mujoco_model, mujoco_joint_map, set_mujoco_state
@@ -86,50 +93,93 @@ def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler", controller=
     ctrl = StandingController()
     ctrl.reset(Measurement(0.0, d.qpos[qadr].copy()))
     n = int(round(1e-3 / dt))
-    ticks = int(round(seconds / 1e-3))
+    step_wall = 0.0
     t0 = time.perf_counter()
-    if controller:
-        for _ in range(ticks):
-            cmd: Command = ctrl.step(Measurement(d.time, d.qpos[qadr].copy()))
-            d.qfrc_applied[act_dof] = cmd.torques
-            mujoco.mj_step(m, d, nstep=n)
-    else:
-        for _ in range(ticks):
-            mujoco.mj_step(m, d, nstep=n)
+    for _ in range(int(round(seconds / 1e-3))):
+        cmd: Command = ctrl.step(Measurement(d.time, d.qpos[qadr].copy()))
+        d.qfrc_applied[act_dof] = cmd.torques
+        t1 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=n)
+        step_wall += time.perf_counter() - t1
     wall = time.perf_counter() - t0
-    return d.time / dt / wall, d.time / wall
+    return d.time / dt / step_wall, d.time / wall
+
+
+def _single_leg_start(robot):
+    """Standing on the left leg under the COM (L = 0.9 m), the right leg retracted to 0.7 m (the
+    hop's start in tests/test_control_running.py)."""
+    return standing_configuration(robot, leg_length=0.9, swing_leg_length=0.7,
+                                  leg_angles={"left": np.pi + 0.02, "right": np.pi})
+
+
+def run_hop(robot, seconds, backend, dt=5e-4):
+    """(controller us per tick, plant steps/s, closed-loop RTF, fell) of ``hop`` on the SEA plant."""
+    params = load_sim_params().with_step(dt=dt)
+    plant = Plant(robot, params, actuators=make_actuators(robot, "sea", "paper-300"), backend=backend)
+    st = plant.initial_state(_single_leg_start(robot))
+    ctrl = RunningController(robot, mode="hop", actuators="sea", torque_limit=300.0)
+    ctrl.reset(Measurement(0.0, plant.encoders(st)))
+    n = params.step.substeps
+    ctrl_wall = plant_wall = 0.0
+    ticks = 0
+    fell = ""
+    t0 = time.perf_counter()
+    for ticks in range(1, int(round(seconds / 1e-3)) + 1):
+        t1 = time.perf_counter()
+        cmd = ctrl.step(Measurement(st.time, plant.encoders(st)))
+        t2 = time.perf_counter()
+        plant.step_n(st, cmd, n)
+        plant_wall += time.perf_counter() - t2
+        ctrl_wall += t2 - t1
+        if abs(st.q[2]) > np.radians(60.0):
+            fell = f"fell at {st.time:.2f} s"
+            break
+    wall = time.perf_counter() - t0
+    return ctrl_wall / ticks * 1e6, st.time / dt / plant_wall, st.time / wall, fell
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per case")
+    ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per standing case")
+    ap.add_argument("--hop-seconds", type=float, default=2.0, help="simulated seconds of hopping")
     args = ap.parse_args()
     robot = load_robot()
+    print(f"load average before: {os.getloadavg()[0]:.2f}; backends: {', '.join(backends())}"
+          + ("" if compiled.available() else f" (compiled: {compiled.unavailable_reason()})"))
     print(f"standing on flat ground, standing controller at 1 kHz, {args.seconds:g} s simulated per case")
     print("ideal: torque sources on the segments; sea: rotors + leaf springs (ours also motor electrics,")
     print("current limits and gearbox friction; MuJoCo: springs as fixed tendons, ideal rotor torque)")
-    print(f"{'actuators':>9} | {'dt (ms)':>7} | {'simulator':>27} | {'plant steps/s':>13} | "
-          f"{'closed-loop RTF':>15} | {'scheme cost':>11} | {'RTF ratio':>9}")
+    print(f"| actuators | dt (ms) | simulator | plant steps/s | closed-loop RTF | steps/s ratio | "
+          f"RTF ratio |")
+    print("|---|---|---|---|---|---|---|")
     for mode in ("ideal", "sea"):
         for dt in (5e-4, 1e-3):
-            ours = {s: run_ours(robot, dt, args.seconds, mode, s) for s in SCHEMES}
+            rows = []
+            for backend in backends():
+                for s in SCHEMES:
+                    rows.append((f"ours {backend} {s}", *run_ours(robot, dt, args.seconds, mode, s,
+                                                                   backend)))
             mj = {}
             for integ in ("Euler", "implicitfast"):
                 try:
-                    mj[integ] = (run_mujoco(robot, dt, args.seconds, mode, integ, controller=False)[0],
-                                 run_mujoco(robot, dt, args.seconds, mode, integ)[1])
+                    mj[integ] = run_mujoco(robot, dt, args.seconds, mode, integ)
                 except Exception as exc:  # noqa: BLE001 - reported in the table
                     mj[integ] = (float("nan"), float("nan"))
                     print(f"MuJoCo {integ} at dt = {dt}: {type(exc).__name__}: {exc}")
-            ref_rtf = mj["Euler"][1]
-            for s in SCHEMES:
-                steps, rtf = ours[s]
-                cost = ours["euler"][0] / steps
-                print(f"{mode:>9} | {dt * 1e3:7.2f} | {'ours ' + s:>27} | {steps:13.0f} | {rtf:15.2f} | "
-                      f"{cost:11.2f} | {rtf / ref_rtf:9.2f}")
-            for integ, (steps, rtf) in mj.items():
-                print(f"{mode:>9} | {dt * 1e3:7.2f} | {'MuJoCo ' + integ:>27} | "
-                      f"{steps:13.0f} | {rtf:15.2f} | {'':>11} | {'':>9}")
+                rows.append((f"MuJoCo {integ}", *mj[integ]))
+            ref_steps, ref_rtf = mj["Euler"]
+            for name, steps, rtf in rows:
+                print(f"| {mode} | {dt * 1e3:.2f} | {name} | {steps:.0f} | {rtf:.2f} | "
+                      f"{steps / ref_steps:.2f} | {rtf / ref_rtf:.2f} |")
+    print()
+    print(f"hop (RunningController(robot, mode='hop')) on the SEA plant (paper-300) from single-leg "
+          f"standing, dt = 0.5 ms, {args.hop_seconds:g} s")
+    print("| backend | controller (us/tick) | plant steps/s | plant-only RTF | closed-loop RTF | |")
+    print("|---|---|---|---|---|---|")
+    for backend in backends():
+        us, steps, rtf, fell = run_hop(robot, args.hop_seconds, backend)
+        print(f"| {backend} | {us:.0f} | {steps:.0f} | {steps * 5e-4:.1f} | {rtf:.2f} | {fell} |")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -212,6 +212,7 @@ class CompiledCore:
             raise CompiledCoreUnavailable(f"the compiled plant core is not available "
                                           f"({unavailable_reason()}); {INSTALL_HINT}")
         self.core = mod.PlantCore(plant.model.saveToString())
+        self.core.set_names(list(_MODE_NAME), list(SIDES), list(_SEA_STATE))
         self._modes = np.zeros(2, dtype=np.int32)
         self._anchors = np.zeros((2, 2))
         self._key = None
@@ -229,6 +230,7 @@ class CompiledCore:
         old = self._key
         if old is not None and all(a is b for a, b in zip(key, old)):
             return
+        self._key = None
         reason = unsupported_reason(plant)
         if reason is not None:
             raise CompiledCoreUnavailable(f"backend = 'compiled': {reason}; use backend='python'")
@@ -284,8 +286,41 @@ class CompiledCore:
     # ------------------------------------------------------------------ stepping
     def step(self, plant, state, command, n: int, dt: float | None):
         """Advance ``state`` in place by ``n`` plant steps of ``dt`` under ``command``."""
-        self.sync(plant)
+        key = self._key  # self.sync(plant), inlined: this runs once per control tick
+        if not (key is not None and plant.params is key[0] and plant.terrain is key[1]
+                and plant.actuators is key[2] and plant.stop_rows is key[3]
+                and plant.stop_lower is key[4] and plant.stop_upper is key[5]
+                and plant.integrator is key[6]):
+            self.sync(plant)
         dt = plant.params.step.dt if dt is None else float(dt)
+        if not self.external:
+            # the fast path: the core reads and writes the PlantState itself
+            out = self.core.step_state(state, command.torques, int(n), dt)
+            if out is not None:
+                code, steps, stop, value, report = out
+                if steps:
+                    plant.last = _LastStep(report, command)
+                if code:
+                    self._raise(plant, state, command, code, stop, value)
+                return state
+        return self._step_slow(plant, state, command, n, dt)
+
+    def _raise(self, plant, state, command, code, stop, value):
+        from .plant import PlantError
+
+        if code == 3:  # checked before the first step: nothing changed
+            bad = [a for a, t in zip(ACTUATORS, command.torques) if not math.isfinite(t)]
+            raise PlantError(f"actuator command not finite for {', '.join(bad)}: the amplifiers "
+                             f"cannot follow it")
+        if code == 1:
+            raise PlantError(f"non-finite state at t = {state.time:.4f} s")
+        raise PlantError(f"hard stop {plant.stop_names[stop]} penetrated {np.degrees(value):.2f} "
+                         f"deg (> {plant.params.hard_stops.max_penetration_deg} deg) at t = "
+                         f"{state.time:.4f} s")
+
+    def _step_slow(self, plant, state, command, n, dt):
+        """The general path: the state converted in Python (arrays of other types, custom
+        actuator models called once per step)."""
         modes, anchors = self._modes, self._anchors
         contacts = [state.contacts[s] for s in SIDES]
         for k, contact in enumerate(contacts):
@@ -331,23 +366,10 @@ class CompiledCore:
                 contact.anchor = anchors[k].copy()
             else:
                 contact.anchor[:] = anchors[k]
-        if code == 3:  # checked before the first step: nothing changed
-            bad = [a for a, t in zip(ACTUATORS, torques) if not math.isfinite(t)]
-            from .plant import PlantError
-
-            raise PlantError(f"actuator command not finite for {', '.join(bad)}: the amplifiers "
-                             f"cannot follow it")
-        if steps:
+        if steps and code != 3:
             plant.last = _LastStep(report, command)
         if code:
-            from .plant import PlantError
-
-            if code == 1:
-                raise PlantError(f"non-finite state at t = {state.time:.4f} s")
-            raise PlantError(f"hard stop {plant.stop_names[stop]} penetrated "
-                             f"{np.degrees(value):.2f} deg (> "
-                             f"{plant.params.hard_stops.max_penetration_deg} deg) at t = "
-                             f"{state.time:.4f} s")
+            self._raise(plant, state, command, code, stop, value)
         return state
 
     def _step_external(self, plant, state, command, q, v, dt, report):

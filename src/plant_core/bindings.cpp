@@ -95,6 +95,132 @@ namespace
   {
     return nb::make_tuple(r.code, r.steps, r.stop, r.value, time);
   }
+  // The core as Python sees it: the C++ core plus the Python objects its fast path reuses
+  // (the contact-mode strings of atrias_pin.sim.ground, the dictionary keys).
+  struct PyCore : PlantCore
+  {
+    explicit PyCore(const std::string & text)
+    : PlantCore(text)
+    {
+    }
+    nb::object modes[3];   // "none", "stick", "slip"
+    nb::object sides[2];   // "left", "right"
+    nb::object sea_keys[4]; // "current", "voltage", "current_command", "motor_torque"
+  };
+
+  template<class T>
+  bool try_cast(nb::handle h, T & out)
+  {
+    return nb::try_cast<T>(h, out, /*convert=*/false);
+  }
+
+  // a writable contiguous float64 vector of `size` (without conversion: the core writes into it)
+  bool as_buffer(nb::handle h, size_t size, double *& out)
+  {
+    nb::ndarray<nb::device::cpu> a;
+    if (!nb::try_cast(h, a, /*convert=*/false))
+      return false;
+    if (a.dtype() != nb::dtype<double>() || a.ndim() != 1 || a.shape(0) != size
+        || (size > 1 && a.stride(0) != 1))
+      return false;
+    out = static_cast<double *>(a.data());
+    return true;
+  }
+
+  nb::object new_anchor(double a0, double a1)
+  {
+    double * buf = new double[2]{a0, a1};
+    nb::capsule owner(buf, [](void * p) noexcept { delete[] static_cast<double *>(p); });
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(buf, {2}, owner));
+  }
+
+  nb::object new_report(const PlantCore & c)
+  {
+    const size_t size = 2 * FOOT + 1 + static_cast<size_t>(c.stop_rows.rows());
+    double * buf = new double[size];
+    nb::capsule owner(buf, [](void * p) noexcept { delete[] static_cast<double *>(p); });
+    nb::ndarray<nb::numpy, double, nb::ndim<1>> arr(buf, {size}, owner);
+    Vec1 view(buf, {size}, owner);
+    fill_report(c, view);
+    return nb::cast(arr);
+  }
+
+  // PlantState -> (q, v, time, feet, SEA state) without copies; false when an array is not a
+  // contiguous float64 one (compiled.py then uses its Python path)
+  struct StateView
+  {
+    double * q = nullptr;
+    double * v = nullptr;
+    double time = 0.0;
+    nb::handle contacts[2];
+    FootContact feet[2];
+    double * sea[4] = {nullptr, nullptr, nullptr, nullptr};
+  };
+
+  bool read_state(PyCore & c, nb::handle state, StateView & sv)
+  {
+    const size_t nind = static_cast<size_t>(c.A.cols());
+    if (!as_buffer(state.attr("q"), nind, sv.q) || !as_buffer(state.attr("v"), nind, sv.v))
+      return false;
+    sv.time = nb::cast<double>(state.attr("time"));
+    nb::handle contacts = state.attr("contacts");
+    for (int s = 0; s < 2; ++s)
+    {
+      nb::handle contact = contacts[c.sides[s]];
+      sv.contacts[s] = contact;
+      nb::handle mode = contact.attr("mode");
+      int code = -1;
+      for (int k = 0; k < 3; ++k)
+        if (mode.is(c.modes[k]) || mode.equal(c.modes[k]))
+        {
+          code = k;
+          break;
+        }
+      if (code < 0)
+        throw nb::value_error("contact mode: must be 'none', 'stick' or 'slip'");
+      sv.feet[s].mode = code;
+      if (code != NONE)
+      {
+        double * anchor = nullptr;
+        if (!as_buffer(contact.attr("anchor"), 2, anchor))
+          return false;
+        sv.feet[s].anchor[0] = anchor[0];
+        sv.feet[s].anchor[1] = anchor[1];
+      }
+    }
+    if (c.actuator_kind == ACT_SEA)
+    {
+      nb::handle act = state.attr("actuator");
+      for (int k = 0; k < 4; ++k)
+        if (!as_buffer(act[c.sea_keys[k]], 6, sv.sea[k]))
+          return false;
+    }
+    return true;
+  }
+
+  void write_state(PyCore & c, nb::handle state, StateView & sv)
+  {
+    state.attr("time") = nb::float_(sv.time);
+    for (int s = 0; s < 2; ++s)
+    {
+      const FootContact & f = sv.feet[s];
+      nb::handle contact = sv.contacts[s];
+      contact.attr("mode") = c.modes[f.mode];
+      if (f.mode == NONE)
+        contact.attr("anchor") = nb::none();
+      else
+      {
+        double * anchor = nullptr;
+        if (!f.reanchored && as_buffer(contact.attr("anchor"), 2, anchor))
+        {
+          anchor[0] = f.anchor[0]; // the reference updates the anchor in place...
+          anchor[1] = f.anchor[1];
+        }
+        else
+          contact.attr("anchor") = new_anchor(f.anchor[0], f.anchor[1]); // ...or sets a new one
+      }
+    }
+  }
 } // namespace
 
 NB_MODULE(_plant_core, m)
@@ -103,14 +229,55 @@ NB_MODULE(_plant_core, m)
             "atrias_pin/sim/compiled.py)";
   m.attr("PINOCCHIO_BUILT_AGAINST") = ATRIAS_PINOCCHIO_VERSION;
 
-  nb::class_<PlantCore>(m, "PlantCore")
+  nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
+    .def(
+      "set_names",
+      [](PyCore & c, std::array<nb::object, 3> modes, std::array<nb::object, 2> sides,
+         std::array<nb::object, 4> sea_keys) {
+        for (int k = 0; k < 3; ++k)
+          c.modes[k] = modes[k];
+        for (int k = 0; k < 2; ++k)
+          c.sides[k] = sides[k];
+        for (int k = 0; k < 4; ++k)
+          c.sea_keys[k] = sea_keys[k];
+      },
+      "modes"_a, "sides"_a, "sea_keys"_a)
+    .def(
+      "step_state",
+      [](PyCore & c, nb::handle state, Vec1 command, int n, double dt) -> nb::object {
+        // the fast path of compiled.CompiledCore.step: the PlantState read and written here;
+        // None when the state's arrays need the Python path
+        need(c.actuator_kind == ACT_IDEAL || c.actuator_kind == ACT_SEA || c.actuator_kind == ACT_NONE,
+             "step_state: compiled actuators only");
+        const double * cmd = data_of(command, 6, "command");
+        StateView sv;
+        if (!read_state(c, state, sv))
+          return nb::none();
+        SeaState sea;
+        if (c.actuator_kind == ACT_SEA)
+        {
+          sea.current = sv.sea[0];
+          sea.voltage = sv.sea[1];
+          sea.current_command = sv.sea[2];
+          sea.motor_torque = sv.sea[3];
+        }
+        StepResult r;
+        {
+          nb::gil_scoped_release release; // no Python between the substeps
+          r = c.step_n(sv.q, sv.v, sv.time, sv.feet, sea, cmd, n, dt, nullptr);
+        }
+        write_state(c, state, sv);
+        nb::object report = r.steps > 0 ? new_report(c) : nb::none();
+        return nb::make_tuple(r.code, r.steps, r.stop, r.value, report);
+      },
+      "state"_a, "command"_a, "n"_a, "dt"_a)
     .def_prop_ro("nv", &PlantCore::nv)
     .def_prop_ro("nq", &PlantCore::nq)
     .def(
       "configure_kinematics",
       [](
-        PlantCore & c, const Mat & A, const Mat & Ap, const Vec & unscale,
+        PyCore & c, const Mat & A, const Mat & Ap, const Vec & unscale,
         std::array<int, 2> foot_ids, double foot_radius, double travel_radius, int cw_frame,
         const Vec3 & cw_force, bool midpoint) {
         need(A.rows() == c.nv() && Ap.rows() == c.nv() && A.cols() == Ap.cols(), "A, Ap: nv x n");
@@ -133,7 +300,7 @@ NB_MODULE(_plant_core, m)
     .def(
       "configure_ground",
       [](
-        PlantCore & c, double kn, double vmax, double kt, double vtmax, double mu_stick,
+        PyCore & c, double kn, double vmax, double kt, double vtmax, double mu_stick,
         double mu_slide, double v_limit) {
         c.ground = GroundParams{kn, vmax, kt, vtmax, mu_stick, mu_slide, v_limit};
       },
@@ -142,7 +309,7 @@ NB_MODULE(_plant_core, m)
     .def(
       "configure_stops",
       [](
-        PlantCore & c, const Mat & rows, const Vec & lower, const Vec & upper, double stiffness,
+        PyCore & c, const Mat & rows, const Vec & lower, const Vec & upper, double stiffness,
         double vmax, double max_penetration) {
         need(rows.cols() == c.A.cols() || rows.rows() == 0, "stop rows: m x n");
         need(lower.size() == rows.rows() && upper.size() == rows.rows(), "stop bounds: m");
@@ -157,7 +324,7 @@ NB_MODULE(_plant_core, m)
     .def(
       "configure_terrain",
       [](
-        PlantCore & c, std::optional<double> flat_height, const std::vector<double> & xs,
+        PyCore & c, std::optional<double> flat_height, const std::vector<double> & xs,
         const std::vector<double> & hs, std::optional<double> period) {
         Terrain t;
         if (flat_height)
@@ -177,21 +344,21 @@ NB_MODULE(_plant_core, m)
         c.terrain = t;
       },
       "flat_height"_a.none(), "x_starts"_a, "heights"_a, "period"_a.none())
-    .def("terrain_height", [](const PlantCore & c, double x) { return c.terrain.height(x); })
+    .def("terrain_height", [](const PyCore & c, double x) { return c.terrain.height(x); })
     .def(
       "configure_ideal",
-      [](PlantCore & c, const Mat & map) {
+      [](PyCore & c, const Mat & map) {
         need(map.rows() == c.nv() && map.cols() == 6, "ideal map: nv x 6");
         c.ideal_map = map;
         c.actuator_kind = ACT_IDEAL;
       },
       "map"_a)
     .def(
-      "configure_external", [](PlantCore & c) { c.actuator_kind = ACT_EXTERNAL; })
+      "configure_external", [](PyCore & c) { c.actuator_kind = ACT_EXTERNAL; })
     .def(
       "configure_sea",
       [](
-        PlantCore & c, std::array<int, 4> rotor_v, std::array<int, 4> rotor_q,
+        PyCore & c, std::array<int, 4> rotor_v, std::array<int, 4> rotor_q,
         std::array<int, 4> segment_v, std::array<int, 4> segment_q, std::array<int, 6> out_v,
         std::array<double, 6> R, std::array<double, 6> L, std::array<double, 6> torque_per_amp,
         std::array<double, 6> emf_per_speed, std::array<double, 6> current_limit,
@@ -224,6 +391,7 @@ NB_MODULE(_plant_core, m)
         p.D0 = D0;
         c.sea = p;
         c.actuator_kind = ACT_SEA;
+        c.reset_caches();
       },
       "rotor_v"_a, "rotor_q"_a, "segment_v"_a, "segment_q"_a, "out_v"_a, "R"_a, "L"_a,
       "torque_per_amp"_a, "emf_per_speed"_a, "current_limit"_a, "k"_a, "b"_a, "friction"_a,
@@ -231,7 +399,7 @@ NB_MODULE(_plant_core, m)
     .def(
       "step_n",
       [](
-        PlantCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
+        PyCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
         int n, double dt, Vec1 report, std::optional<Vec1> current, std::optional<Vec1> voltage,
         std::optional<Vec1> current_command, std::optional<Vec1> motor_torque) {
         const size_t nind = static_cast<size_t>(c.A.cols());
@@ -267,7 +435,7 @@ NB_MODULE(_plant_core, m)
     .def(
       "step_external",
       [](
-        PlantCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
+        PyCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
         double dt, Vec1 report, Vec1 tau, std::optional<Mat2> K, std::optional<Mat2> D) {
         const size_t nind = static_cast<size_t>(c.A.cols());
         const size_t nv = static_cast<size_t>(c.nv());
@@ -297,7 +465,7 @@ NB_MODULE(_plant_core, m)
       "anchors"_a.noconvert(), "command"_a, "dt"_a, "report"_a.noconvert(), "tau"_a, "K"_a.none(), "D"_a.none())
     .def(
       "stops",
-      [](const PlantCore & c, const Vec & q, const Vec & v) {
+      [](const PyCore & c, const Vec & q, const Vec & v) {
         Vec tau, kd, dd, pen;
         c.stops(q, v, tau, kd, dd, pen);
         return nb::make_tuple(tau, kd, dd, pen);

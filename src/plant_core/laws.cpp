@@ -56,12 +56,14 @@ namespace atrias_core
       state.mode = STICK;
       state.anchor[0] = p[0];
       state.anchor[1] = p[1];
+      state.reanchored = true;
     }
     else if (state.mode == SLIP && std::hypot(vt0, vt1) < params.v_limit)
     {
       state.mode = STICK;
       state.anchor[0] = p[0];
       state.anchor[1] = p[1];
+      state.reanchored = true;
     }
     if (state.mode == STICK)
     {

@@ -27,8 +27,12 @@ namespace atrias_core
     pinocchio::Model model;
     pinocchio::Data data;
     Vec qe, qp, vp, zero, f, q_std, v_std, tau, rhs, dv, dvp, vp_new, dq_share, dv_share;
-    Mat lhs, Kf, Ks, Dact, lhs_r, JtK, T;
+    Mat lhs, Ks, lhs_r, T;
+    Mat3x G;
     Vec c, proj, Kfv;
+    Mat sea_lhs, sea_Ks; // the SEA's constant part of the step matrix, for sea_dt and sea_mid
+    double sea_dt = -1.0;
+    bool sea_mid = false;
     Mat6x J6;
     Mat3x Jw[2], Jc[2];
     Vec3 vc[2];
@@ -61,11 +65,39 @@ namespace atrias_core
 
   void PlantCore::prepare_projection()
   {
+    A_rows_.assign(static_cast<size_t>(A.rows()), {});
+    Ap_rows_.assign(static_cast<size_t>(Ap.rows()), {});
+    for (int a = 0; a < Ap.rows(); ++a)
+      for (int j = 0; j < Ap.cols(); ++j)
+      {
+        if (A(a, j) != 0.0)
+          A_rows_[static_cast<size_t>(a)].emplace_back(j, A(a, j));
+        if (Ap(a, j) != 0.0)
+          Ap_rows_[static_cast<size_t>(a)].emplace_back(j, Ap(a, j));
+      }
+    reset_caches();
     ap_cols_.assign(static_cast<size_t>(Ap.cols()), {});
     for (int j = 0; j < Ap.cols(); ++j)
       for (int a = 0; a < Ap.rows(); ++a)
         if (Ap(a, j) != 0.0)
           ap_cols_[static_cast<size_t>(j)].emplace_back(a, Ap(a, j));
+  }
+
+  void PlantCore::reset_caches()
+  {
+    dyn_->sea_dt = -1.0;
+  }
+
+  void PlantCore::lift(const Rows & rows, const Vec & x, Vec & out) const
+  {
+    out.resize(static_cast<long>(rows.size()));
+    for (size_t a = 0; a < rows.size(); ++a)
+    {
+      double sum = 0.0;
+      for (const auto & [j, w] : rows[a])
+        sum += w * x[j];
+      out[static_cast<long>(a)] = sum;
+    }
   }
 
   void PlantCore::project(const Mat & X, Mat & out) const
@@ -168,8 +200,8 @@ namespace atrias_core
       d.qe = qi + (0.5 * dt) * vi;
     else
       d.qe = qi;
-    d.qp.noalias() = Ap * d.qe;
-    d.vp.noalias() = Ap * vi;
+    lift(Ap_rows_, d.qe, d.qp); // Ap @ qe
+    lift(Ap_rows_, vi, d.vp);
     const double wd = mid ? 0.5 * dt : dt;
     const double wk = mid ? 0.25 * dt * dt : dt * dt;
     // (the arguments as the Eigen::Ref types libpinocchio_default.so is instantiated for: calls
@@ -193,8 +225,8 @@ namespace atrias_core
       data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
       d.f = -pinocchio::rnea(model, data, qp, vp, zero);
       d.lhs = data.M;
-      d.Kf.setZero(nv, nv); // euler's right-hand side needs K v
     }
+    d.Kfv.setZero(nv); // euler's right-hand side needs K v (the stiffness Jacobians times v)
     if (cw_frame >= 0)
     {
       d.J6.setZero();
@@ -204,8 +236,8 @@ namespace atrias_core
       d.f.noalias() += d.J6.topRows<3>().transpose() * cw_force;
     }
     // actuators work in the standard coordinates: their forces enter as S^-1 tau, S^-1 K S^-1
-    d.q_std.noalias() = A * d.qe;
-    d.v_std.noalias() = A * vi;
+    lift(A_rows_, d.qe, d.q_std);
+    lift(A_rows_, vi, d.v_std);
     const Mat * K = nullptr;
     const Mat * D = nullptr;
     Mat Kext, Dext;
@@ -233,7 +265,6 @@ namespace atrias_core
         d.v_avg[k] = r[2];
         d.di[k] = r[3];
       }
-      d.Dact = p.D0;
       for (int k = 0; k < 4; ++k)
       {
         const double ts = p.k[k] * (d.q_std[p.rotor_q[k]] - d.q_std[p.segment_q[k]])
@@ -243,17 +274,30 @@ namespace atrias_core
       }
       for (int k = 0; k < 6; ++k)
         d.tau[p.out_v[k]] += p.torque_per_amp[k] * d.i_avg[k];
+      // lhs -= w_D S^-1 D S^-1 + w_K S^-1 K S^-1: the constant springs (K, D0, scaled once per
+      // dt) and D's diagonal terms (friction, back-EMF under bus saturation)
+      if (d.sea_dt != dt || d.sea_mid != mid)
+      {
+        d.sea_lhs = wd * unscale2.cwiseProduct(p.D0) + wk * unscale2.cwiseProduct(p.K);
+        d.sea_Ks = unscale2.cwiseProduct(p.K);
+        d.sea_dt = dt;
+        d.sea_mid = mid;
+      }
+      d.lhs -= d.sea_lhs;
       for (int k = 0; k < 4; ++k)
       {
-        const std::array<double, 2> tf =
-          friction_one(d.v_std[p.rotor_v[k]], p.brk, p.cou, p.visc, p.ws, p.wl);
-        d.tau[p.rotor_v[k]] += tf[0];
-        d.Dact(p.rotor_v[k], p.rotor_v[k]) += tf[1];
+        const int j = p.rotor_v[k];
+        const std::array<double, 2> tf = friction_one(d.v_std[j], p.brk, p.cou, p.visc, p.ws, p.wl);
+        d.tau[j] += tf[0];
+        d.lhs(j, j) -= wd * (unscale2(j, j) * tf[1]);
       }
       for (int k = 0; k < 6; ++k)
-        d.Dact(p.out_v[k], p.out_v[k]) += p.torque_per_amp[k] * d.di[k] * p.emf_per_speed[k];
-      K = &p.K;
-      D = &d.Dact;
+      {
+        const int j = p.out_v[k];
+        d.lhs(j, j) -= wd * (unscale2(j, j) * (p.torque_per_amp[k] * d.di[k] * p.emf_per_speed[k]));
+      }
+      if (euler)
+        d.Kfv.noalias() += d.sea_Ks * d.vp; // euler's K v
     }
     else if (actuator_kind == ACT_EXTERNAL && external != nullptr)
     {
@@ -277,7 +321,7 @@ namespace atrias_core
       d.Ks = unscale2.cwiseProduct(*K);
       d.lhs -= wk * d.Ks;
       if (euler)
-        d.Kf += d.Ks;
+        d.Kfv.noalias() += d.Ks * d.vp;
     }
     // the feet
     const double r = foot_radius;
@@ -308,12 +352,14 @@ namespace atrias_core
       cf = evaluate_contact(ground, contact, point, d.vc[s], h);
       if (cf.penetration > 0)
       {
+        // f += Jc^T F; lhs -= Jc^T (w_K dF/dp + w_D dF/dv) Jc, as three rank-one updates
         d.f.noalias() += Jc.transpose() * cf.force;
-        d.JtK.noalias() = Jc.transpose() * cf.dF_dp;
-        d.lhs.noalias() -= wk * (d.JtK * Jc);
-        d.lhs.noalias() -= wd * (Jc.transpose() * cf.dF_dv * Jc);
+        const Mat3 W = wk * cf.dF_dp + wd * cf.dF_dv;
+        d.G.noalias() = W * Jc;
+        for (int i = 0; i < 3; ++i)
+          d.lhs.noalias() -= Jc.row(i).transpose() * d.G.row(i);
         if (euler)
-          d.Kf.noalias() += d.JtK * Jc;
+          d.Kfv.noalias() += Jc.transpose() * (cf.dF_dp * d.vc[s]);
       }
       last_feet[s].height = h;
       last_feet[s].point = point;
@@ -324,7 +370,6 @@ namespace atrias_core
     d.rhs = dt * d.proj;
     if (euler)
     {
-      d.Kfv.noalias() = d.Kf * d.vp;
       project(d.Kfv, d.proj);
       d.rhs += (dt * dt) * d.proj;
     }
@@ -362,7 +407,7 @@ namespace atrias_core
       }
     }
     // the contact force the step applied (midpoint: the trapezoidal average; euler: its end)
-    d.dvp.noalias() = Ap * d.dv;
+    lift(Ap_rows_, d.dv, d.dvp);
     if (mid)
     {
       d.dq_share = (0.25 * dt) * d.dvp;

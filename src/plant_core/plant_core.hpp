@@ -47,6 +47,7 @@ namespace atrias_core
   {
     int mode = NONE;
     double anchor[2] = {0.0, 0.0};
+    bool reanchored = false; // evaluate_contact set a new anchor (Python: a new array)
   };
 
   // ground.ContactForce
@@ -183,6 +184,8 @@ namespace atrias_core
 
     // call after setting A, Ap: the nonzeros of Ap's columns, for the projections
     void prepare_projection();
+    // call after changing the SEA parameters or unscale (the step caches their scaled K and D0)
+    void reset_caches();
 
     // the last step's per-foot report and stop penetrations (Plant.last)
     std::array<FootReport, 2> last_feet;
@@ -201,7 +204,10 @@ namespace atrias_core
     // dense products, without the zeros
     void project(const Mat & X, Mat & out) const;
     void project(const Vec & x, Vec & out) const;
-    std::vector<std::vector<std::pair<int, double>>> ap_cols_;
+    using Rows = std::vector<std::vector<std::pair<int, double>>>;
+    Rows ap_cols_;          // per column of Ap: (row, value)
+    Rows A_rows_, Ap_rows_; // per row of A, Ap: (column, value)
+    void lift(const Rows & rows, const Vec & x, Vec & out) const; // A x or Ap x
 
     struct Dynamics; // Pinocchio model and data, work arrays
     std::unique_ptr<Dynamics> dyn_;
