@@ -21,6 +21,9 @@ Columns: "plant steps/s" times the stepping calls alone inside the standing clos
 with the controller (simulated over wall time); the ratios divide by MuJoCo Euler's at the same
 actuators and dt.
 
+Each case runs ``--repeat`` times (interleaved: ours and MuJoCo alternate) and the table shows the
+best of them, the speed least disturbed by other work on the machine (its load average is printed).
+
 Running case (the second table): the closed loop with ``RunningController(robot, mode="hop")`` on
 the SEA plant (paper-300) from single-leg standing at dt = 0.5 ms, on both backends: the
 controller's share of the tick and the loop's real-time factor.
@@ -142,6 +145,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per standing case")
     ap.add_argument("--hop-seconds", type=float, default=2.0, help="simulated seconds of hopping")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case; the best is shown")
     args = ap.parse_args()
     robot = load_robot()
     print(f"load average before: {os.getloadavg()[0]:.2f}; backends: {', '.join(backends())}"
@@ -154,20 +158,22 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for mode in ("ideal", "sea"):
         for dt in (5e-4, 1e-3):
-            rows = []
-            for backend in backends():
-                for s in SCHEMES:
-                    rows.append((f"ours {backend} {s}", *run_ours(robot, dt, args.seconds, mode, s,
-                                                                   backend)))
-            mj = {}
+            cases = {f"ours {b} {s}": (lambda b=b, s=s: run_ours(robot, dt, args.seconds, mode, s, b))
+                     for b in backends() for s in SCHEMES}
             for integ in ("Euler", "implicitfast"):
-                try:
-                    mj[integ] = run_mujoco(robot, dt, args.seconds, mode, integ)
-                except Exception as exc:  # noqa: BLE001 - reported in the table
-                    mj[integ] = (float("nan"), float("nan"))
-                    print(f"MuJoCo {integ} at dt = {dt}: {type(exc).__name__}: {exc}")
-                rows.append((f"MuJoCo {integ}", *mj[integ]))
-            ref_steps, ref_rtf = mj["Euler"]
+                cases[f"MuJoCo {integ}"] = lambda integ=integ: run_mujoco(robot, dt, args.seconds,
+                                                                          mode, integ)
+            best = {name: (0.0, 0.0) for name in cases}
+            for _ in range(max(1, args.repeat)):
+                for name, case in cases.items():
+                    try:
+                        steps, rtf = case()
+                    except Exception as exc:  # noqa: BLE001 - reported in the table
+                        steps, rtf = float("nan"), float("nan")
+                        print(f"{name} at dt = {dt}: {type(exc).__name__}: {exc}")
+                    best[name] = (max(best[name][0], steps), max(best[name][1], rtf))
+            rows = [(name, *value) for name, value in best.items()]
+            ref_steps, ref_rtf = best["MuJoCo Euler"]
             for name, steps, rtf in rows:
                 print(f"| {mode} | {dt * 1e3:.2f} | {name} | {steps:.0f} | {rtf:.2f} | "
                       f"{steps / ref_steps:.2f} | {rtf / ref_rtf:.2f} |")
@@ -177,7 +183,9 @@ def main() -> None:
     print("| backend | controller (us/tick) | plant steps/s | plant-only RTF | closed-loop RTF | |")
     print("|---|---|---|---|---|---|")
     for backend in backends():
-        us, steps, rtf, fell = run_hop(robot, args.hop_seconds, backend)
+        runs = [run_hop(robot, args.hop_seconds, backend) for _ in range(max(1, args.repeat))]
+        us, steps, rtf = min(r[0] for r in runs), max(r[1] for r in runs), max(r[2] for r in runs)
+        fell = runs[0][3]
         print(f"| {backend} | {us:.0f} | {steps:.0f} | {steps * 5e-4:.1f} | {rtf:.2f} | {fell} |")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 

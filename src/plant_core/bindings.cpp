@@ -115,8 +115,10 @@ namespace
   }
 
   // a writable contiguous float64 vector of `size` (without conversion: the core writes into it)
-  bool as_buffer(nb::handle h, size_t size, double *& out)
+  bool as_buffer(nb::handle h, size_t size, double *& out, nb::object * keep = nullptr)
   {
+    if (keep != nullptr)
+      *keep = nb::borrow(h); // held while the GIL is released: another thread may rebind it
     nb::ndarray<nb::device::cpu> a;
     if (!nb::try_cast(h, a, /*convert=*/false))
       return false;
@@ -155,12 +157,14 @@ namespace
     nb::handle contacts[2];
     FootContact feet[2];
     double * sea[4] = {nullptr, nullptr, nullptr, nullptr};
+    nb::object keep[6]; // the arrays written into, referenced during the step
   };
 
   bool read_state(PyCore & c, nb::handle state, StateView & sv)
   {
     const size_t nind = static_cast<size_t>(c.A.cols());
-    if (!as_buffer(state.attr("q"), nind, sv.q) || !as_buffer(state.attr("v"), nind, sv.v))
+    if (!as_buffer(state.attr("q"), nind, sv.q, &sv.keep[0])
+        || !as_buffer(state.attr("v"), nind, sv.v, &sv.keep[1]))
       return false;
     sv.time = nb::cast<double>(state.attr("time"));
     nb::handle contacts = state.attr("contacts");
@@ -192,7 +196,7 @@ namespace
     {
       nb::handle act = state.attr("actuator");
       for (int k = 0; k < 4; ++k)
-        if (!as_buffer(act[c.sea_keys[k]], 6, sv.sea[k]))
+        if (!as_buffer(act[c.sea_keys[k]], 6, sv.sea[k], &sv.keep[2 + k]))
           return false;
     }
     return true;
