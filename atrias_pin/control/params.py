@@ -200,7 +200,10 @@ class ContactParams(_Table):
 
     ``body_weight`` (N): the force the thresholds are fractions of; ``touchdown_fraction`` F_th1,
     ``loaded_fraction`` F_th2 (fractions of the body weight); ``max_leg_length`` l_max (m): take-off
-    when the leg extends beyond it; ``escape_time`` (s): the TakeOff state lasts this long.
+    when the leg extends beyond it; ``escape_time`` (s): the TakeOff state lasts this long;
+    ``min_stance_time`` (s): a stance shorter than this (touchdown to take-off) does not switch the
+    leg roles nor sample the take-off energy (ours: the springs of a leg swung hard ring, and their
+    torques can read as a short false stance; 0 = every take-off counts, as Fig. 8).
     """
 
     body_weight: float = _pos()
@@ -208,6 +211,7 @@ class ContactParams(_Table):
     loaded_fraction: float = _fraction()
     max_leg_length: float = _in(0.0, 1.0, lo_open=True)
     escape_time: float = _nonneg()
+    min_stance_time: float = 0.0
     _table = "control.contact"
 
     def _check(self) -> None:
@@ -233,12 +237,20 @@ class EnergyParams(_Table):
     ``mass`` (kg) and gravity ``gravity`` (m/s^2) of the take-off energy estimate
     E = m (v^2/2 + g y). ``point_mass`` = ``"preset"`` uses these two numbers (the authors' 60.412 kg
     and g_red = 5.900428 m/s^2, with which E_sys was computed); ``"model"`` uses the robot model's
-    effective point mass on the boom (:func:`atrias_pin.model.effective_point_mass`)."""
+    effective point mass on the boom (:func:`atrias_pin.model.effective_point_mass`).
+
+    ``integral_gain`` (-) and ``integral_limit`` (J): an energy offset E_ff added to the error of
+    eq. (2), dE = E_sys - E + E_ff, updated at every take-off by E_ff += gain (E_sys - E) and held
+    within +-limit. Not in the paper (CTRL-0315 has a constant E_ff = 0): eq. (2) alone is a
+    proportional law that settles with a steady error equal to the losses per stance (on our plant
+    about 15 J: gearbox friction, the rotors' impact at touchdown); 0 is eq. (2) as printed."""
 
     target_energy: float = _pos()
     mass: float = _pos()
     gravity: float = _pos()
     point_mass: str = _choice("preset", "model")
+    integral_gain: float = _in(0.0, 1.0)
+    integral_limit: float = _nonneg()
     _table = "control.energy"
 
 
@@ -254,7 +266,9 @@ class StanceParams(_Table):
     (kg m^2) of eq. (3), ``max_rotation_deg`` (deg), ``friction_coefficient`` mu and
     ``friction_margin`` (beta = atan2(1, margin mu)). ``dynamics``: ``"full"`` (eq. (4) from the
     full model, :func:`atrias_pin.model.stance_terms`) or ``"lumped"`` (the authors' diagonal
-    model, ``[control.lumped]``).
+    model, ``[control.lumped]``). ``boom_compensation``: scale each leg's GRF* by 1 / its lever on the
+    boom and its swing placement by the lever (see :class:`~atrias_pin.control.estimation.LegEstimate`;
+    not in the paper, whose planar model has both legs at the COM's distance from the post).
     """
 
     rest_length: float = _pos()
@@ -270,6 +284,7 @@ class StanceParams(_Table):
     friction_coefficient: float = _pos()
     friction_margin: float = _in(0.0, 1.0, lo_open=True)
     dynamics: str = _choice("full", "lumped")
+    boom_compensation: bool = False
     _table = "control.stance"
 
     def _check(self) -> None:
@@ -323,11 +338,15 @@ class SeaControlParams(_Table):
     ``motor_inertia`` I_m (kg m^2, reflected) of the feed-forward K_ff I_m thetadd_load with the
     *desired* load acceleration (see :mod:`atrias_pin.control.sea`); friction compensation a tanh(k theta_dot_motor) with
     ``friction_coulomb`` a (N m) and ``friction_sensitivity`` k (s/rad) per actuator, and the
-    offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``.
+    offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``;
+    ``kd_min`` (s): a floor of the scheduled kd (0: eq. 5 as printed); ``schedule_on``: the torque
+    the gains are scheduled on, ``"measured"`` |tau_m| (eq. 5) or ``"desired"`` |tau*| (ours: the
+    touchdown impact then does not switch the high gains on).
     """
 
     kp_max: float = _nonneg()
     kd_max: float = _nonneg()
+    kd_min: float = 0.0
     torque_threshold: float = _pos()
     schedule: str = _choice("logistic", "table")
     table_torques: tuple[float, ...] = (0.0, 65.0, 350.0, 700.0)
@@ -339,9 +358,15 @@ class SeaControlParams(_Table):
     friction_sensitivity: Mapping[str, float] = _per_sea(0.0, math.inf, lo_open=True)
     friction_offset: Mapping[str, float] = _per_sea()
     notch_when_unloaded: bool = True
+    schedule_on: str = _choice("measured", "desired")
     _table = "control.sea"
 
     def _check(self) -> None:
+        kd_min = _number("control.sea.kd_min", self.kd_min)
+        if not 0.0 <= kd_min <= self.kd_max:
+            raise ControlParameterError(f"control.sea.kd_min = {self.kd_min!r}: must be in [0, kd_max = "
+                                        f"{self.kd_max}] s")
+        object.__setattr__(self, "kd_min", kd_min)
         n = len(self.table_torques)
         for key in ("table_torques", "table_kp", "table_kd"):
             vals = tuple(_number(f"control.sea.{key}[{i}]", v) for i, v in enumerate(getattr(self, key)))
@@ -372,6 +397,8 @@ class SwingParams(_Table):
     the shortest cubic the swing plans. While the primary leg is in stance the secondary moves to
     the apex configuration's leg angle over ``prepare_time`` (s) at the length ``prepare_length``
     (m) (CTRL-0315's "move to apex target": 0.35 s, 0.8 m, which keeps the foot off the ground).
+    ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
+    for ideal torque sources on the segments: the PD gains are scaled by J / (J + I_r).
     """
 
     kp: float = _nonneg()
@@ -391,6 +418,7 @@ class SwingParams(_Table):
     min_time_to_apex: float = _pos()
     prepare_time: float = _pos()
     prepare_length: float = _in(0.0, 1.0, lo_open=True)
+    segment_inertia: float = 0.15
     _table = "control.swing"
 
 
@@ -424,10 +452,38 @@ class HopParams(_Table):
     _table = "control.hop"
 
 
+@dataclass(frozen=True, kw_only=True)
+class StartParams(_Table):
+    """How ``run`` starts from standing (the paper does not say; CTRL-0315 starts in Raibert hopping
+    and switches to the SMM controller on a flag): hop in place for ``hop_time`` (s), then raise the
+    hopping's desired speed at ``acceleration`` (m/s^2) up to the policy's apex speed
+    ``running_speed`` (m/s) with the energy target m (g y + v^2 / 2) moving from the hop's apex to the
+    policy's ``running_apex_height`` (m); switch to the policy at the first take-off after
+    ``switch_strides`` consecutive strides within ``speed_tolerance`` (m/s) of ``running_speed``.
+    ``energy``: the energy target meanwhile, ``"system"`` (E_sys throughout: the robot hops high
+    in place and the speed ramp turns height into speed) or ``"ramp"`` (m (g y + v^2 / 2) from the
+    hop's apex at rest to the policy's apex and speed)."""
+
+    hop_time: float = _nonneg()
+    acceleration: float = _pos()
+    running_speed: float = _in(0.0, 5.0)
+    running_apex_height: float = _pos()
+    speed_tolerance: float = _pos()
+    switch_strides: int = 2
+    energy: str = _choice("system", "ramp")
+    _table = "control.start"
+
+    def _check(self) -> None:
+        n = self.switch_strides
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ControlParameterError(f"control.start.switch_strides = {n!r}: must be a whole number >= 1")
+
+
 _TABLES: dict[str, type] = {
     "timing": TimingParams, "filters": FilterParams, "contact": ContactParams, "energy": EnergyParams,
     "stance": StanceParams, "lumped": LumpedModelParams, "distribution": DistributionParams,
     "sea": SeaControlParams, "swing": SwingParams, "lateral": LateralParams, "hop": HopParams,
+    "start": StartParams,
 }
 
 
@@ -446,6 +502,7 @@ class ControlParams:
     swing: SwingParams
     lateral: LateralParams
     hop: HopParams
+    start: StartParams
 
     def __post_init__(self) -> None:
         nyquist = 0.5 / self.timing.control_dt
