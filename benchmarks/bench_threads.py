@@ -8,7 +8,11 @@ steps it under a held standing command in calls of ``--substeps`` steps (200: a 
 2: one control tick at 1 kHz), restarting from the standing state every 0.1 s of simulated time so
 that every call steps the same standing case. Reported: the aggregate plant steps per second of
 all threads and its ratio to one thread; the Python reference on the same case for scale (it holds
-the GIL, so it cannot scale). On a machine with C cores the ideal scaling is min(threads, C).
+the GIL, so it cannot scale). On a machine with C free cores the ideal scaling is
+min(threads, C); "CPU s per wall s" is the parallelism reached (other work on the machine takes
+cores too). The last line checks the GIL directly: a Python loop in the main thread while another
+thread is inside one long ``step_n``, against the same while the thread is in a C call that holds
+the GIL.
 """
 
 from __future__ import annotations
@@ -71,6 +75,47 @@ def run(robot, threads: int, seconds: float, substeps: int, backend: str = "comp
     return sum(counts) / wall, sum(cpu) / wall
 
 
+def _main_thread_speed(call) -> float:
+    """A Python loop's speed in the main thread while another thread runs ``call()``, over the
+    same loop's speed alone for as long."""
+    done = threading.Event()
+
+    def work():
+        call()
+        done.set()
+
+    worker = threading.Thread(target=work)
+    count = 0
+    t0 = time.perf_counter()
+    worker.start()
+    while not done.is_set():
+        count += 1
+    wall = time.perf_counter() - t0
+    worker.join()
+    ended = threading.Event()  # the same loop alone, for as long (a timer ends it)
+    threading.Timer(wall, ended.set).start()
+    alone = 0
+    while not ended.is_set():
+        alone += 1
+    return count / alone
+
+
+def gil_check(robot, steps: int = 20000) -> tuple[float, float]:
+    """(main-thread speed during one compiled ``step_n`` of ``steps`` steps in another thread, the
+    same during a C call of similar length that holds the GIL (the builtin ``sum`` over a range)),
+    each over the main thread's speed alone: with the GIL released the first is about 1 with a free
+    core (1/2 when the two threads share one), with the GIL held about 0 like the second."""
+    plant, s0, cmd = standing_case(robot, "compiled")
+    t0 = time.perf_counter()
+    plant.step_n(s0.copy(), cmd, steps)
+    length = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sum(range(1_000_000))
+    n = int(1_000_000 * length / (time.perf_counter() - t0))
+    return (_main_thread_speed(lambda: plant.step_n(s0.copy(), cmd, steps)),
+            _main_thread_speed(lambda: sum(range(n))))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall seconds per case")
@@ -88,6 +133,11 @@ def main() -> None:
             base = base or rate
             print(f"| {backend} | {substeps} | {k} | {rate:.0f} | {rate / base:.2f} | "
                   f"{parallel:.2f} | {os.getloadavg()[0]:.1f} |", flush=True)
+    released, held = gil_check(robot)
+    print()
+    print("main-thread Python speed while another thread is inside one call, over its speed alone:")
+    print(f"compiled step_n (20000 steps): {released:.2f}; a C call holding the GIL for as long: "
+          f"{held:.2f}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
