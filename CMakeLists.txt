@@ -21,7 +21,7 @@ check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
   message(WARNING
     "atrias-pin: no C++ compiler found, so the compiled plant core is NOT built: atrias_pin will "
-    "run its Python plant (the same laws, about 20x slower). To build the core, install a C++17 "
+    "run its Python plant (the same laws, 10-20 times slower). To build the core, install a C++17 "
     "compiler (Debian/Ubuntu: apt-get install g++) and reinstall (pip install -e .).")
   return()
 endif()

@@ -126,8 +126,8 @@ def select_backend(plant, backend: str | None) -> tuple[str, str | None]:
             raise CompiledCoreUnavailable(f"backend = 'compiled': {reason}; {INSTALL_HINT}, or use "
                                           "backend='python'")
         if not _warned:
-            warnings.warn(f"atrias_pin: {reason}; using the Python plant (the same laws, about 20x "
-                          f"slower). To build the core: {INSTALL_HINT}.", RuntimeWarning,
+            warnings.warn(f"atrias_pin: {reason}; using the Python plant (the same laws, 10-20 "
+                          f"times slower). To build the core: {INSTALL_HINT}.", RuntimeWarning,
                           stacklevel=3)
             _warned = True
         return "python", reason
