@@ -43,6 +43,7 @@ def main(debug: bool) -> None:
       atrias model                 # DOF, masses, closures, parameter sources
       atrias run --duration 10     # simulate, write runs/<timestamp>/
       atrias sweep sweep.toml --out sweeps/demo   # a grid of runs on Dask
+      atrias reproduce fig9-flat-300 --quick      # a paper claim, ours beside the paper's
       atrias view runs/<run> --html out.html
     """
     global _DEBUG
@@ -252,6 +253,49 @@ def sweep_command(spec_path, out_dir, workers, scheduler, quiet):
     click.echo(f"results: {Path(out_dir) / 'results.parquet'}")
     if unfinished or counts.get("error", 0):
         sys.exit(1)
+
+
+@main.command("reproduce")
+@click.argument("name", metavar="NAME|all")
+@click.option("--quick", is_flag=True, help="The small version (a few seeds, short runs; minutes).")
+@click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
+              help="Output directory (default reproduce/<NAME>[-quick]/; the same one resumes).")
+@click.option("--workers", default=None, type=int, help="Worker processes (default: the cores).")
+@click.option("--scheduler", default=None, help="Address of an existing Dask cluster's scheduler.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def reproduce_command(name, quick, out_dir, workers, scheduler, quiet):
+    """Run one of the paper's experiments (or all) and write its table (paper vs ours) and figures.
+
+    \b
+    Experiments: fig9-flat-300, terrain-4pct-300, fig10-tiles-20pct-700, fig11-hopping,
+    fig4-stiffness-clearance, layers. Each writes OUT/claims.md, OUT/claims.csv, its figures and
+    (but the reduced-model fig4) OUT/sweep/, a sweep directory that resumes. See docs/results.md.
+    \b
+    Examples:
+      atrias reproduce fig9-flat-300 --quick
+      atrias reproduce all --out reproduce/ --workers 2
+    """
+    from .experiments.paper import EXPERIMENTS, ExperimentError, run_experiment
+    from .interrupts import EXIT_SIGINT, EXIT_SIGTERM, Terminated
+
+    if name != "all" and name not in EXPERIMENTS:
+        raise ExperimentError(f"NAME = {name!r}: unknown; available: "
+                              + ", ".join(repr(n) for n in EXPERIMENTS) + " or 'all'")
+    names = list(EXPERIMENTS) if name == "all" else [name]
+    suffix = "-quick" if quick else ""
+    for n in names:
+        if out_dir is None:
+            target = Path("reproduce") / f"{n}{suffix}"
+        else:
+            target = Path(out_dir) / n if name == "all" else Path(out_dir)
+        click.echo(f"reproduce: {n}{' (quick)' if quick else ''} -> {target}")
+        try:
+            result = run_experiment(n, target, quick=quick, workers=workers, scheduler=scheduler,
+                                    progress=not quiet)
+        except KeyboardInterrupt as exc:
+            click.echo(f"stopped: {n}; the same command resumes", err=True)
+            sys.exit(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
+        click.echo((target / "claims.md").read_text())
 
 
 def _cli_wording(message: str) -> str:

@@ -1,0 +1,419 @@
+"""The paper's claims as named, seeded experiments (``atrias reproduce NAME``).
+
+Each experiment is a set of runs on the sweep engine (:func:`~atrias_pin.experiments.run_sweep`, so
+it resumes after a stop and runs on Dask or a process pool), an analysis of their logs, a table of
+claims (the paper's number beside ours) and figures, written to ``OUT/``:
+
+* ``OUT/sweep/``: the sweep directory (points, runs, ``results.parquet``);
+* ``OUT/claims.csv`` and ``OUT/claims.md``: one row per claim: ``claim``, ``paper``, ``ours``,
+  ``n`` (strides or runs behind our number), ``note``;
+* ``OUT/*.png``: the figures.
+
+``quick=True`` runs a small version (one or two seeds, short runs) that finishes in minutes; its
+numbers show that the pipeline works, not the claim. The experiments (:data:`EXPERIMENTS`):
+
+* ``fig9-flat-300``: running on flat ground, SEA at ``paper-300``; apex height and forward speed
+  over the steady part (strides after ``steady_after`` s), pooled over seeds;
+* ``terrain-4pct-300``: random tiles +-4 % of l0 at ``paper-300``: the fraction of runs without a
+  fall;
+* ``fig10-tiles-20pct-700``: tiles +-20 % of l0 at ``upgrade-700``: speed, apex height above the
+  ground, fall rate;
+* ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start);
+* ``fig4-stiffness-clearance``: the reduced model of vertical hopping (:func:`peak_torque_map`);
+* ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, by
+  bisection over full runs, the ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import AtriasValueError
+
+__all__ = ["EXPERIMENTS", "Experiment", "ExperimentResult", "ExperimentError", "run_experiment",
+           "peak_torque_map", "best_clearance", "steady_strides"]
+
+
+class ExperimentError(AtriasValueError):
+    """An unknown experiment name or a bad experiment option."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A named experiment: ``base`` run options (those of ``atrias run``), the seeds and run length
+    of the full and the quick version, the time after which strides count as steady (s), and the
+    paper's numbers (``paper``: claim -> text)."""
+
+    name: str
+    description: str
+    base: dict = field(default_factory=dict)
+    seeds: tuple = (0,)
+    duration: float = 30.0
+    steady_after: float = 10.0
+    quick_seeds: tuple = (0,)
+    quick_duration: float = 6.0
+    quick_steady_after: float = 2.0
+    paper: dict = field(default_factory=dict)
+    kind: str = "runs"  # "runs", "fig4" or "layers"
+
+
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
+    Experiment("fig9-flat-300", "running on flat ground, SEA, paper-300 (Fig. 9)",
+               {"controller": "run", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300"},
+               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=10.0,
+               paper={"apex height (m)": "1.061 +- 0.005", "forward speed (m/s)": "2.091 +- 0.017",
+                      "runs without a fall": "(one 30 s run shown)"}),
+    Experiment("terrain-4pct-300", "random tiles +-4 % of l0, SEA, paper-300 (the terrain claim at 300 N m)",
+               {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "sea",
+                "torque_limit": "paper-300"},
+               seeds=tuple(range(8)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               paper={"runs without a fall": "robust to +-4 % (all runs)",
+                      "apex height (m)": "-", "forward speed (m/s)": "-"}),
+    Experiment("fig10-tiles-20pct-700", "random tiles +-20 % of l0, SEA, upgrade-700 (Fig. 10)",
+               {"controller": "run", "terrain": "tiles", "amplitude": 0.2, "actuators": "sea",
+                "torque_limit": "upgrade-700"},
+               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0,
+               paper={"forward speed (m/s)": "2.467 +- 0.145",
+                      "apex height above ground (m)": "1.146 +- 0.102",
+                      "runs without a fall": "(one run shown, no fall)"}),
+    Experiment("fig11-hopping", "the hopping stage on flat ground, SEA, paper-300 (Fig. 11)",
+               {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
+                "start": "drop"},
+               seeds=(0, 1, 2), duration=15.0, steady_after=3.0, quick_duration=5.0,
+               quick_steady_after=2.0,
+               paper={"apex height (m)": "1.091 +- 0.009 (hardware)",
+                      "forward speed (m/s)": "0.444 +- 0.088 (hardware)",
+                      "runs without a fall": "-"}),
+    Experiment("fig4-stiffness-clearance", "peak motor torque of vertical hopping over virtual "
+               "stiffness and ground clearance (Fig. 4; reduced model)", kind="fig4",
+               paper={"k0 maximising clearance on the 80 % line (N/m)": "8820",
+                      "clearance there (m)": "0.047"}),
+    Experiment("layers", "largest tolerated tile amplitude: SMM, ideal biped, ATRIAS 300 and 700 N m",
+               {"controller": "run", "terrain": "tiles"}, kind="layers", seeds=(0, 1, 2),
+               duration=20.0, quick_seeds=(0,), quick_duration=4.0,
+               paper={"ATRIAS within 80 % of the SMM and the ideal biped": "yes"}),
+)}
+
+
+@dataclass
+class ExperimentResult:
+    """``claims``: the table of claims (also ``OUT/claims.csv``); ``runs``: the sweep's results
+    table (None for the reduced model); ``figures``: PNG paths; ``path``: ``OUT``."""
+
+    name: str
+    claims: pd.DataFrame
+    runs: pd.DataFrame | None
+    figures: list
+    path: Path
+
+
+def _experiment(name: Any) -> Experiment:
+    if not isinstance(name, str) or name not in EXPERIMENTS:
+        raise ExperimentError(f"experiment = {name!r}: unknown; available: "
+                              + ", ".join(repr(n) for n in EXPERIMENTS) + " (or 'all')")
+    return EXPERIMENTS[name]
+
+
+# ------------------------------------------------------------------------------- analysis
+def _pm(values, digits: int = 3) -> str:
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return "-"
+    if values.size == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{values.mean():.{digits}f} +- {values.std(ddof=1):.{digits}f}"
+
+
+def steady_strides(run_dir: str | os.PathLike, steady_after: float, drop_before_fall: float = 1.0
+                   ) -> pd.DataFrame:
+    """The apex table (:func:`atrias_pin.logs.apex_table`) of a run directory, strides whose apex
+    comes at or after ``steady_after`` s; for a run that fell, strides in the last
+    ``drop_before_fall`` s before the fall are left out. Adds ``above_ground`` (apex COM height
+    minus the height of the ground that flight lands on, m)."""
+    from ..logs import apex_table, read_run
+
+    run = read_run(run_dir)
+    if len(run.log) == 0:
+        return pd.DataFrame(columns=["time", "com_z", "com_vx", "above_ground"])
+    table = apex_table(run.log, run.events)
+    end = float(run.log["time"].iloc[-1])
+    keep = table["time"] >= steady_after
+    if run.status == "fell":
+        keep &= table["time"] < end - drop_before_fall
+    out = table[keep].copy()
+    ground = out["ground_z"] if "ground_z" in out else 0.0
+    out["above_ground"] = out["com_z"] - ground
+    return out.reset_index(drop=True)
+
+
+def _run_path(sweep_dir: Path, key: str) -> Path | None:
+    """The kept run directory of a sweep point (``runs/<hash>``), None if it was not kept."""
+    path = sweep_dir / "runs" / str(key)
+    return path if (path / "metadata.json").exists() else None
+
+
+def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, steady_after: float
+                      ) -> pd.DataFrame:
+    strides = []
+    for row in table.itertuples():
+        path = _run_path(sweep_dir, row.hash)
+        if row.status in ("completed", "fell") and path is not None:
+            strides.append(steady_strides(path, steady_after))
+    pooled = pd.concat(strides, ignore_index=True) if strides else pd.DataFrame(
+        columns=["com_z", "com_vx", "above_ground"])
+    n_runs = len(table)
+    no_fall = int((table["status"] == "completed").sum())
+    falls = table.loc[table["status"] == "fell", "fall_time"].to_numpy(dtype=float)
+    fall_note = ("falls at " + ", ".join(f"{t:.1f}" for t in np.sort(falls)) + " s") if falls.size else "no fall"
+    ours = {
+        "apex height (m)": (_pm(pooled["com_z"]), len(pooled)),
+        "apex height above ground (m)": (_pm(pooled["above_ground"]), len(pooled)),
+        "forward speed (m/s)": (_pm(pooled["com_vx"]), len(pooled)),
+        "runs without a fall": (f"{no_fall} of {n_runs}", n_runs),
+    }
+    rows = []
+    for claim, (value, n) in ours.items():
+        if claim not in exp.paper:
+            continue
+        note = (f"strides with apex after {steady_after:g} s, pooled over {n_runs} runs (mean +- sd)"
+                if claim != "runs without a fall" else fall_note)
+        rows.append({"claim": claim, "paper": exp.paper[claim], "ours": value, "n": n, "note": note})
+    return pd.DataFrame(rows, columns=["claim", "paper", "ours", "n", "note"])
+
+
+def _stride_figure(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    from ..logs import apex_table, read_run
+
+    fig = Figure(figsize=(8, 5.5))
+    ax1, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
+    for row in table.itertuples():
+        path = _run_path(sweep_dir, row.hash)
+        if path is None:
+            continue
+        run = read_run(path)
+        if len(run.log) == 0:
+            continue
+        apex = apex_table(run.log, run.events)
+        label = f"seed {row.seed} ({row.status})"
+        ax1.plot(apex["time"], apex["com_z"], ".-", ms=3, lw=0.8, label=label)
+        ax2.plot(apex["time"], apex["com_vx"], ".-", ms=3, lw=0.8)
+    ax1.set_ylabel("apex COM height (m)")
+    ax2.set_ylabel("forward speed at apex (m/s)")
+    ax2.set_xlabel("time (s)")
+    ax1.legend(fontsize=7, ncol=3)
+    ax1.set_title(f"{exp.name}: every stride of every run")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+# ------------------------------------------------------------------------- fig. 4 (reduced)
+def peak_torque_map(stiffness, clearance, *, mass: float = 60.412, gravity: float = 5.900428,
+                    rest_length: float = 1.037112, com_hip_distance: float = 0.1,
+                    segment_length: float = 0.5) -> np.ndarray:
+    """Peak sagittal motor torque (N m at the joint) of vertical hopping of the spring-mass model
+    with virtual stiffness ``stiffness`` (N/m) and ground clearance ``clearance`` (m: apex height
+    minus l0), on a grid (broadcast). Reduced model: the point mass lands at sqrt(2 g h), the
+    virtual spring compresses to delta = (m g + sqrt((m g)^2 + k m v^2)) / k, and at that peak the
+    leg force F = k delta is held by the four-bar (hip-foot length L = l0 - d - delta, d the COM's
+    distance above the hip) with the motor torque F l_s sin(rho / 2), L = 2 l_s cos(rho / 2), the
+    hip torque zero (vertical hopping). Defaults: the paper's SMM (mass and the boom's reduced
+    gravity, :data:`atrias_pin.smm.PAPER_PARAMS`), d and l_s of the robot."""
+    k = np.asarray(stiffness, dtype=float)
+    h = np.asarray(clearance, dtype=float)
+    m, g = float(mass), float(gravity)
+    v2 = 2.0 * g * np.maximum(h, 0.0)
+    delta = (m * g + np.sqrt((m * g) ** 2 + k * m * v2)) / k
+    L = rest_length - com_hip_distance - delta
+    half_cos = np.clip(L / (2.0 * segment_length), -1.0, 1.0)
+    return k * delta * segment_length * np.sqrt(1.0 - half_cos ** 2)
+
+
+def best_clearance(fraction: float, limit: float, stiffness, **model) -> tuple[float, float]:
+    """On the contour ``peak_torque_map = fraction * limit``: the stiffness (N/m) among
+    ``stiffness`` that allows the largest clearance, and that clearance (m), by bisection in the
+    clearance for each stiffness."""
+    from scipy.optimize import brentq
+
+    target = float(fraction) * float(limit)
+    best = (math.nan, -math.inf)
+    for k in np.asarray(stiffness, dtype=float):
+        f = lambda h: float(peak_torque_map(k, h, **model)) - target  # noqa: E731
+        if f(0.0) >= 0.0:
+            continue
+        hi = 0.05
+        while f(hi) < 0.0 and hi < 5.0:
+            hi *= 2.0
+        if f(hi) < 0.0:
+            continue
+        h = brentq(f, 0.0, hi, xtol=1e-12, rtol=1e-12)
+        if h > best[1]:
+            best = (float(k), float(h))
+    return best
+
+
+def _fig4(exp: Experiment, out: Path, quick: bool) -> ExperimentResult:
+    from matplotlib.figure import Figure
+
+    from ..sim import load_actuator_params
+
+    limit = float(load_actuator_params("paper", "paper-300").sagittal_torque_limit)
+    ks = np.linspace(3000.0, 30000.0, 61 if quick else 541)
+    hs = np.linspace(0.0, 0.06, 61 if quick else 241)
+    K, H = np.meshgrid(ks, hs)
+    tau = peak_torque_map(K, H)
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    fractions = (0.75, 0.8, 0.85, 0.9)
+    cs = ax.contour(K, H * 100.0, tau / limit * 100.0, levels=[f * 100 for f in fractions])
+    ax.clabel(cs, fmt="%.0f %%")
+    k80, h80 = best_clearance(0.8, limit, ks)
+    ax.plot([k80], [h80 * 100.0], "k*", ms=10, label=f"ours: k0 = {k80:.0f} N/m, {h80 * 100:.1f} cm")
+    ax.plot([8820.0], [4.7], "rs", ms=6, label="paper: k0 = 8820 N/m, 4.7 cm")
+    ax.set_xlabel("virtual stiffness k0 (N/m)")
+    ax.set_ylabel("ground clearance (cm)")
+    ax.set_title(f"peak motor torque, % of {limit:.0f} N m (reduced model: SMM + four-bar statics)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png = out / "fig4.png"
+    fig.savefig(png, dpi=100)
+    at_paper = float(peak_torque_map(8820.0, 0.047))
+    rows = [
+        {"claim": "k0 maximising clearance on the 80 % line (N/m)", "paper": "8820", "ours": f"{k80:.0f}",
+         "n": len(ks), "note": f"80 % of the paper-300 limit {limit:.0f} N m; reduced model"},
+        {"claim": "clearance there (m)", "paper": "0.047", "ours": f"{h80:.4f}", "n": len(ks),
+         "note": f"the paper's point (8820 N/m, 4.7 cm) needs {at_paper:.0f} N m "
+                 f"({at_paper / limit * 100:.0f} % of the limit) in this model"},
+    ]
+    for f in fractions:
+        kf, hf = best_clearance(f, limit, ks)
+        rows.append({"claim": f"best (k0, clearance) at {f * 100:.0f} %", "paper": "-",
+                     "ours": f"{kf:.0f} N/m, {hf:.4f} m", "n": len(ks), "note": ""})
+    return ExperimentResult(exp.name, pd.DataFrame(rows), None, [png], out)
+
+
+# ------------------------------------------------------------------------------ layers
+def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progress) -> ExperimentResult:
+    from ..smm import PAPER_PARAMS, PAPER_POLICY, tolerated_amplitude
+    from .spec import sweep_spec_from_dict
+    from .sweep import run_sweep
+
+    seeds = exp.quick_seeds if quick else exp.seeds
+    duration = exp.quick_duration if quick else exp.duration
+    smm = tolerated_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, n_strides=30 if quick else 100,
+                              n_sequences=len(seeds) if quick else 8, tol=0.005 if quick else 0.0025)
+    systems = {"ideal biped": {"actuators": "ideal"},
+               "ATRIAS SEA 300 N m": {"actuators": "sea", "torque_limit": "paper-300"},
+               "ATRIAS SEA 700 N m": {"actuators": "sea", "torque_limit": "upgrade-700"}}
+    lo0, hi0 = 0.0, 0.24
+    rounds = 2 if quick else 4
+    tolerated = {}
+    tables = []
+    for label, opts in systems.items():
+        lo, hi = lo0, hi0
+        for r in range(rounds):
+            amps = [round(lo + (hi - lo) * i / 3.0, 5) for i in (1, 2)]
+            spec = sweep_spec_from_dict({
+                "description": f"layers: {label}, round {r}", "keep_runs": False,
+                "base": {**exp.base, **opts, "duration": duration},
+                "grid": {"amplitude": amps, "seed": list(seeds)}})
+            table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
+            table = table[table["amplitude"].isin(amps)]
+            tables.append(table.assign(system=label, round=r))
+            ok = {a: bool((table.loc[np.isclose(table["amplitude"], a), "status"] == "completed").all())
+                  for a in amps}
+            # keep the interval between the largest amplitude survived and the first that failed
+            if ok[amps[1]]:
+                lo = amps[1]
+            elif ok[amps[0]]:
+                lo, hi = amps[0], amps[1]
+            else:
+                hi = amps[0]
+        tolerated[label] = lo
+    rows = [{"claim": "tolerated amplitude, SMM alone (fraction of l0)", "paper": "-", "ours": f"{smm:.3f}",
+             "n": 100, "note": "atrias_pin.smm.tolerated_amplitude, the paper's polynomial, conserved E"}]
+    for label, a in tolerated.items():
+        rows.append({"claim": f"tolerated amplitude, {label}", "paper": "-",
+                     "ours": f"{a:.3f} ({a / smm * 100:.0f} % of the SMM's)", "n": len(seeds),
+                     "note": f"bisection, {rounds} rounds in [{lo0}, {hi0}], all {len(seeds)} seeds "
+                             f"complete {duration:g} s"})
+    ideal = tolerated["ideal biped"]
+    within = all(tolerated[k] >= 0.8 * min(smm, ideal) for k in tolerated if k.startswith("ATRIAS"))
+    rows.append({"claim": "ATRIAS within 80 % of the SMM and the ideal biped", "paper": "yes",
+                 "ours": "yes" if within else "no", "n": len(seeds), "note": ""})
+    runs = pd.concat(tables, ignore_index=True) if tables else None
+    return ExperimentResult(exp.name, pd.DataFrame(rows), runs, [], out)
+
+
+# --------------------------------------------------------------------------------- driver
+def run_experiment(name: str, out_dir: str | os.PathLike, *, quick: bool = False,
+                   workers: int | None = None, scheduler: str | None = None,
+                   progress: bool = True) -> ExperimentResult:
+    """Run experiment ``name`` (a key of :data:`EXPERIMENTS`) into ``out_dir`` (created; the same
+    directory resumes its sweep) and write its claims table and figures. ``quick``: the small
+    version. ``workers`` / ``scheduler``: as :func:`~atrias_pin.experiments.run_sweep`."""
+    from .spec import sweep_spec_from_dict
+    from .sweep import run_sweep
+
+    exp = _experiment(name)
+    if not isinstance(quick, bool):
+        raise ExperimentError(f"quick = {quick!r}: must be True or False")
+    if not isinstance(out_dir, (str, os.PathLike)) or not os.fspath(out_dir):
+        raise ExperimentError(f"out_dir = {out_dir!r}: must be a directory path")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if exp.kind == "fig4":
+        result = _fig4(exp, out, quick)
+    elif exp.kind == "layers":
+        result = _layers(exp, out, quick, workers, scheduler, progress)
+    else:
+        seeds = exp.quick_seeds if quick else exp.seeds
+        duration = exp.quick_duration if quick else exp.duration
+        steady = exp.quick_steady_after if quick else exp.steady_after
+        spec = sweep_spec_from_dict({"description": f"{exp.name}: {exp.description}", "keep_runs": True,
+                                     "base": {**exp.base, "duration": duration},
+                                     "grid": {"seed": list(seeds)}})
+        table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
+        claims = _claims_from_runs(exp, out / "sweep", table, steady)
+        figures = [_stride_figure(exp, out / "sweep", table, out / "strides.png")]
+        first = _run_path(out / "sweep", table.sort_values("seed").iloc[0]["hash"]) if len(table) else None
+        if first is not None:
+            from ..viz.plots import save_summary
+
+            figures.append(save_summary(first, out / "summary_first_seed.png"))
+        result = ExperimentResult(exp.name, claims, table, figures, out)
+    _write_claims(result, exp, quick)
+    return result
+
+
+def _write_claims(result: ExperimentResult, exp: Experiment, quick: bool) -> None:
+    out = result.path
+    result.claims.to_csv(out / "claims.csv", index=False)
+    lines = [f"# {exp.name}{' (quick)' if quick else ''}", "", exp.description, "",
+             "| claim | paper | ours | n | note |", "|---|---|---|---|---|"]
+    for r in result.claims.itertuples():
+        lines.append(f"| {r.claim} | {r.paper} | {r.ours} | {r.n} | {r.note} |")
+    lines += ["", "figures: " + ", ".join(Path(f).name for f in result.figures)]
+    (out / "claims.md").write_text("\n".join(lines) + "\n")
+    (out / "experiment.json").write_text(json.dumps({"name": exp.name, "quick": quick,
+                                                     "claims": result.claims.to_dict("records")},
+                                                    indent=1, default=str))
+
+
+def available_experiments() -> list[str]:
+    return list(EXPERIMENTS)
+

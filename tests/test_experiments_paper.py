@@ -1,0 +1,91 @@
+"""The paper's experiments: the reduced model of Fig. 4 against an independent integration, the
+claims tables, bad names; the quick version of every experiment under the ``slow`` marker."""
+
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.integrate import solve_ivp
+
+from atrias_pin.cli import main
+from atrias_pin.errors import AtriasValueError
+from atrias_pin.experiments.paper import (EXPERIMENTS, ExperimentError, best_clearance, peak_torque_map,
+                                          run_experiment)
+
+M, G, L0, D, LS = 60.412, 5.900428, 1.037112, 0.1, 0.5
+
+
+def _peak_by_integration(k, h):
+    """The vertical spring-mass bounce integrated as an ODE from touchdown (y = l0, ydot = -sqrt(2 g
+    h)) to the lowest point (an event), then the motor torque of the four-bar holding k (l0 - y) at
+    that leg length, by the four-bar's geometry (segment angles), not by the closed form."""
+    def f(t, s):
+        y, v = s
+        return [v, k * (L0 - y) / M - G]
+
+    bottom = lambda t, s: s[1]  # noqa: E731
+    bottom.terminal, bottom.direction = True, 1
+    sol = solve_ivp(f, (0, 2), [L0, -math.sqrt(2 * G * h)], events=bottom, rtol=1e-11, atol=1e-12)
+    y = sol.y_events[0][0][0]
+    force = k * (L0 - y)
+    hip_foot = y - D
+    half_splay = math.acos(hip_foot / (2 * LS))  # each segment's angle from the leg axis
+    # virtual work: a leg force F along the leg, and the two motors' torque tau each (no hip torque),
+    # dL/drho = -l_s sin(rho/2): tau = F l_s sin(rho/2)
+    return force * LS * math.sin(half_splay)
+
+
+@pytest.mark.parametrize("k,h", [(5000.0, 0.0), (8820.0, 0.047), (12000.0, 0.02), (20000.0, 0.08)])
+def test_reduced_fig4_model_against_an_ode(k, h):
+    """Closed-form peak torque = ODE + geometry to 1e-7 relative (the ODE's tolerance)."""
+    assert float(peak_torque_map(k, h)) == pytest.approx(_peak_by_integration(k, h), rel=1e-7)
+
+
+def test_best_clearance_lies_on_its_contour_and_no_stiffness_does_better():
+    """The returned point is on the 80 % line (1e-6 N m); a 10x finer stiffness grid around it
+    finds its optimum within one coarse grid step (100 N/m) and no more than 0.1 mm more
+    clearance; and the point is an interior maximum (both neighbours allow less)."""
+    ks = np.linspace(3000.0, 30000.0, 271)  # 100 N/m apart
+    k, h = best_clearance(0.8, 300.0, ks)
+    assert float(peak_torque_map(k, h)) == pytest.approx(240.0, abs=1e-6)
+    k_fine, h_fine = best_clearance(0.8, 300.0, np.linspace(k - 200.0, k + 200.0, 41))
+    assert abs(k_fine - k) <= 100.0 and 0.0 <= h_fine - h < 1e-4
+    assert best_clearance(0.8, 300.0, [k - 1000.0])[1] < h > best_clearance(0.8, 300.0, [k + 1000.0])[1]
+
+
+def test_fig4_claims_table(tmp_path):
+    r = run_experiment("fig4-stiffness-clearance", tmp_path / "f4", quick=True)
+    assert (tmp_path / "f4" / "fig4.png").stat().st_size > 10_000
+    claims = r.claims.set_index("claim")
+    assert claims.loc["k0 maximising clearance on the 80 % line (N/m)", "paper"] == "8820"
+    k = float(claims.loc["k0 maximising clearance on the 80 % line (N/m)", "ours"])
+    assert 3000.0 < k < 30000.0
+    assert (tmp_path / "f4" / "claims.md").read_text().count("|") > 20
+
+
+def test_bad_names():
+    with pytest.raises(ExperimentError, match=r"experiment = 'fig99': unknown; available: 'fig9-flat-300'"):
+        run_experiment("fig99", "x")
+    assert issubclass(ExperimentError, AtriasValueError)
+    with pytest.raises(ExperimentError, match="quick = 'yes'"):
+        run_experiment("fig4-stiffness-clearance", "x", quick="yes")
+    r = CliRunner().invoke(main, ["reproduce", "fig99"])
+    assert r.exit_code == 2 and "NAME = 'fig99': unknown" in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_quick_version_runs(name, tmp_path):
+    """Each experiment's --quick version end to end: a claims table with the paper's column and
+    ours filled, its figures written."""
+    r = CliRunner().invoke(main, ["reproduce", name, "--quick", "--out", str(tmp_path / name),
+                                  "--workers", "2", "--quiet"])
+    assert r.exit_code == 0, r.output
+    table = (tmp_path / name / "claims.md").read_text()
+    assert "| claim | paper | ours |" in table
+    import pandas as pd
+
+    claims = pd.read_csv(tmp_path / name / "claims.csv")
+    assert len(claims) >= 1 and claims["ours"].notna().all()
