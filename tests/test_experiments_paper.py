@@ -89,3 +89,7 @@ def test_quick_version_runs(name, tmp_path):
 
     claims = pd.read_csv(tmp_path / name / "claims.csv")
     assert len(claims) >= 1 and claims["ours"].notna().all()
+    if name != "layers":
+        figures = [line for line in table.splitlines() if line.startswith("figures: ")][0]
+        for png in figures.removeprefix("figures: ").split(", "):
+            assert (tmp_path / name / png).stat().st_size > 10_000, png

@@ -201,10 +201,10 @@ def _stride_figure(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, path: 
     fig = Figure(figsize=(8, 5.5))
     ax1, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
     for row in table.itertuples():
-        path = _run_path(sweep_dir, row.hash)
-        if path is None:
+        run_path = _run_path(sweep_dir, row.hash)
+        if run_path is None:
             continue
-        run = read_run(path)
+        run = read_run(run_path)
         if len(run.log) == 0:
             continue
         apex = apex_table(run.log, run.events)
@@ -299,6 +299,12 @@ def _fig4(exp: Experiment, out: Path, quick: bool) -> ExperimentResult:
          "note": f"the paper's point (8820 N/m, 4.7 cm) needs {at_paper:.0f} N m "
                  f"({at_paper / limit * 100:.0f} % of the limit) in this model"},
     ]
+    implied = at_paper / 0.8  # the peak torque whose 80 % line passes through the paper's point
+    k_i, h_i = best_clearance(0.8, implied, ks)
+    rows.append({"claim": "peak torque whose 80 % line passes through the paper's point (N m)", "paper": "-",
+                 "ours": f"{implied:.0f}", "n": len(ks),
+                 "note": f"on that line the best point is k0 = {k_i:.0f} N/m, {h_i * 100:.2f} cm: the "
+                         "paper's point, so its map behaves like ours with a peak torque of that size"})
     for f in fractions:
         kf, hf = best_clearance(f, limit, ks)
         rows.append({"claim": f"best (k0, clearance) at {f * 100:.0f} %", "paper": "-",
