@@ -320,8 +320,9 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
 
     seeds = exp.quick_seeds if quick else exp.seeds
     duration = exp.quick_duration if quick else exp.duration
-    smm = tolerated_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, n_strides=30 if quick else 100,
-                              n_sequences=len(seeds) if quick else 8, tol=0.005 if quick else 0.0025)
+    smm_strides, smm_sequences = (30, len(seeds)) if quick else (100, 8)
+    smm = tolerated_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, n_strides=smm_strides,
+                              n_sequences=smm_sequences, tol=0.005 if quick else 0.0025)
     systems = {"ideal biped": {"actuators": "ideal"},
                "ATRIAS SEA 300 N m": {"actuators": "sea", "torque_limit": "paper-300"},
                "ATRIAS SEA 700 N m": {"actuators": "sea", "torque_limit": "upgrade-700"}}
@@ -351,16 +352,22 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
                 hi = amps[0]
         tolerated[label] = lo
     rows = [{"claim": "tolerated amplitude, SMM alone (fraction of l0)", "paper": "-", "ours": f"{smm:.3f}",
-             "n": 100, "note": "atrias_pin.smm.tolerated_amplitude, the paper's polynomial, conserved E"}]
+             "n": smm_sequences, "note": f"atrias_pin.smm.tolerated_amplitude: {smm_sequences} sequences of "
+                                         f"{smm_strides} strides, a new ground height every stride; the "
+                                         "paper's polynomial, conserved E"}]
     for label, a in tolerated.items():
         rows.append({"claim": f"tolerated amplitude, {label}", "paper": "-",
                      "ours": f"{a:.3f} ({a / smm * 100:.0f} % of the SMM's)", "n": len(seeds),
                      "note": f"bisection, {rounds} rounds in [{lo0}, {hi0}], all {len(seeds)} seeds "
                              f"complete {duration:g} s"})
     ideal = tolerated["ideal biped"]
-    within = all(tolerated[k] >= 0.8 * min(smm, ideal) for k in tolerated if k.startswith("ATRIAS"))
+    atrias = {k: v for k, v in tolerated.items() if k.startswith("ATRIAS")}
+    within = all(v >= 0.8 * smm and v >= 0.8 * ideal for v in atrias.values())
     rows.append({"claim": "ATRIAS within 80 % of the SMM and the ideal biped", "paper": "yes",
-                 "ours": "yes" if within else "no", "n": len(seeds), "note": ""})
+                 "ours": "yes" if within else "no", "n": len(seeds),
+                 "note": "each ATRIAS amplitude >= 0.8 x the SMM's and >= 0.8 x the ideal biped's; the "
+                         "tiles (30 deg of boom yaw each, the first 2 m level) are not the SMM's "
+                         "stride-by-stride ground"})
     runs = pd.concat(tables, ignore_index=True) if tables else None
     return ExperimentResult(exp.name, pd.DataFrame(rows), runs, [], out)
 
