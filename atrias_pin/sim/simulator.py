@@ -137,37 +137,32 @@ def _check_seed(seed: Any, parameter: str = "seed") -> int:
     return int(seed)
 
 
-def _check_configuration(robot: Robot, value: Any) -> np.ndarray:
-    """A full configuration (nq finite numbers, a copy) that satisfies the loop closures."""
+def _check_closure_vector(robot: Robot, value: Any, name: str, size: int, unit: str,
+                          index: str, builders: str) -> np.ndarray:
+    """``size`` finite numbers (a copy) that satisfy the loop closures: q = A q_ind (or v = A v_ind)."""
     from ..model.wholebody import _joint_labels, independent_coordinates
 
-    nq = robot.model.nq
-    q = as_vector("initial_configuration", value, nq, labels=_joint_labels(robot),
-                  hint="; a full configuration in joint order (robot.q_index): build one with "
-                       "atrias_pin.model.full_configuration or standing_configuration",
+    x = as_vector(name, value, size, labels=_joint_labels(robot),
+                  hint=f"; a full vector in joint order (robot.{index}): build one with {builders}",
                   error=SimulationInputError).copy()
-    residual = float(np.max(np.abs(robot.independent_matrix @ independent_coordinates(robot, q) - q)))
+    residual = float(np.max(np.abs(robot.independent_matrix @ independent_coordinates(robot, x) - x)))
     if residual > 1e-9:
-        raise SimulationInputError(f"initial_configuration = {short_repr(q)}: does not satisfy the "
-                                   f"loop closures (largest residual {residual:.3g} rad > 1e-9); build "
-                                   "it with atrias_pin.model.full_configuration")
-    return q
+        raise SimulationInputError(f"{name} = {short_repr(x)}: does not satisfy the loop closures "
+                                   f"(largest residual {residual:.3g} {unit} > 1e-9); build it with "
+                                   f"{builders.split(' or ')[0]}")
+    return x
+
+
+def _check_configuration(robot: Robot, value: Any) -> np.ndarray:
+    """A full configuration (nq finite numbers, a copy) that satisfies the loop closures."""
+    return _check_closure_vector(robot, value, "initial_configuration", robot.model.nq, "rad", "q_index",
+                                 "atrias_pin.model.full_configuration or standing_configuration")
 
 
 def _check_velocity(robot: Robot, value: Any) -> np.ndarray:
     """A full velocity (nv finite numbers, a copy) that satisfies the loop closures."""
-    from ..model.wholebody import _joint_labels, independent_coordinates
-
-    v = as_vector("initial_velocity", value, robot.model.nv, labels=_joint_labels(robot),
-                  hint="; a full velocity in joint order (robot.v_index): build one with "
-                       "atrias_pin.model.full_velocity",
-                  error=SimulationInputError).copy()
-    residual = float(np.max(np.abs(robot.independent_matrix @ independent_coordinates(robot, v) - v)))
-    if residual > 1e-9:
-        raise SimulationInputError(f"initial_velocity = {short_repr(v)}: does not satisfy the loop "
-                                   f"closures (largest residual {residual:.3g} rad/s > 1e-9); build it "
-                                   "with atrias_pin.model.full_velocity")
-    return v
+    return _check_closure_vector(robot, value, "initial_velocity", robot.model.nv, "rad/s", "v_index",
+                                 "atrias_pin.model.full_velocity")
 
 
 class _Recorder:
