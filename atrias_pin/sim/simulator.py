@@ -137,6 +137,24 @@ def _check_seed(seed: Any, parameter: str = "seed") -> int:
     return int(seed)
 
 
+def _numeric_vector(name: str, value: Any, size: int, what: str) -> np.ndarray:
+    """``value`` as a float64 vector of ``size`` numbers (ints, floats), else a SimulationInputError
+    naming ``name`` and saying it must be ``what``."""
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise SimulationInputError(f"{name} = {short_repr(value)} ({type(value).__name__}): must be {what}")
+    try:
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "fiu":
+            raise TypeError
+        x = raw.astype(np.float64)
+    except (TypeError, ValueError):
+        raise SimulationInputError(f"{name} = {short_repr(value)} ({type(value).__name__}): "
+                                   f"must be {what}") from None
+    if x.shape != (size,):
+        raise SimulationInputError(f"{name} = {short_repr(value)}: has shape {x.shape}; must be {what}")
+    return x
+
+
 def _check_closure_vector(robot: Robot, value: Any, name: str, size: int, unit: str,
                           index: str, builders: str) -> np.ndarray:
     """``size`` finite numbers (a copy) that satisfy the loop closures: q = A q_ind (or v = A v_ind)."""
@@ -385,19 +403,7 @@ class Simulator:
         trajectory; use a second Simulator for roll-outs)."""
         self._check_not_recording("set_state()")
         n_state = len(self._names)
-        what = f"{n_state} numbers laid out as Simulator.state_names"
-        if isinstance(state, (str, bytes, dict)) or state is None:
-            raise SimulationInputError(f"state = {short_repr(state)} ({type(state).__name__}): must be {what}")
-        try:
-            raw = np.asarray(state)
-            if raw.dtype.kind not in "fiu":
-                raise TypeError
-            x = raw.astype(np.float64)
-        except (TypeError, ValueError):
-            raise SimulationInputError(f"state = {short_repr(state)} ({type(state).__name__}): "
-                                       f"must be {what}") from None
-        if x.shape != (n_state,):
-            raise SimulationInputError(f"state = {short_repr(state)}: has shape {x.shape}; must be {what}")
+        x = _numeric_vector("state", state, n_state, f"{n_state} numbers laid out as Simulator.state_names")
         n = self._nj
         contacts, k = {}, 1 + 2 * n
         for side in SIDES:
@@ -532,21 +538,7 @@ class Simulator:
     def _as_command(command: Any) -> Command:
         what = (f"a Command or {len(ACTUATORS)} torques (N m) in ACTUATORS order "
                 f"({', '.join(ACTUATORS)})")
-        if isinstance(command, (str, bytes, dict)) or command is None:
-            raise SimulationInputError(f"command = {short_repr(command)} ({type(command).__name__}): "
-                                       f"must be {what}")
-        try:
-            raw = np.asarray(command)
-            if raw.dtype.kind not in "fiu":
-                raise TypeError
-            torques = raw.astype(np.float64)
-        except (TypeError, ValueError):
-            raise SimulationInputError(f"command = {short_repr(command)} ({type(command).__name__}): "
-                                       f"must be {what}") from None
-        if torques.shape != (len(ACTUATORS),):
-            raise SimulationInputError(f"command = {short_repr(command)}: has shape {torques.shape}; "
-                                       f"must be {what}")
-        return Command(torques)
+        return Command(_numeric_vector("command", command, len(ACTUATORS), what))
 
     def hip_height(self) -> float:
         """Height (m) of the hip (the left abduction joint's origin) above the terrain under it, as
