@@ -539,6 +539,17 @@ STARTS = ("standing", "drop", "running")
 _DEFAULT_START = {"stand": "standing", "hop": "drop", "run": "running"}
 
 
+def default_start(controller: str) -> str:
+    """The :data:`STARTS` entry a run with ``controller`` (a name) starts from by default."""
+    return _DEFAULT_START.get(controller, "standing")
+
+
+def start_options(controller: str, start: str | None) -> dict:
+    """The controller options a start implies: the ``run`` controller is told whether it starts in
+    flight (``start="running"``) or at rest; other controllers need none."""
+    return {"start": "running" if start == "running" else "rest"} if controller == "run" else {}
+
+
 def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | None = None,
                           inapplicable: str = "error") -> tuple[dict[str, Any], list[str]]:
     """Complete and check the options of one run, without building anything big.
@@ -638,7 +649,7 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
     out["controller_options"] = check_controller_options(controller, out["controller_options"])
     start = out["start"]
     if start is None:
-        out["start"] = _DEFAULT_START.get(controller, "standing")
+        out["start"] = default_start(controller)
     elif not isinstance(start, str) or start not in STARTS:
         raise UnknownNameError("start", start, list(STARTS))
     elif start == "running" and controller != "run":
@@ -673,10 +684,8 @@ def build_run(inputs: Mapping[str, Any], *, normalised: bool = False) -> RunSetu
     terrain = resolve_terrain(inputs["terrain"], robot, amplitude=inputs["amplitude"], seed=inputs["seed"])
     actuators = resolve_actuators(inputs["actuators"], robot, torque_limit=inputs["torque_limit"],
                                   preset=inputs["preset"])
-    start = inputs.get("start") or _DEFAULT_START.get(inputs["controller"], "standing")
-    options = dict(inputs["controller_options"] or {})
-    if inputs["controller"] == "run":
-        options.setdefault("start", "running" if start == "running" else "rest")
+    start = inputs.get("start") or default_start(inputs["controller"])
+    options = {**start_options(inputs["controller"], start), **(inputs["controller_options"] or {})}
     controller = resolve_controller(inputs["controller"], robot, params, actuators,
                                     policy=inputs["policy"], options=options)
     q0, v0 = start_state(robot, start, float(terrain.height(0.0)))

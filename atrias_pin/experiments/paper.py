@@ -425,8 +425,3 @@ def _write_claims(result: ExperimentResult, exp: Experiment, quick: bool) -> Non
     (out / "experiment.json").write_text(json.dumps({"name": exp.name, "quick": quick,
                                                      "claims": result.claims.to_dict("records")},
                                                     indent=1, default=str))
-
-
-def available_experiments() -> list[str]:
-    return list(EXPERIMENTS)
-

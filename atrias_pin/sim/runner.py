@@ -83,12 +83,11 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
                                   "progress(sim_time, wall_time)")
     options = {}
     if isinstance(controller, str):
-        from ..resolve import _DEFAULT_START
+        from ..resolve import default_start, start_options
 
         if start is None and initial_configuration is None and initial_velocity is None:
-            start = _DEFAULT_START.get(controller)
-        if controller == "run":
-            options["start"] = "running" if start == "running" else "rest"
+            start = default_start(controller)
+        options = start_options(controller, start)
     sim = Simulator(robot, terrain, actuators=actuators, params=params,
                     initial_configuration=initial_configuration, initial_velocity=initial_velocity,
                     start=start, seed=seed, duration=duration,
