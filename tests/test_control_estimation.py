@@ -193,3 +193,85 @@ def test_takeoff_energy_and_apex_time():
     assert te.apex_time == 2.0
     with pytest.raises(ValueError, match="mass"):
         TakeoffEnergy(0.0, 9.8)
+
+
+def test_load_observer_against_the_plants_contact_forces(robot):
+    """The segments' load observer (ideal torque sources) against the plant's own contact forces.
+
+    A 3 cm drop onto flat ground of the ideal-source plant under the standing controller (true
+    encoders: this checks the observer, not the velocity filter). The truth is J_c^T f per foot at
+    the plant's contact point, mapped to the independent segment coordinates, averaged over the two
+    plant steps of a tick. Bounds: in the air (86 ticks, the legs moving under the PD) the residual
+    is the observer's own discretisation (backward difference of M: measured 0.003 N m; 0.05 N m
+    asserted); standing after 0.5 s it equals the truth within 3 N m of ~58 N m (measured 1.5); over
+    the whole run, impact included, it equals the truth through the observer's first-order lag K /
+    (s + K) within 8 N m (measured 3.7 N m, at the impact's peak)."""
+    import pinocchio as pin
+    from scipy.optimize import brentq
+
+    from atrias_pin.control.estimation import LoadObserver
+    from atrias_pin.control.params import SEA_ACTUATOR_NAMES
+
+    plant = Plant(robot, load_sim_params(), FlatTerrain(), make_actuators(robot, "ideal"))
+    q0 = standing_configuration(robot)
+    ri = robot.q_index["boom_roll"]
+    z0 = com_state(robot, q0).z
+
+    def lifted(x):
+        q = q0.copy()
+        q[ri] = x
+        return q
+
+    state = plant.initial_state(lifted(brentq(lambda x: com_state(robot, lifted(x)).z - z0 - 0.03,
+                                              q0[ri] - 0.2, q0[ri] + 0.2)))
+    rows = [robot.independent_joints.index(f"{a.split('_')[0]}_thigh_{a.split('_')[1]}")
+            for a in SEA_ACTUATOR_NAMES]
+    vrows = [robot.v_index[j] for j in robot.independent_joints]
+    K, dt = 150.0, 1e-3
+    obs = LoadObserver(robot, rows, dt, K)
+    Ar = robot.independent_matrix[:, rows].T
+    model, data = robot.model, robot.model.createData()
+
+    def true_load():
+        q, _ = plant.full(state)
+        pin.computeJointJacobians(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        tau = np.zeros(model.nv)
+        for s in ("left", "right"):
+            cf, _, p, _ = plant.last["feet"][s]
+            fid = robot.frame_id[f"{s}_foot"]
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            Jp = J[:3] - pin.skew(np.asarray(p) - data.oMf[fid].translation) @ J[3:]
+            tau += Jp.T @ np.asarray(cf.force)
+        return Ar @ tau
+
+    ctrl = StandingController()
+    ctrl.reset(Measurement(0.0, plant.encoders(state)))
+    q, v = plant.full(state)
+    obs.reset(q, v[vrows])
+    lag = np.zeros(4)
+    rows_out = []
+    for _ in range(1500):
+        cmd = ctrl.step(Measurement(state.time, plant.encoders(state)))
+        truth = np.zeros(4)
+        for _ in range(2):
+            plant.step(state, cmd)
+            truth += 0.5 * true_load()
+        q, v = plant.full(state)
+        r = obs.update(q, v[vrows], cmd.torques[:4]).copy()
+        lag += dt * K * (truth - lag) / (1 + dt * K)
+        load = sum(plant.last["feet"][s][0].force[2] for s in ("left", "right"))
+        rows_out.append(np.concatenate([[state.time, load], r, truth, lag]))
+    o = np.array(rows_out)
+    air, late = o[o[:, 1] == 0], o[o[:, 0] > 0.5]
+    assert len(air) > 50 and np.abs(late[:, 6:10]).max() > 30.0  # a flight, then a real load
+    assert np.abs(air[:, 2:6]).max() < 0.05
+    assert np.abs(late[:, 2:6] - late[:, 6:10]).max() < 3.0
+    assert np.abs(o[:, 2:6] - o[:, 10:14]).max() < 8.0
+
+
+def test_load_observer_rejects_a_bad_gain(robot):
+    from atrias_pin.control.estimation import LoadObserver
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="gain"):
+            LoadObserver(robot, [4, 5], 1e-3, bad)

@@ -195,3 +195,34 @@ def test_pd_law_and_notch_restart():
     assert out[2] == 0.0 and out[3] == 0.0
     for _ in range(3):
         np.testing.assert_allclose(pd.step(tgt, rate, acc, ang, vel)[:2], expected[:2], rtol=1e-9)
+
+
+def test_ideal_sources_track_through_the_sea_legs_response():
+    """Ideal torque sources: the stiff PD (ideal_kp, ideal_kd, no friction compensation) follows a
+    reference model with the SEA leg's swing response, I_r x'' + kd x' + kp x = kp theta*. Its step
+    response from rest equals the analytic under-damped one (omega_n = sqrt(kp / I_r), zeta =
+    kd / (2 sqrt(kp I_r))) within the semi-implicit Euler's first-order error at omega_n dt ~ 0.03
+    (2 % of the step asserted; measured 1.1 %); the reference starts at the measured angle and rate
+    when a segment becomes active (no jump in the law)."""
+    J = P.swing.segment_inertia
+    pd = SwingPD(P, load_inertia=J)
+    kp, kd, ir, dt = P.swing.kp, P.swing.kd, P.swing.reflected_inertia, P.timing.control_dt
+    wn, zeta = math.sqrt(kp / ir), kd / (2 * math.sqrt(kp * ir))
+    wd = wn * math.sqrt(1 - zeta**2)
+    ang, vel = np.full(4, 2.5), np.zeros(4)
+    target = np.full(4, 2.6)
+    zero = np.zeros(4)
+    # first active tick: the reference starts at the measured state (one Euler step towards the target)
+    u0 = pd.step(target, zero, zero, ang, vel)
+    x1 = pd.reference[0].copy()
+    np.testing.assert_allclose(x1, 2.5 + dt**2 * kp / ir * 0.1, rtol=1e-12)
+    np.testing.assert_allclose(u0, P.swing.ideal_kp * (x1 - ang) + P.swing.ideal_kd * pd.reference[1]
+                               + J * kp / ir * 0.1, rtol=1e-12)
+    worst = 0.0
+    for k in range(2, 400):
+        pd.step(target, zero, zero, ang, vel)
+        t = k * dt
+        exact = 2.6 - 0.1 * math.exp(-zeta * wn * t) * (math.cos(wd * t) + zeta * wn / wd * math.sin(wd * t))
+        worst = max(worst, abs(pd.reference[0][0] - exact))
+    assert worst < 0.02 * 0.1
+    assert pd.kp == P.swing.ideal_kp and pd.kd == P.swing.ideal_kd

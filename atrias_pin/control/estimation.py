@@ -136,6 +136,58 @@ def statics_grf(tau_front: float, tau_back: float, theta_front: float, theta_bac
     return fx, fy
 
 
+class LoadObserver:
+    """The external torques on chosen joints of the closed-loop model, from the encoders and the
+    applied torques: a generalised-momentum observer (De Luca and Mattone 2003), row by row.
+
+    In the 13 independent coordinates (q_full = A q, the closures being linear), with M = A^T M_full A,
+    h = A^T nle(q_full, A v) and p = M v, the momentum obeys dp/dt = tau + C^T v - g + tau_ext =
+    tau + Mdot v - h + tau_ext. The residual r = K (p - integral of (tau + Mdot v - h + r)) is tau_ext
+    through a first-order low-pass of bandwidth K (rad/s), with no acceleration measured; Mdot v is a
+    backward difference of M over one control period. ``rows``: independent coordinates observed
+    (each row is independent of the others). Only what the model leaves out (friction, hard stops,
+    the foot's force) appears in r. For a swinging leg of ideal torque sources r is ~0; a foot on the
+    ground gives r = J^T F at its two segments. Cost: one CRBA and one RNEA per tick.
+    """
+
+    def __init__(self, robot, rows, dt: float, gain: float):
+        if not (math.isfinite(gain) and gain > 0.0):
+            raise ValueError(f"gain = {gain!r}: the observer's bandwidth must be finite and > 0 rad/s")
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.A = robot.independent_matrix
+        self.Ar = np.ascontiguousarray(self.A[:, list(rows)].T)  # rows of A^T
+        self.dt, self.gain = float(dt), float(gain)
+        self.residual = np.zeros(len(rows))
+        self._integral = self._M = None
+
+    def _terms(self, q, v):
+        m = pin.crba(self.model, self.data, q)
+        m = np.triu(m) + np.triu(m, 1).T
+        M = self.Ar @ m @ self.A
+        h = self.Ar @ pin.nonLinearEffects(self.model, self.data, q, self.A @ v)
+        return M, h
+
+    def reset(self, q, v) -> None:
+        """Start at (full q, independent v) with zero external torque."""
+        M, _ = self._terms(q, v)
+        self._M = M
+        self._integral = M @ v
+        self.residual[:] = 0.0
+
+    def update(self, q, v, tau) -> np.ndarray:
+        """One control period: full configuration ``q``, independent velocities ``v``, the applied
+        torques on the observed rows ``tau`` (N m); returns the residual (N m, reused array)."""
+        M, h = self._terms(q, v)
+        if self._M is None:
+            self._M, self._integral = M, M @ v
+        mdot_v = (M - self._M) @ v / self.dt
+        self._M = M
+        self._integral += self.dt * (np.asarray(tau, dtype=float) + mdot_v - h + self.residual)
+        self.residual[:] = self.gain * (M @ v - self._integral)
+        return self.residual
+
+
 class StateEstimator:
     """The controller's estimate of the robot's state, from :class:`Measurement` only.
 
@@ -175,8 +227,12 @@ class StateEstimator:
         self.com_average = MovingAverage(max(1, int(round(f.com_average_s / dt))))
         self.estimate = Estimate()
         #: With ideal torque sources there are no leaf springs to read: the controller sets the four
-        #: segment torques it last commanded (SEA order) here, and they stand for the spring torques.
+        #: segment torques it last commanded (SEA order) here. Without a :attr:`load_observer` they
+        #: stand for the spring torques; with one, the spring torques are the load the observer
+        #: finds at the segments (-r: the torque that holds the foot's force, as a spring reads it
+        #: in statics), so that the leg force and GRF leave out the torque that swings the leg.
         self.applied_torques: np.ndarray | None = None
+        self.load_observer: LoadObserver | None = None
         self._com_angle: float | None = None  # the COM's unwrapped boom angle (rad)
 
     # ------------------------------------------------------------------------------ per tick
@@ -202,14 +258,14 @@ class StateEstimator:
         if self.velocity.previous is None:
             return self.reset(measurement)
         vel = self.velocity(pos)
-        e = self._compute(measurement.time, pos, vel)
+        e = self._compute(measurement.time, pos, vel, observe=True)
         for s in SIDES:
             leg = e.legs[s]
             leg.grf_filtered = self.grf_filter[s](leg.grf)
         e.com_velocity_average = self.com_average(e.com_velocity)
         return e
 
-    def _compute(self, time: float, pos: np.ndarray, vel: np.ndarray) -> Estimate:
+    def _compute(self, time: float, pos: np.ndarray, vel: np.ndarray, observe: bool = False) -> Estimate:
         e = self.estimate
         e.time = float(time)
         e.positions, e.velocities = pos, vel
@@ -218,8 +274,15 @@ class StateEstimator:
         e.q, e.v = q, v
         if self.applied_torques is None:
             e.spring_torques = self.k_sea * (pos[self.motor_ch] - pos[self.segment_ch])
-        else:  # torque sources: the torque on each segment is the one last commanded
+        elif self.load_observer is None:  # torque sources: the torque on each segment, as commanded
             e.spring_torques = np.array(self.applied_torques, dtype=float)
+        else:  # torque sources: the load on each segment, observed
+            if observe:
+                r = self.load_observer.update(q, vel[self.perm], self.applied_torques)
+            else:
+                self.load_observer.reset(q, vel[self.perm])
+                r = self.load_observer.residual
+            e.spring_torques = -r
         th, dth = float(pos[self.pitch_ch]), float(vel[self.pitch_ch])
         e.torso_pitch, e.torso_pitch_rate = th, dth
         # COM of the torso subtree and the feet, from the model's kinematics (one pass)

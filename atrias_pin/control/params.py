@@ -179,7 +179,8 @@ class FilterParams(_Table):
     ``notch_hz``/``notch_zeta``: the leaf-spring notch; ``torque_rate_cutoff_hz``: low-pass of the
     torque derivatives of eq. (5) (60 Hz: the 2015-03 20 Hz leaves the loaded loop under-damped on
     our plant, see ``docs/control.md``); ``primary_angle_cutoff_hz``: the primary leg angle the
-    secondary leg mirrors.
+    secondary leg mirrors; ``load_observer_gain`` (rad/s): bandwidth of the segments' load observer
+    that stands for the leaf springs with ideal torque sources (``LoadObserver``).
     """
 
     velocity_cutoff_hz: float = _pos()
@@ -191,6 +192,7 @@ class FilterParams(_Table):
     notch_zeta: float = _pos()
     torque_rate_cutoff_hz: float = _pos()
     primary_angle_cutoff_hz: float = _pos()
+    load_observer_gain: float = _pos()
     _table = "control.filters"
 
 
@@ -398,7 +400,8 @@ class SwingParams(_Table):
     the apex configuration's leg angle over ``prepare_time`` (s) at the length ``prepare_length``
     (m) (CTRL-0315's "move to apex target": 0.35 s, 0.8 m, which keeps the foot off the ground).
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
-    for ideal torque sources on the segments: the PD gains are scaled by J / (J + I_r).
+    the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
+    (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
     """
 
     kp: float = _nonneg()
@@ -418,7 +421,9 @@ class SwingParams(_Table):
     min_time_to_apex: float = _pos()
     prepare_time: float = _pos()
     prepare_length: float = _in(0.0, 1.0, lo_open=True)
-    segment_inertia: float = 0.15
+    segment_inertia: float = _pos()
+    ideal_kp: float = _nonneg()
+    ideal_kd: float = _nonneg()
     _table = "control.swing"
 
 

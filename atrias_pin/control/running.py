@@ -39,9 +39,9 @@ from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
-from .estimation import StateEstimator, TakeoffEnergy
+from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
 from .filters import LowPass
-from .params import ControlParams, load_control_params
+from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
 from .sea import SeaTorqueLoop
 from .stance import StanceController
 from .standing import StandingController
@@ -94,8 +94,11 @@ class RunningController:
         self.ls = float(robot.params.geometry.segment_length)
         self.foot_radius = float(robot.params.geometry.foot_radius)
         self.estimator = StateEstimator(robot, p)
-        if actuators == "ideal":  # no springs: the commanded segment torques are the torques
+        if actuators == "ideal":  # no springs: the segments' load from the commanded torques
             self.estimator.applied_torques = np.zeros(4)
+            rows = [robot.independent_joints.index(f"{a.split('_')[0]}_thigh_{a.split('_')[1]}")
+                    for a in SEA_ACTUATOR_NAMES]
+            self.estimator.load_observer = LoadObserver(robot, rows, self.dt, p.filters.load_observer_gain)
         self.contacts = {s: ContactStateMachine(p.contact, s) for s in SIDES}
         if p.energy.point_mass == "model":
             pm = effective_point_mass(robot)

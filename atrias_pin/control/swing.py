@@ -186,6 +186,15 @@ class SwingPD:
     mask ``active`` of the SEAs under position control. Returns motor torque commands (N m; zero
     where inactive). A SEA's notch restarts at steady state when it becomes active (no transient
     from the time it was off).
+
+    With ``load_inertia`` (ideal torque sources on the bare segments) the PD is the stiff
+    ``ideal_kp`` / ``ideal_kd`` one, and it tracks the targets through a reference model with the
+    SEA leg's own swing response: the motor PD on the reflected inertia,
+    I_r x'' = I_r thetadd* + kp (theta* - x) + kd (thetadot* - x') (omega_n = sqrt(kp / I_r)
+    ~ 28 rad/s, zeta = kd / (2 sqrt(kp I_r)) ~ 0.57 with the preset's values), started at the
+    measured angle and rate when a segment becomes active. Without it a step in a target (the
+    secondary's retraction at take-off) asks a stiff PD for hundreds of N m, which the contact
+    estimate, reading the applied torques, takes for a ground load.
     """
 
     def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None,
@@ -193,12 +202,16 @@ class SwingPD:
         self.params = params if params is not None else load_control_params()
         p = self.params
         self.sw = p.swing
-        # the gains are for a segment driven through its rotor (reflected inertia I_r); a torque
-        # source on the bare segment (``load_inertia`` J, ideal actuators) gets them scaled by
-        # J / (J + I_r), the same closed-loop bandwidth, and J as its feed-forward inertia
+        # kp, kd are for a segment driven through its rotor (reflected inertia I_r); a torque source
+        # on the bare segment (``load_inertia`` J, ideal actuators) uses ``ideal_kp`` / ``ideal_kd``
+        # (the SEA leg's static stiffness: a softer leg yields under the ground before the contact
+        # estimate sees the load) and J as its feed-forward inertia
         ir = self.sw.reflected_inertia
-        self.gain_scale = 1.0 if load_inertia is None else load_inertia / (load_inertia + ir)
+        self.ideal = load_inertia is not None
+        self.kp = self.sw.ideal_kp if self.ideal else self.sw.kp
+        self.kd = self.sw.ideal_kd if self.ideal else self.sw.kd
         self.feedforward_inertia = ir if load_inertia is None else load_inertia
+        self.reference = np.zeros((2, 4))  # ideal sources: the reference model's angle and rate
         self.a = np.array([p.sea.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.b = np.array([p.sea.friction_offset[n] for n in SEA_ACTUATOR_NAMES])
         self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
@@ -209,14 +222,17 @@ class SwingPD:
         """The PD law before the notch (N m)."""
         sw = self.sw
         td = np.asarray(target_rate, dtype=float)
-        g = self.gain_scale
-        friction = self.a * np.sign(td) + self.b if g == 1.0 else 0.0  # no gearbox without a rotor
-        return (g * sw.kp * (np.asarray(target, dtype=float) - angle) + g * sw.kd * (td - rate)
+        friction = 0.0 if self.ideal else self.a * np.sign(td) + self.b  # no gearbox without a rotor
+        return (self.kp * (np.asarray(target, dtype=float) - angle) + self.kd * (td - rate)
                 + self.feedforward_inertia * np.asarray(target_acceleration, dtype=float) + friction)
 
     def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
-        u = self.raw(target, target_rate, target_acceleration, np.asarray(angle, dtype=float),
-                     np.asarray(rate, dtype=float))
+        angle, rate = np.asarray(angle, dtype=float), np.asarray(rate, dtype=float)
+        if self.ideal:
+            target, target_rate, target_acceleration = self._reference(
+                np.asarray(target, dtype=float), np.asarray(target_rate, dtype=float),
+                np.asarray(target_acceleration, dtype=float), angle, rate, active)
+        u = self.raw(target, target_rate, target_acceleration, angle, rate)
         out = np.zeros(4)
         lim = self.torque_limit
         for i in range(4):
@@ -228,6 +244,18 @@ class SwingPD:
                 out[i] = min(max(self.notches[i](x), -lim), lim)
             self.was_active[i] = on
         return out
+
+    def _reference(self, target, target_rate, target_acceleration, angle, rate, active):
+        """One control period of the reference model (semi-implicit Euler; omega_n dt ~ 0.03)."""
+        sw, dt = self.sw, self.params.timing.control_dt
+        x, xd = self.reference
+        for i in range(4):
+            if (active is None or bool(active[i])) and not self.was_active[i]:
+                x[i], xd[i] = angle[i], rate[i]
+        xdd = target_acceleration + (sw.kp * (target - x) + sw.kd * (target_rate - xd)) / sw.reflected_inertia
+        xd += dt * xdd
+        x += dt * xd
+        return x.copy(), xd.copy(), xdd
 
 
 __all__ = ["apply_leg_limits", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
