@@ -119,3 +119,24 @@ def test_contact_detection_against_the_plant(hop_run):
             assert len(after) and 0.0 <= after.min() - x <= 0.040, (side, x)
             n_checked += 1
     assert n_checked >= 6
+
+
+def test_runs_on_ideal_sources(robot, tmp_path):
+    """The paper's layer 2: the same controller on ideal torque sources (no springs, no limits), the
+    contact estimate from the segments' load observer. 6 s from the flying start without a fall, at
+    least nine apexes within [0.95, 1.15] m and [0.9, 2.1] m/s, both legs take turns. (Before the
+    load observer, the commanded torques stood for the spring torques: every swing looked like a
+    load, and the robot fell at 2.2 s at 300 N m; 30 s runs are in docs/results.md.)"""
+    from atrias_pin.model import running_start
+
+    out = tmp_path / "run"
+    start = running_start(robot)
+    ctrl = RunningController(robot, mode="run", actuators="ideal", torque_limit=float("inf"), start="running")
+    r = simulate(robot, ctrl, FlatTerrain(), duration=6.0, actuators=make_actuators(robot, "ideal"),
+                 out_dir=out, initial_configuration=start.q, initial_velocity=start.v)
+    assert r.status == "completed", r.reason
+    log, events = pd.read_parquet(out / "log.parquet"), pd.read_parquet(out / "events.parquet")
+    apex = events[events.event == "apex"]
+    assert len(apex) >= 9, apex
+    assert apex.com_z.between(0.95, 1.15).all() and apex.com_vx.between(0.9, 2.1).all(), apex
+    assert set(log["ctrl.primary"].unique()) == {0.0, 1.0}

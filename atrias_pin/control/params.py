@@ -245,7 +245,13 @@ class EnergyParams(_Table):
     eq. (2), dE = E_sys - E + E_ff, updated at every take-off by E_ff += gain (E_sys - E) and held
     within +-limit. Not in the paper (CTRL-0315 has a constant E_ff = 0): eq. (2) alone is a
     proportional law that settles with a steady error equal to the losses per stance (on our plant
-    about 15 J: gearbox friction, the rotors' impact at touchdown); 0 is eq. (2) as printed."""
+    about 15 J: gearbox friction, the rotors' impact at touchdown); 0 is eq. (2) as printed.
+
+    ``height_reference``: the zero of y in E. ``"world"``: the floor's level (the boom's own
+    height measure); ``"takeoff_foot"``: the contact point of the foot that takes off, measured by
+    the leg kinematics at the take-off event (the terrain stays unobserved: only the ground the
+    robot stood on is used), so that E_sys holds the apex relative to the ground of the last
+    stance, as the paper reports its rough-terrain apex (IV-A)."""
 
     target_energy: float = _pos()
     mass: float = _pos()
@@ -253,6 +259,7 @@ class EnergyParams(_Table):
     point_mass: str = _choice("preset", "model")
     integral_gain: float = _in(0.0, 1.0)
     integral_limit: float = _nonneg()
+    height_reference: str = _choice("world", "takeoff_foot")
     _table = "control.energy"
 
 

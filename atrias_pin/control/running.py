@@ -196,7 +196,8 @@ class RunningController:
                 continue  # too short to be a stance (ringing springs): no switch, no energy sample
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
-                self.energy.sample(t, float(vx), float(vy), float(e.com[1]))
+                ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
+                self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
                 self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
                 td = getattr(self, "_touchdown_time", None)
