@@ -145,3 +145,41 @@ def test_apex_return_map_slopes():
     assert _slope(db) > 1.2
     fixed = ConstantAnglePolicy(stride(P, Y0, V0, 0.0, PAPER_POLICY).touchdown_angle)
     assert _slope(fixed) > 1.2
+
+
+# ------------------------------------------------------------------ the policy at another energy
+def test_paper_policy_stalls_below_its_energy_and_an_angle_offset_restores_the_apex():
+    """The paper's polynomial is deadbeat at E_sys (444.8 J) only: at 415 J from its own apex the
+    apex rises every stride (measured 1.057 -> 1.144 m in 10 strides, the speed 1.12 -> 0.49 m/s;
+    the robot's tile falls do the same, docs/control.md). energy_angle_shift finds the constant
+    offset that makes the apex a fixed point again: ~0 at E_sys (|d| < 1e-3 rad; measured 3.6e-4,
+    E_SYS being the sheet's rounded energy), +0.065 rad at 415 J. Checked by the batched RK4 return
+    map (another integrator than the stride's ODE solver the search used): the shifted policy returns
+    to the apex within 1e-5 m, and it is stable (the slope of the return map has |slope| < 1)."""
+    from atrias_pin.smm import ShiftedPolicy, energy_angle_shift
+
+    low = 415.0
+    h = apex_sequence(P, PAPER_POLICY, Y0, 10, apex_speed=P.apex_speed_for_energy(low, Y0))
+    assert h[-1] - Y0 > 0.05
+    d = energy_angle_shift(P, PAPER_POLICY, Y0, [low, E_SYS], bracket=(-0.05, 0.15))
+    assert abs(d[1]) < 1e-3 and 0.05 < d[0] < 0.08
+    shifted = ShiftedPolicy(PAPER_POLICY, d[0])
+    ys = Y0 + np.array([-0.005, 0.0, 0.005])
+    rm = return_map(P, shifted, ys, 0.0, system_energy=low)
+    nxt = rm.next_apex_height[:, 0]
+    assert abs(nxt[1] - Y0) < 1e-5
+    assert abs((nxt[2] - nxt[0]) / 0.01) < 1.0
+    # no offset for an energy that cannot reach the apex at all
+    assert np.isnan(energy_angle_shift(P, PAPER_POLICY, Y0, [P.mass * P.gravity * Y0 - 1.0])[0])
+
+
+def test_shifted_policy_adds_a_constant():
+    from atrias_pin.smm import ShiftedPolicy, SMMPolicyError
+
+    s = ShiftedPolicy(PAPER_POLICY, 0.1)
+    t = np.linspace(0.0, 0.4, 9)
+    np.testing.assert_allclose(s(t), PAPER_POLICY(t) + 0.1, atol=1e-15)
+    np.testing.assert_allclose(s.rate(t), PAPER_POLICY.rate(t), atol=1e-15)
+    assert s.time_window == PAPER_POLICY.time_window
+    with pytest.raises(SMMPolicyError, match="offset"):
+        ShiftedPolicy(PAPER_POLICY, float("nan"))

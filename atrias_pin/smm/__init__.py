@@ -20,6 +20,7 @@ from .analysis import (
     TerrainRun,
     apex_error_over_ground,
     apex_sequence,
+    energy_angle_shift,
     return_map,
     strides_to_converge,
     terrain_run,
@@ -43,6 +44,7 @@ from .policies import (
     ConstantAnglePolicy,
     PolynomialPolicy,
     RetractionPolicy,
+    ShiftedPolicy,
     SplinePolicy,
     SwingLegPolicy,
     as_policy,
@@ -51,6 +53,8 @@ from .synthesis import DeadbeatPolicy, apex_deadbeat_policy, deadbeat_angles, de
 
 __all__ = [
     "SMMParams",
+    "ShiftedPolicy",
+    "energy_angle_shift",
     "PAPER_PARAMS",
     "SEYFARTH_2003_PARAMS",
     "PAPER_POLICY",

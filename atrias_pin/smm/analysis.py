@@ -23,9 +23,10 @@ from .batch import APEX, stride_batch
 from .dynamics import check_energy_reference
 from .errors import SMMParameterError, SMMStateError
 from .params import SMMParams, check_params
-from .policies import as_policy
+from .policies import ShiftedPolicy, as_policy
 
 __all__ = [
+    "energy_angle_shift",
     "ReturnMap",
     "return_map",
     "apex_sequence",
@@ -404,3 +405,52 @@ def strides_to_converge(apex_heights, tolerance: float) -> int | None:
     # first index i with dev[i:] all True
     bad = np.flatnonzero(~dev)
     return int(bad[-1] + 1) if bad.size else 0
+
+
+def energy_angle_shift(params: SMMParams, policy, apex_height: float, energies, *,
+                       bracket: tuple[float, float] = (-0.3, 0.3), tol: float = 1e-7) -> np.ndarray:
+    """The constant leg-angle offset d [rad] that makes ``apex_height`` [m] the flat-ground fixed
+    point of ``policy`` + d at each system energy E [J] of ``energies`` (conserved energy).
+
+    A time-based policy is deadbeat for the energy it was made for; at another energy its fixed
+    point moves (the paper's polynomial, made for 444.8 J, stalls below about 415 J: the apex rises
+    and the speed drains to zero). One stride from (``apex_height``, v(E)) with
+    v = sqrt(2 (E / m - g y)) returns to ``apex_height`` for d found by Brent's method in
+    ``bracket`` [rad], to ``tol`` [rad]. NaN where no offset in the bracket does (an energy too low
+    for the apex, or no root). Whether the fixed point is stable is the caller's to check
+    (:func:`apex_sequence` with :class:`ShiftedPolicy`).
+    """
+    from scipy.optimize import brentq
+
+    check_params(params)
+    y = finite_number("apex_height", apex_height, minimum=0.0, unit="m", error=SMMStateError)
+    es = np.atleast_1d(np.asarray(finite_array("energies", energies, unit="J", error=SMMStateError),
+                                  dtype=float)).ravel()
+    lo, hi = (float(b) for b in bracket)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise SMMParameterError(f"bracket={bracket!r} rad must be finite with low < high")
+    policy = as_policy(policy)
+    out = np.full(es.shape, np.nan)
+    for i, E in enumerate(es):
+        kin = E / params.mass - params.gravity * y
+        if kin <= 0.0:
+            continue
+        v = math.sqrt(2.0 * kin)
+
+        def miss(d, v=v):
+            h = apex_sequence(params, ShiftedPolicy(policy, d), y, 1, apex_speed=v)[1]
+            return h - y if math.isfinite(h) else math.nan
+
+        a, b = miss(lo), miss(hi)
+        if not (math.isfinite(a) and math.isfinite(b)) or a * b > 0.0:
+            # scan for a sign change among the finite values (a stride can fail at one end)
+            ds = np.linspace(lo, hi, 25)
+            ms = np.array([miss(d) for d in ds])
+            ok = np.flatnonzero(np.isfinite(ms[:-1]) & np.isfinite(ms[1:]) & (ms[:-1] * ms[1:] <= 0.0))
+            if not len(ok):
+                continue
+            lo_i, hi_i = ds[ok[0]], ds[ok[0] + 1]
+        else:
+            lo_i, hi_i = lo, hi
+        out[i] = brentq(miss, lo_i, hi_i, xtol=tol)
+    return out

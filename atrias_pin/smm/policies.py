@@ -41,6 +41,7 @@ __all__ = [
     "PolynomialPolicy",
     "SplinePolicy",
     "CallablePolicy",
+    "ShiftedPolicy",
     "PAPER_POLICY",
     "PAPER_POLICY_COEFFICIENTS",
     "PAPER_POLICY_SWITCH_TIME",
@@ -155,6 +156,33 @@ class RetractionPolicy(_BasePolicy):
 
     def __repr__(self) -> str:
         return f"RetractionPolicy(initial_angle={self.initial_angle!r}, rate={self.retraction_rate!r})"
+
+
+class ShiftedPolicy(_BasePolicy):
+    """``policy`` turned by a constant ``offset`` [rad]: alpha(t) = policy(t) + offset, with the same
+    time window, breakpoints, rate and rate bound (see :func:`atrias_pin.smm.energy_angle_shift`).
+    The wrapped policy must be a built-in one or come from :func:`as_policy`."""
+
+    def __init__(self, policy, offset: float):
+        offset = float(offset)
+        if not math.isfinite(offset):
+            raise SMMPolicyError(f"offset={offset!r} rad is not allowed; it must be finite")
+        policy = as_policy(policy)
+        self.policy, self.offset = policy, offset
+        self.time_window = policy.time_window
+        self.breakpoints = tuple(getattr(policy, "breakpoints", ()))
+
+    def _evaluate(self, t):
+        return np.asarray(self.policy(t), dtype=float) + self.offset
+
+    def rate(self, t):
+        return self.policy.rate(t)
+
+    def rate_bound(self, t0, t1):
+        return self.policy.rate_bound(t0, t1)
+
+    def __repr__(self) -> str:
+        return f"ShiftedPolicy({self.policy!r}, offset={self.offset!r})"
 
 
 class PolynomialPolicy(_BasePolicy):
