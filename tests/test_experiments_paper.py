@@ -93,3 +93,20 @@ def test_quick_version_runs(name, tmp_path):
         figures = [line for line in table.splitlines() if line.startswith("figures: ")][0]
         for png in figures.removeprefix("figures: ").split(", "):
             assert (tmp_path / name / png).stat().st_size > 10_000, png
+
+
+def test_tolerated_on_grid_is_the_last_amplitude_before_any_fall():
+    """The layers claim reads the whole grid: a fall at a small amplitude ends it even when larger
+    amplitudes survive (our tiles are not monotonic), and an empty amplitude ends it too."""
+    import pandas as pd
+
+    from atrias_pin.experiments.paper import tolerated_on_grid
+
+    t = pd.DataFrame({"amplitude": [0.01, 0.01, 0.02, 0.02, 0.04, 0.04],
+                      "status": ["completed", "completed", "completed", "fell", "completed", "completed"]})
+    assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.01
+    t.loc[3, "status"] = "completed"
+    assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.04
+    assert tolerated_on_grid(t, (0.01, 0.02, 0.03, 0.04)) == 0.02
+    t.loc[0, "status"] = "error"
+    assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.0

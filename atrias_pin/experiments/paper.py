@@ -39,7 +39,7 @@ import pandas as pd
 from ..errors import AtriasValueError
 
 __all__ = ["EXPERIMENTS", "Experiment", "ExperimentResult", "ExperimentError", "run_experiment",
-           "peak_torque_map", "best_clearance", "steady_strides"]
+           "peak_torque_map", "best_clearance", "steady_strides", "tolerated_on_grid", "LAYER_AMPLITUDES"]
 
 
 class ExperimentError(AtriasValueError):
@@ -313,6 +313,33 @@ def _fig4(exp: Experiment, out: Path, quick: bool) -> ExperimentResult:
 
 
 # ------------------------------------------------------------------------------ layers
+#: The tile amplitudes (fractions of l0) every system of ``layers`` runs, and those of --quick.
+LAYER_AMPLITUDES = (0.01, 0.02, 0.03, 0.04, 0.06, 0.08)
+LAYER_AMPLITUDES_QUICK = (0.01, 0.04)
+
+
+def tolerated_on_grid(table: pd.DataFrame, amplitudes) -> float:
+    """The largest grid amplitude a such that every run at every grid amplitude <= a completed (0
+    if a run at the smallest fails). Survival is not monotonic in the amplitude on our tiles (a
+    seed can fall at 2 % and run at 5 %), so a bisection would report whatever interval it happens
+    to keep; this is the conservative reading of the whole grid."""
+    best = 0.0
+    for a in sorted(amplitudes):
+        runs = table[np.isclose(table["amplitude"], a)]
+        if len(runs) == 0 or not bool((runs["status"] == "completed").all()):
+            break
+        best = float(a)
+    return best
+
+
+def _survival(table: pd.DataFrame, amplitudes) -> str:
+    parts = []
+    for a in sorted(amplitudes):
+        runs = table[np.isclose(table["amplitude"], a)]
+        parts.append(f"{a:g}: {int((runs['status'] == 'completed').sum())}/{len(runs)}")
+    return ", ".join(parts)
+
+
 def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progress) -> ExperimentResult:
     from ..smm import PAPER_PARAMS, PAPER_POLICY, tolerated_amplitude
     from .spec import sweep_spec_from_dict
@@ -320,37 +347,24 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
 
     seeds = exp.quick_seeds if quick else exp.seeds
     duration = exp.quick_duration if quick else exp.duration
+    amps = LAYER_AMPLITUDES_QUICK if quick else LAYER_AMPLITUDES
     smm_strides, smm_sequences = (30, len(seeds)) if quick else (100, 8)
     smm = tolerated_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, n_strides=smm_strides,
                               n_sequences=smm_sequences, tol=0.005 if quick else 0.0025)
     systems = {"ideal biped": {"actuators": "ideal"},
                "ATRIAS SEA 300 N m": {"actuators": "sea", "torque_limit": "paper-300"},
                "ATRIAS SEA 700 N m": {"actuators": "sea", "torque_limit": "upgrade-700"}}
-    lo0, hi0 = 0.0, 0.24
-    rounds = 2 if quick else 4
-    tolerated = {}
-    tables = []
+    tolerated, survival, tables = {}, {}, []
     for label, opts in systems.items():
-        lo, hi = lo0, hi0
-        for r in range(rounds):
-            amps = [round(lo + (hi - lo) * i / 3.0, 5) for i in (1, 2)]
-            spec = sweep_spec_from_dict({
-                "description": f"layers: {label}, round {r}", "keep_runs": False,
-                "base": {**exp.base, **opts, "duration": duration},
-                "grid": {"amplitude": amps, "seed": list(seeds)}})
-            table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
-            table = table[table["amplitude"].isin(amps)]
-            tables.append(table.assign(system=label, round=r))
-            ok = {a: bool((table.loc[np.isclose(table["amplitude"], a), "status"] == "completed").all())
-                  for a in amps}
-            # keep the interval between the largest amplitude survived and the first that failed
-            if ok[amps[1]]:
-                lo = amps[1]
-            elif ok[amps[0]]:
-                lo, hi = amps[0], amps[1]
-            else:
-                hi = amps[0]
-        tolerated[label] = lo
+        spec = sweep_spec_from_dict({
+            "description": f"layers: {label}", "keep_runs": False,
+            "base": {**exp.base, **opts, "duration": duration},
+            "grid": {"amplitude": list(amps), "seed": list(seeds)}})
+        table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
+        table = table[table["amplitude"].isin(amps)]
+        tables.append(table.assign(system=label))
+        tolerated[label] = tolerated_on_grid(table, amps)
+        survival[label] = _survival(table, amps)
     rows = [{"claim": "tolerated amplitude, SMM alone (fraction of l0)", "paper": "-", "ours": f"{smm:.3f}",
              "n": smm_sequences, "note": f"atrias_pin.smm.tolerated_amplitude: {smm_sequences} sequences of "
                                          f"{smm_strides} strides, a new ground height every stride; the "
@@ -358,8 +372,8 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
     for label, a in tolerated.items():
         rows.append({"claim": f"tolerated amplitude, {label}", "paper": "-",
                      "ours": f"{a:.3f} ({a / smm * 100:.0f} % of the SMM's)", "n": len(seeds),
-                     "note": f"bisection, {rounds} rounds in [{lo0}, {hi0}], all {len(seeds)} seeds "
-                             f"complete {duration:g} s"})
+                     "note": f"largest grid amplitude up to which all {len(seeds)} seeds complete {duration:g} s "
+                             f"at every amplitude; runs completed per amplitude: {survival[label]}"})
     ideal = tolerated["ideal biped"]
     atrias = {k: v for k, v in tolerated.items() if k.startswith("ATRIAS")}
     within = all(v >= 0.8 * smm and v >= 0.8 * ideal for v in atrias.values())
