@@ -268,7 +268,7 @@ def reproduce_command(name, quick, out_dir, workers, scheduler, quiet):
 
     \b
     Experiments: fig9-flat-300, terrain-4pct-300, fig10-tiles-20pct-700, fig11-hopping,
-    fig4-stiffness-clearance, layers. Each writes OUT/claims.md, OUT/claims.csv, its figures and
+    ideal-flat, ideal-tiles-4pct, fig4-stiffness-clearance, layers. Each writes OUT/claims.md, OUT/claims.csv, its figures and
     (but the reduced-model fig4) OUT/sweep/, a sweep directory that resumes. See docs/results.md.
     \b
     Examples:
