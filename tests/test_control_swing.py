@@ -226,3 +226,16 @@ def test_ideal_sources_track_through_the_sea_legs_response():
         worst = max(worst, abs(pd.reference[0][0] - exact))
     assert worst < 0.02 * 0.1
     assert pd.kp == P.swing.ideal_kp and pd.kd == P.swing.ideal_kd
+
+
+def test_reset_restarts_the_reference_at_the_measured_state():
+    """After reset() the ideal-source reference starts again at the measured angle (a controller
+    reused for a second run does not inherit the first run's reference)."""
+    pd = SwingPD(P, load_inertia=P.swing.segment_inertia)
+    zero = np.zeros(4)
+    for _ in range(50):
+        pd.step(np.full(4, 2.6), zero, zero, np.full(4, 2.5), zero)
+    assert pd.reference[0][0] > 2.55
+    pd.reset()
+    pd.step(np.full(4, 1.0), zero, zero, np.full(4, 1.0), zero)
+    np.testing.assert_allclose(pd.reference[0], 1.0, atol=1e-12)

@@ -154,6 +154,7 @@ class RunningController:
         self.prepare_plan: CubicTrajectory | None = None
         self.primary_filter.reset(e.legs[self.primary].leg_angle)
         self.sea.reset(e.spring_torques, e.spring_torques)
+        self.swing_pd.reset()
         self.events = []
         if self.standing is not None:
             self.standing.reset(measurement)

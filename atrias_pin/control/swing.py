@@ -218,6 +218,11 @@ class SwingPD:
         self.was_active = [False] * 4
         self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
 
+    def reset(self) -> None:
+        """Forget which SEAs were active: each restarts its notch (and, for ideal sources, its
+        reference model) at the next tick it is active."""
+        self.was_active = [False] * 4
+
     def raw(self, target, target_rate, target_acceleration, angle, rate):
         """The PD law before the notch (N m)."""
         sw = self.sw
