@@ -198,7 +198,7 @@ def test_pd_law_and_notch_restart():
 
 
 def test_ideal_sources_track_through_the_sea_legs_response():
-    """Ideal torque sources: the stiff PD (ideal_kp, ideal_kd, no friction compensation) follows a
+    """Ideal torque sources: the PD (ideal_kp, ideal_kd, no friction compensation) follows a
     reference model with the SEA leg's swing response, I_r x'' + kd x' + kp x = kp theta*. Its step
     response from rest equals the analytic under-damped one (omega_n = sqrt(kp / I_r), zeta =
     kd / (2 sqrt(kp I_r))) within the semi-implicit Euler's first-order error at omega_n dt ~ 0.03

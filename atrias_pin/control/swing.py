@@ -187,14 +187,13 @@ class SwingPD:
     where inactive). A SEA's notch restarts at steady state when it becomes active (no transient
     from the time it was off).
 
-    With ``load_inertia`` (ideal torque sources on the bare segments) the PD is the stiff
+    With ``load_inertia`` (ideal torque sources on the bare segments) the PD is the
     ``ideal_kp`` / ``ideal_kd`` one, and it tracks the targets through a reference model with the
     SEA leg's own swing response: the motor PD on the reflected inertia,
     I_r x'' = I_r thetadd* + kp (theta* - x) + kd (thetadot* - x') (omega_n = sqrt(kp / I_r)
     ~ 28 rad/s, zeta = kd / (2 sqrt(kp I_r)) ~ 0.57 with the preset's values), started at the
     measured angle and rate when a segment becomes active. Without it a step in a target (the
-    secondary's retraction at take-off) asks a stiff PD for hundreds of N m, which the contact
-    estimate, reading the applied torques, takes for a ground load.
+    secondary's retraction at take-off) asks the PD for hundreds of N m at once.
     """
 
     def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None,
@@ -204,8 +203,7 @@ class SwingPD:
         self.sw = p.swing
         # kp, kd are for a segment driven through its rotor (reflected inertia I_r); a torque source
         # on the bare segment (``load_inertia`` J, ideal actuators) uses ``ideal_kp`` / ``ideal_kd``
-        # (the SEA leg's static stiffness: a softer leg yields under the ground before the contact
-        # estimate sees the load) and J as its feed-forward inertia
+        # (tuned on the closed loop, docs/control.md) and J as its feed-forward inertia
         ir = self.sw.reflected_inertia
         self.ideal = load_inertia is not None
         self.kp = self.sw.ideal_kp if self.ideal else self.sw.kp
