@@ -211,6 +211,7 @@ def test_load_observer_against_the_plants_contact_forces(robot):
 
     from atrias_pin.control.estimation import LoadObserver
     from atrias_pin.control.params import SEA_ACTUATOR_NAMES
+    from atrias_pin.model.robot import SEA_ACTUATORS
 
     plant = Plant(robot, load_sim_params(), FlatTerrain(), make_actuators(robot, "ideal"))
     q0 = standing_configuration(robot)
@@ -224,8 +225,7 @@ def test_load_observer_against_the_plants_contact_forces(robot):
 
     state = plant.initial_state(lifted(brentq(lambda x: com_state(robot, lifted(x)).z - z0 - 0.03,
                                               q0[ri] - 0.2, q0[ri] + 0.2)))
-    rows = [robot.independent_joints.index(f"{a.split('_')[0]}_thigh_{a.split('_')[1]}")
-            for a in SEA_ACTUATOR_NAMES]
+    rows = [robot.independent_joints.index(SEA_ACTUATORS[a][1]) for a in SEA_ACTUATOR_NAMES]
     vrows = [robot.v_index[j] for j in robot.independent_joints]
     K, dt = 150.0, 1e-3
     obs = LoadObserver(robot, rows, dt, K)

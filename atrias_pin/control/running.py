@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from ..interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
+from ..model.robot import SEA_ACTUATORS
 from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY
@@ -96,8 +97,7 @@ class RunningController:
         self.estimator = StateEstimator(robot, p)
         if actuators == "ideal":  # no springs: the segments' load from the commanded torques
             self.estimator.applied_torques = np.zeros(4)
-            rows = [robot.independent_joints.index(f"{a.split('_')[0]}_thigh_{a.split('_')[1]}")
-                    for a in SEA_ACTUATOR_NAMES]
+            rows = [robot.independent_joints.index(SEA_ACTUATORS[a][1]) for a in SEA_ACTUATOR_NAMES]
             self.estimator.load_observer = LoadObserver(robot, rows, self.dt, p.filters.load_observer_gain)
         self.contacts = {s: ContactStateMachine(p.contact, s) for s in SIDES}
         if p.energy.point_mass == "model":

@@ -19,9 +19,12 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
 * ``fig10-tiles-20pct-700``: tiles +-20 % of l0 at ``upgrade-700``: speed, apex height above the
   ground, fall rate;
 * ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start);
+* ``ideal-flat``, ``ideal-tiles-4pct``: the same controller on ideal torque sources (layer 2), flat
+  and on tiles +-4 % of l0;
 * ``fig4-stiffness-clearance``: the reduced model of vertical hopping (:func:`peak_torque_map`);
-* ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, by
-  bisection over full runs, the ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
+* ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, over a
+  fixed grid of amplitudes x seeds (:data:`LAYER_AMPLITUDES`, :func:`tolerated_on_grid`), the
+  ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
 """
 
 from __future__ import annotations
