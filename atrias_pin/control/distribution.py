@@ -67,46 +67,53 @@ def distribute_torques(x1_target: float, x2_target: float, limit: float, hip_wei
     F_l* l_s sin(rho/2) (N m), ``limit`` s (N m, > 0; ``inf`` for ideal sources without a limit: then
     the targets themselves), ``hip_weight`` lambda1 and ``leg_force_weight`` lambda2 (> 0). See the
     module docstring."""
+    x1, x2, objective, case = _distribute(x1_target, x2_target, limit, hip_weight, leg_force_weight)
+    return Distribution(x1, x2, x1 + x2, x1 - x2, objective, case)
+
+
+_EDGES = (("edge f+", 1.0, 1.0), ("edge f-", 1.0, -1.0), ("edge b+", -1.0, 1.0), ("edge b-", -1.0, -1.0))
+
+
+def _distribute(x1_target, x2_target, limit, hip_weight=10.0, leg_force_weight=1.0):
+    """:func:`distribute_torques` as (x1, x2, objective, case) (the controller's per-tick call)."""
     a, b, s = float(x1_target), float(x2_target), float(limit)
     l1, l2 = float(hip_weight), float(leg_force_weight)
+    isfinite = math.isfinite
     if (not (s > 0 and l1 > 0 and l2 > 0) or math.isnan(s)
-            or not all(map(math.isfinite, (a, b, l1, l2)))):
+            or not (isfinite(a) and isfinite(b) and isfinite(l1) and isfinite(l2))):
         raise ValueError(f"distribute_torques: limit = {limit!r} must be > 0 (inf: no limit), "
                          f"hip_weight = {hip_weight!r} and leg_force_weight = {leg_force_weight!r} "
                          f"finite and > 0; targets ({x1_target!r}, {x2_target!r}) finite")
     if math.isinf(s):
-        return Distribution(a, b, a + b, a - b, 0.0, "interior")
+        return a, b, 0.0, "interior"
     tol = 1e-12 * s
-
-    def feasible(x1, x2):
-        return abs(x1 + x2) <= s + tol and abs(x1 - x2) <= s + tol
-
-    def cost(x1, x2):
-        return l1 * (x1 - a) ** 2 + l2 * (x2 - b) ** 2
-
-    if feasible(a, b):  # the interior candidate wins whenever it is feasible (zero cost)
-        return Distribution(a, b, a + b, a - b, 0.0, "interior")
+    st = s + tol
+    # feasible(x1, x2): |x1 + x2| <= s + tol and |x1 - x2| <= s + tol; cost: l1 (x1 - a)^2 + l2 (x2 - b)^2
+    if abs(a + b) <= st and abs(a - b) <= st:  # the interior candidate wins whenever it is feasible
+        return a, b, 0.0, "interior"
     best = None
     inv = 1.0 / l1 + 1.0 / l2
     # edges x1 + sigma x2 = c: "f" edges bound tau_f = x1 + x2, "b" edges tau_b = x1 - x2
-    for name, sigma, c in (("edge f+", 1.0, s), ("edge f-", 1.0, -s), ("edge b+", -1.0, s),
-                           ("edge b-", -1.0, -s)):
+    for name, sigma, sc in _EDGES:
+        c = sc * s
         mu = (c - a - sigma * b) / inv
         x1, x2 = a + mu / l1, b + sigma * mu / l2
-        if feasible(x1, x2):
-            cand = (cost(x1, x2), name, x1, x2)
-            best = cand if best is None or cand[0] < best[0] else best
+        if abs(x1 + x2) <= st and abs(x1 - x2) <= st:
+            cost = l1 * (x1 - a) ** 2 + l2 * (x2 - b) ** 2
+            if best is None or cost < best[0]:
+                best = (cost, name, x1, x2)
     for name, x1, x2 in (("vertex x1+", s, 0.0), ("vertex x1-", -s, 0.0), ("vertex x2+", 0.0, s),
                          ("vertex x2-", 0.0, -s)):
-        cand = (cost(x1, x2), name, x1, x2)
-        best = cand if best is None or cand[0] < best[0] else best
+        cost = l1 * (x1 - a) ** 2 + l2 * (x2 - b) ** 2
+        if best is None or cost < best[0]:
+            best = (cost, name, x1, x2)
     c, name, x1, x2 = best
     # snap to the active constraint(s) exactly (round-off of the edge formula)
     if name.startswith("edge f"):
         x2 = math.copysign(s, x1 + x2) - x1
     elif name.startswith("edge b"):
         x2 = x1 - math.copysign(s, x1 - x2)
-    return Distribution(x1, x2, x1 + x2, x1 - x2, -cost(x1, x2), name)
+    return x1, x2, -(l1 * (x1 - a) ** 2 + l2 * (x2 - b) ** 2), name
 
 
 def distribute_segment_torques(tau_front: float, tau_back: float, limit: float, hip_weight: float = 10.0,

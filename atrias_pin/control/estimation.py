@@ -215,6 +215,7 @@ class StateEstimator:
         self.motor_ch = np.array([_CH[f"{a.split('_')[0]}_motor_{a.split('_')[1]}"] for a in SEA_ACTUATOR_NAMES])
         self.segment_ch = np.array([_CH[f"{a.split('_')[0]}_thigh_{a.split('_')[1]}"] for a in SEA_ACTUATOR_NAMES])
         self.leg_ch = {s: (_CH[f"{s}_thigh_front"], _CH[f"{s}_thigh_back"]) for s in SIDES}
+        self._leg_layout = tuple((s, self.leg_ch[s], SEA_ACTUATOR_NAMES.index(f"{s}_front")) for s in SIDES)
         self.pitch_ch = _CH["torso_pitch"]
         self.root = robot_root_joint(robot)
         self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
@@ -269,8 +270,9 @@ class StateEstimator:
         e = self.estimate
         e.time = float(time)
         e.positions, e.velocities = pos, vel
-        q = self.A @ pos[self.perm]
-        v = self.A @ vel[self.perm]
+        perm = self.perm
+        q = self.A @ pos[perm]
+        v = self.A @ vel[perm]
         e.q, e.v = q, v
         if self.applied_torques is None:
             e.spring_torques = self.k_sea * (pos[self.motor_ch] - pos[self.segment_ch])
@@ -278,12 +280,13 @@ class StateEstimator:
             e.spring_torques = np.array(self.applied_torques, dtype=float)
         else:  # torque sources: the load on each segment, observed
             if observe:
-                r = self.load_observer.update(q, vel[self.perm], self.applied_torques)
+                r = self.load_observer.update(q, vel[perm], self.applied_torques)
             else:
-                self.load_observer.reset(q, vel[self.perm])
+                self.load_observer.reset(q, vel[perm])
                 r = self.load_observer.residual
             e.spring_torques = -r
-        th, dth = float(pos[self.pitch_ch]), float(vel[self.pitch_ch])
+        pos_l, vel_l = pos.tolist(), vel.tolist()
+        th, dth = pos_l[self.pitch_ch], vel_l[self.pitch_ch]
         e.torso_pitch, e.torso_pitch_rate = th, dth
         # COM of the torso subtree and the feet, from the model's kinematics (one pass)
         model, data = self.model, self.data
@@ -291,55 +294,60 @@ class StateEstimator:
         R = self.robot.travel_radius
         # subtree COMs are expressed in their root joint's frame: rotate them to the world
         oMr = data.oMi[self.root]
-        c, vc = oMr.act(data.com[self.root]), oMr.rotation @ data.vcom[self.root]
-        ang, grad, _ = _angle_derivatives(c)
+        cx, cy, cz = oMr.act(data.com[self.root]).tolist()
+        vcx, vcy, vcz = (oMr.rotation @ data.vcom[self.root]).tolist()
+        ang = float(np.arctan2(cx, -cy))  # numpy's atan2 (math.atan2 differs in the last bit)
+        r2 = cx * cx + cy * cy
         # the boom angle atan2 wraps at +-pi (half a lap, 6.4 m): keep the COM's travel continuous
         # and measure every other point relative to it, wrapped to (-pi, pi]
         if self._com_angle is not None:
             ang += 2.0 * math.pi * round((self._com_angle - ang) / (2.0 * math.pi))
         self._com_angle = ang
-        e.com = np.array([R * ang, c[2]])
-        e.com_velocity = np.array([R * (grad[0] * vc[0] + grad[1] * vc[1]), vc[2]])
+        com_x = R * ang
+        e.com = com = np.array([com_x, cz])
+        e.com_velocity = np.array([R * ((-cy / r2) * vcx + (cx / r2) * vcy), vcz])
+        c_norm = math.hypot(cx, cy)
         ls = self.segment_length
-        for n, side in enumerate(SIDES):
+        taus = e.spring_torques.tolist()
+        oMf = data.oMf
+        for side, (i_f, i_b), k_front in self._leg_layout:
             leg = e.legs[side]
-            i_f, i_b = self.leg_ch[side]
-            tf, tb = float(pos[i_f]), float(pos[i_b])
-            dtf, dtb = float(vel[i_f]), float(vel[i_b])
+            tf, tb = pos_l[i_f], pos_l[i_b]
+            dtf, dtb = vel_l[i_f], vel_l[i_b]
             rho = tb - tf
             half = 0.5 * rho
-            w = 2.0 * ls * math.sin(half)
+            s_half = math.sin(half)
+            w = 2.0 * ls * s_half
             leg.theta_front, leg.theta_back = tf, tb
             leg.splay = rho
-            leg.leg_length = 2.0 * ls * math.cos(half)
-            leg.leg_angle = 0.5 * (tf + tb)
-            leg.leg_angle_global = th + leg.leg_angle
-            leg.leg_length_rate = -ls * math.sin(half) * (dtb - dtf)
+            L = leg.leg_length = 2.0 * ls * math.cos(half)
+            leg.leg_angle = phi = 0.5 * (tf + tb)
+            leg.leg_angle_global = g = th + phi
+            leg.leg_length_rate = -ls * s_half * (dtb - dtf)
             leg.leg_angle_rate = 0.5 * (dtf + dtb)
-            k_front = SEA_ACTUATOR_NAMES.index(f"{side}_front")
-            t_f, t_b = float(e.spring_torques[k_front]), float(e.spring_torques[k_front + 1])
+            t_f, t_b = taus[k_front], taus[k_front + 1]
             leg.spring_torque_front, leg.spring_torque_back = t_f, t_b
-            leg.leg_force = (t_f - t_b) / w
+            leg.leg_force = force = (t_f - t_b) / w
             leg.hip_torque = t_f + t_b
-            gx, gy = leg_line_grf(leg.leg_force, leg.leg_angle_global)
-            leg.grf = np.array([gx, gy])
+            sin_g, cos_g = math.sin(g), math.cos(g)
+            leg.grf = np.array([-force * sin_g, -force * cos_g])
             leg.grf_statics = np.array(statics_grf(t_f, t_b, tf, tb, th, ls))
             fid = self.foot_ids[side]
             pin.updateFramePlacement(model, data, fid)
-            p = data.oMf[fid].translation
-            pv = pin.getFrameVelocity(model, data, fid, LWA).linear
-            a2, g2, _ = _angle_derivatives(p)
+            px, py, pz = oMf[fid].translation.tolist()
+            pvx, pvy, pvz = pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()
+            a2 = float(np.arctan2(px, -py))
+            p2 = px * px + py * py
             a2 = ang + math.remainder(a2 - ang, 2.0 * math.pi)
-            leg.foot = np.array([R * a2, p[2]])
-            leg.foot_velocity = np.array([R * (g2[0] * pv[0] + g2[1] * pv[1]), pv[2]])
-            leg.foot_contact = np.array([leg.foot[0], leg.foot[1] - self.foot_radius])
-            g = leg.leg_angle_global
+            foot_x = R * a2
+            leg.foot = np.array([foot_x, pz])
+            leg.foot_velocity = np.array([R * ((-py / p2) * pvx + (px / p2) * pvy), pvz])
+            leg.foot_contact = np.array([foot_x, pz - self.foot_radius])
             # on the boom each leg swings in its own plane, at its own distance from the post: the
             # lever of its foot relative to the COM's (left ~0.91, right ~1.09 of the COM's radius);
             # a horizontal length l in the leg's plane spans l / lever in the sagittal frame
-            leg.lever = float(math.hypot(p[0], p[1]) / math.hypot(c[0], c[1]))
-            hip = leg.foot - leg.leg_length * np.array([math.sin(g) / leg.lever, math.cos(g)])
-            leg.com_offset = e.com - hip
+            lever = leg.lever = math.hypot(px, py) / c_norm
+            leg.com_offset = np.array([com_x - (foot_x - L * (sin_g / lever)), cz - (pz - L * cos_g)])
         return e
 
 

@@ -22,21 +22,37 @@ class LowPass:
         a0 = k * k + 2 * zeta * w * k + w * w
         self.b = np.array([w * w, 2 * w * w, w * w]) / a0
         self.a = np.array([1.0, (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0])
+        self._coef = (*self.b.tolist(), *self.a[1:].tolist())  # b0, b1, b2, a1, a2 as floats
         self.x1 = self.x2 = self.y1 = self.y2 = None
+        self._scalar = False
 
     def reset(self, value) -> None:
         """Start at steady state ``value``."""
         v = np.array(value, dtype=float)
+        if v.ndim == 0:  # a scalar filter keeps its state in floats (same arithmetic, less overhead)
+            self._scalar = True
+            self.x1 = self.x2 = self.y1 = self.y2 = float(v)
+            return
+        self._scalar = False
         self.x1, self.x2, self.y1, self.y2 = v.copy(), v.copy(), v.copy(), v.copy()
 
     def __call__(self, x):
-        x = np.asarray(x, dtype=float)
         if self.x1 is None:
             self.reset(x)
-        y = self.b[0] * x + self.b[1] * self.x1 + self.b[2] * self.x2 - self.a[1] * self.y1 - self.a[2] * self.y2
-        self.x2, self.x1 = self.x1, x.copy()
-        self.y2, self.y1 = self.y1, y.copy()
-        return y
+        b0, b1, b2, a1, a2 = self._coef
+        if self._scalar and isinstance(x, float):
+            y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
+            self.x2, self.x1 = self.x1, x
+            self.y2, self.y1 = self.y1, y
+            return np.float64(y)
+        x = np.array(x, dtype=float)  # a copy: the filter's state
+        if self._scalar:  # an array after a scalar start: the array arithmetic from here on
+            self._scalar = False
+            self.x1, self.x2, self.y1, self.y2 = (np.array(z) for z in (self.x1, self.x2, self.y1, self.y2))
+        y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
+        self.x2, self.x1 = self.x1, x
+        self.y2, self.y1 = self.y1, y
+        return y.copy()
 
 
 class VelocityEstimator:
@@ -52,11 +68,11 @@ class VelocityEstimator:
         self.filter.reset(np.zeros_like(self.previous))
 
     def __call__(self, positions):
-        p = np.asarray(positions, dtype=float)
+        p = np.array(positions, dtype=float)  # a copy: the next tick's previous
         if self.previous is None:
             self.reset(p)
         raw = (p - self.previous) / self.dt
-        self.previous = p.copy()
+        self.previous = p
         return self.filter(raw)
 
 

@@ -29,6 +29,7 @@ segments. So ``h`` is minus Pinocchio's nonlinear effects.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,6 +158,160 @@ def stance_terms(robot, q, v, side: str) -> StanceTerms:
     Jdot_v = Jdot_p_v - J @ Tdot_v
     return StanceTerms(side, M, h, J, Jdot_v, S, y, ydot, T, Tdot_v, M_p, h_p, S_p, J_p, Jdot_p_v,
                        joints)
+
+
+class StanceKernel:
+    """:func:`stance_terms` for one ``side`` with its constants precomputed, for a control loop.
+
+    The same Pinocchio calls and the same arithmetic as :func:`stance_terms` (which stays the
+    reference), without the argument checks and with the reduction's index arrays, the foot frame,
+    the counterweight's force and the torque selection ``S_p`` built once; it runs on its own
+    Pinocchio data. :meth:`terms` takes a full ``q`` and ``v`` (float64 arrays of nv, not checked)
+    and returns the :class:`StanceTerms`.
+    """
+
+    def __init__(self, robot, side: str):
+        check_robot(robot)
+        check_side(side)
+        self.side = side
+        self.model = model = robot.model
+        self.data = model.createData()
+        self.joints = joints = stance_joints(side)
+        self.A = reduction_matrix(robot, side)
+        self.AT = self.A.T
+        self.p_index = np.array([robot.v_index[n] for n in joints])
+        self.S_p = self.AT[:, [robot.v_index[f"{side}_thigh_front"], robot.v_index[f"{side}_thigh_back"]]]
+        self.fid = robot.frame_id[f"{side}_foot"]
+        self.root = robot_root_joint(robot)
+        self.R = float(robot.travel_radius)
+        self.ls = float(robot.params.geometry.segment_length)
+        self.i_front, self.i_back = robot.q_index[joints[3]], robot.q_index[joints[4]]
+        self.i_pitch = robot.q_index["torso_pitch"]
+        self.zero_a = np.zeros(model.nv)
+        self._lower = np.tril_indices(model.nv, -1)
+        # counterweight_force: jac^T (0, 0, -m g) = -m g (the z row of the frame's Jacobian)
+        self.cw = robot.counterweight_mode == "force" and robot.counterweight_mass != 0.0
+        self.cw_fid = robot.counterweight_frame
+        self.cw_weight = -robot.counterweight_mass * robot.gravity
+        self.cw_zero = np.zeros(model.nv)
+
+    def terms(self, q, v) -> StanceTerms:
+        model, data, A, AT = self.model, self.data, self.A, self.AT
+        pdot = v[self.p_index]
+        v_red = A @ pdot
+        ls, R = self.ls, self.R
+
+        m_full = pin.crba(model, data, q).copy()
+        lo = self._lower
+        m_full[lo] = m_full.T[lo]  # = np.triu(m) + np.triu(m, 1).T
+        M_p = AT @ m_full @ A
+        nle = pin.nonLinearEffects(model, data, q, v_red)
+        if self.cw:
+            nle -= pin.computeFrameJacobian(model, data, q, self.cw_fid, LWA)[2] * self.cw_weight
+        h_p = -AT @ nle
+        S_p = self.S_p
+
+        # foot: sagittal Jacobian and drift (zero joint acceleration)
+        fid = self.fid
+        pin.forwardKinematics(model, data, q, v_red, self.zero_a)
+        pin.updateFramePlacement(model, data, fid)
+        foot = data.oMf[fid].translation.tolist()
+        foot_v = pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()
+        foot_a = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear.tolist()
+        pin.computeJointJacobians(model, data, q)
+        J_p = _sagittal_jacobian(R, foot, pin.getFrameJacobian(model, data, fid, LWA), A)
+        Jdot_p_v = np.array(_sagittal_acceleration(R, foot, foot_v, foot_a))
+
+        # robot COM (torso subtree), world-aligned
+        root = self.root
+        pin.centerOfMass(model, data, q, v_red, self.zero_a, True)
+        oMr = data.oMi[root]
+        rot = oMr.rotation
+        com = oMr.act(data.com[root]).tolist()
+        vcom = (rot @ data.vcom[root]).tolist()
+        acom = (rot @ data.acom[root]).tolist()
+        J_com = _sagittal_jacobian(R, com, pin.jacobianSubtreeCenterOfMass(model, data, q, root), A)
+        cax, caz = _sagittal_acceleration(R, com, vcom, acom)
+
+        tf, tb, theta = float(q[self.i_front]), float(q[self.i_back]), float(q[self.i_pitch])
+        _, _, _, dtf, dtb = pdot.tolist()
+        rho, rho_dot = tb - tf, dtb - dtf
+        c_half = math.cos(rho / 2.0)
+        L = 2.0 * ls * c_half
+        gamma = theta + 0.5 * (tf + tb)
+        dL = ls * math.sin(rho / 2.0)
+        T = np.zeros((5, 5))
+        T[0:2] = J_com
+        T[2, 3], T[2, 4] = dL, -dL
+        T[3, 2], T[3, 3], T[3, 4] = 1.0, 0.5, 0.5
+        T[4, 2] = 1.0
+        Tdot_v = np.array([cax, caz, -0.5 * ls * c_half * rho_dot**2, 0.0, 0.0])
+        y = np.array([R * np.arctan2(com[0], -com[1]), com[2], L, gamma, theta])
+        ydot = T @ pdot
+
+        T_inv = _inverse_T(J_com, dL)
+        T_invT = T_inv.T
+        M = T_invT @ M_p @ T_inv
+        M = 0.5 * (M + M.T)
+        h = T_invT @ (h_p + M_p @ (T_inv @ Tdot_v))
+        S = T_invT @ S_p
+        J = J_p @ T_inv
+        Jdot_v = Jdot_p_v - J @ Tdot_v
+        t = _new_terms()
+        t.__dict__.update(side=self.side, M=M, h=h, J=J, Jdot_v=Jdot_v, S=S, y=y, ydot=ydot, T=T,
+                          Tdot_v=Tdot_v, M_p=M_p, h_p=h_p, S_p=S_p, J_p=J_p, Jdot_p_v=Jdot_p_v,
+                          p_joints=self.joints)
+        return t
+
+
+def _new_terms() -> StanceTerms:
+    """An empty :class:`StanceTerms` to fill (the frozen dataclass's __init__ costs microseconds)."""
+    return object.__new__(StanceTerms)
+
+
+def _sagittal_jacobian(R: float, p, jac, A) -> np.ndarray:
+    """``sagittal_jacobian(robot, p, jac[:3]) @ A`` (2 x 5) for the world point ``p`` (a list)."""
+    px, py = p[0], p[1]
+    r2 = px * px + py * py
+    out = np.empty((2, A.shape[1]))
+    ja = jac[:3] @ A
+    out[0] = (R * (-py / r2)) * ja[0] + (R * (px / r2)) * ja[1]
+    out[1] = ja[2]
+    return out
+
+
+def _sagittal_acceleration(R: float, p, dp, ddp) -> tuple[float, float]:
+    """The sagittal acceleration (x, z) of a world point (lists of 3) with velocity ``dp`` and
+    acceleration ``ddp``: :func:`_sagittal_point`'s, in floats."""
+    px, py = p[0], p[1]
+    r2 = px * px + py * py
+    gx, gy = -py / r2, px / r2
+    r4 = r2 * r2
+    hxx = 2.0 * px * py / r4
+    hyy = -2.0 * px * py / r4
+    hxy = (py * py - px * px) / r4
+    vx, vy = dp[0], dp[1]
+    quad = (vx * hxx + vy * hxy) * vx + (vx * hxy + vy * hyy) * vy
+    return R * (gx * ddp[0] + gy * ddp[1] + quad), ddp[2]
+
+
+def _inverse_T(J_com, dL: float) -> np.ndarray:
+    """Inverse of the stance change of coordinates T = [[P, Q], [0, D]] (P, Q: the COM rows; D the
+    rows of L, gamma, theta) in closed form: [[P^-1, -P^-1 Q D^-1], [0, D^-1]] with
+    D^-1 = [[0, 0, 1], [k, 1, -1], [-k, 1, -1]], k = 1 / (2 dL)."""
+    (p00, p01, q00, q01, q02), (p10, p11, q10, q11, q12) = J_com.tolist()
+    det = p00 * p11 - p01 * p10
+    i00, i01, i10, i11 = p11 / det, -p01 / det, -p10 / det, p00 / det
+    k = 0.5 / dL
+    # W = Q D^-1
+    w00, w01, w02 = (q01 - q02) * k, q01 + q02, q00 - q01 - q02
+    w10, w11, w12 = (q11 - q12) * k, q11 + q12, q10 - q11 - q12
+    return np.array([
+        [i00, i01, -(i00 * w00 + i01 * w10), -(i00 * w01 + i01 * w11), -(i00 * w02 + i01 * w12)],
+        [i10, i11, -(i10 * w00 + i11 * w10), -(i10 * w01 + i11 * w11), -(i10 * w02 + i11 * w12)],
+        [0.0, 0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, k, 1.0, -1.0],
+        [0.0, 0.0, -k, 1.0, -1.0]])
 
 
 @dataclass(frozen=True)
