@@ -118,6 +118,14 @@ class RunningController:
         self._signals: dict[str, float] = {}
         self.events: list = []
         self.last_stance = None
+        # per-tick constants: the signals' names, the abduction PD's target and channels
+        self._side_keys = tuple((s, f"{s}.phase", f"{s}.role", f"{s}.grf_est.x", f"{s}.grf_est.y",
+                                 f"{s}.leg_length") for s in SIDES)
+        self._actuator_keys = tuple((f"{a}.tau_star", f"{a}.tau_meas") for a in ACTUATORS[:4])
+        lat = p.lateral
+        lo, hi = (math.radians(x) for x in lat.target_limits_deg)
+        self._lateral_target = min(max(math.radians(lat.flight_angle_deg), lo), hi)
+        self._lateral_ch = tuple((k, _CH[f"{s}_hip_abduction"]) for k, s in ((4, "left"), (5, "right")))
 
     # ------------------------------------------------------------------------------ protocol
     def reset(self, measurement: Measurement) -> None:
@@ -221,55 +229,61 @@ class RunningController:
             E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
                                       float(e.com[1]))
         dE = self.target_energy - E + self.energy_offset
-        tau = np.zeros(4)
-        stance_mask = np.zeros(4, dtype=bool)
-        swing_targets = np.zeros((3, 4))
-        swing_mask = np.zeros(4, dtype=bool)
+        tau = [0.0, 0.0, 0.0, 0.0]
+        stance_mask = [False, False, False, False]
+        swing_targets = [[0.0] * 4, [0.0] * 4, [0.0] * 4]
+        swing_mask = [False, False, False, False]
         alpha_star = float("nan")
         out = None
         # --- primary leg
-        if self.contacts[prim].in_stance:
+        prim_stance = self.contacts[prim].in_stance
+        if prim_stance:
             out = self.stance.step(e, prim, dE)
             self.last_stance = out
-            lo, hi = self.params.stance.stiffness_bounds
-            k0 = self.params.stance.stiffness
+            sp = self.params.stance
+            lo, hi = sp.stiffness_bounds
+            k0 = sp.stiffness
             self._stance_ticks += 1
             self._stiffness_saturated += out.stiffness <= lo * k0 * (1 + 1e-9) or out.stiffness >= hi * k0 * (1 - 1e-9)
             i, j = _SEA[prim]
-            tau[i], tau[j] = out.tau
-            stance_mask[[i, j]] = True
+            tau[i], tau[j] = out.tau.tolist()
+            stance_mask[i] = stance_mask[j] = True
             self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
         else:
             self.prepare_plan = None
             L, phi, alpha_star = self._primary_swing_targets(prim, e, t)
             self._set_targets(swing_targets, swing_mask, prim, L, phi)
         # --- secondary leg
-        if self.contacts[prim].in_stance and self.prepare_plan is not None:
-            (L, phi), (Ld, phid), (Ldd, phidd) = (np.asarray(x) for x in self.prepare_plan(t))
+        if prim_stance and self.prepare_plan is not None:
+            (L, phi), (Ld, phid), (Ldd, phidd) = self.prepare_plan.floats(t)
             self._set_targets(swing_targets, swing_mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
         else:
-            phi_p = self.primary_filter(e.legs[prim].leg_angle)
-            phi_s = mirror_leg_angle(phi_p, e.torso_pitch, self.params.swing.mirror)
-            Ls = secondary_leg_length(e.legs[prim].leg_length, self.params.swing)
-            rate = -e.legs[prim].leg_angle_rate if self.params.swing.mirror == "trunk" else 0.0
+            pl = e.legs[prim]
+            sw = self.params.swing
+            phi_p = self.primary_filter(pl.leg_angle)
+            phi_s = mirror_leg_angle(phi_p, e.torso_pitch, sw.mirror)
+            Ls = secondary_leg_length(pl.leg_length, sw)
+            rate = -pl.leg_angle_rate if sw.mirror == "trunk" else 0.0
             self._set_targets(swing_targets, swing_mask, sec, (Ls, 0.0, 0.0), (phi_s, rate, 0.0))
         # --- actuators
-        cmd = np.zeros(len(ACTUATORS))
         pos, vel = e.positions, e.velocities
         # ideal torque sources drive the segments: no motor encoders to follow
         fb = self.estimator.segment_ch if (self.params.swing.feedback == "segment" or self.actuators == "ideal") \
             else self.estimator.motor_ch
-        u_swing = self.swing_pd.step(swing_targets[0], swing_targets[1], swing_targets[2], pos[fb], vel[fb],
-                                     swing_mask)
-        u_stance = self._sea_command(tau, e, stance_mask)
-        cmd[:4] = np.where(stance_mask, u_stance, u_swing)
+        st = np.array(swing_targets)
+        u_swing = self.swing_pd.step(st[0], st[1], st[2], pos[fb], vel[fb], np.array(swing_mask))
+        tau_a = np.array(tau)
+        u_stance = self._sea_command(tau_a, e, np.array(stance_mask))
+        us, uw = u_stance.tolist(), u_swing.tolist()
+        cmd4 = [us[n] if stance_mask[n] else uw[n] for n in range(4)]
         lat = self.params.lateral
-        lo, hi = (math.radians(x) for x in lat.target_limits_deg)
-        target = min(max(math.radians(lat.flight_angle_deg), lo), hi)
-        for k, s in ((4, "left"), (5, "right")):
-            ch = _CH[f"{s}_hip_abduction"]
-            u = lat.kp * (target - pos[ch]) - lat.kd * vel[ch]
-            cmd[k] = min(max(u, -lat.max_torque), lat.max_torque)
+        target = self._lateral_target
+        pos_l, vel_l = pos.tolist(), vel.tolist()
+        cmd_l = cmd4 + [0.0, 0.0]
+        for k, ch in self._lateral_ch:
+            u = lat.kp * (target - pos_l[ch]) - lat.kd * vel_l[ch]
+            cmd_l[k] = min(max(u, -lat.max_torque), lat.max_torque)
+        cmd = np.array(cmd_l)
         if self.estimator.applied_torques is not None:
             self.estimator.applied_torques[:] = cmd[:4]
         # --- signals
@@ -282,25 +296,29 @@ class RunningController:
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
         pl = e.legs[prim]
-        r = e.com - pl.foot_contact
-        sig["alpha"] = math.atan2(r[1], -r[0])
+        com, foot = e.com.tolist(), pl.foot_contact.tolist()
+        sig["alpha"] = math.atan2(com[1] - foot[1], -(com[0] - foot[0]))
         sig["primary"] = 0.0 if prim == "left" else 1.0
-        sig["stiffness"] = out.stiffness if out is not None else float("nan")
-        sig["pitch_acceleration_target"] = out.pitch_acceleration if out is not None else float("nan")
-        sig["rotation"] = out.rotation if out is not None else float("nan")
-        sig["saturated"] = float(out.saturated) if out is not None else 0.0
-        for n, key in enumerate(("x", "y")):
-            sig[f"grf_target.{key}"] = out.grf_target[n] if out is not None else 0.0
-        for s in SIDES:
+        if out is not None:
+            sig["stiffness"] = out.stiffness
+            sig["pitch_acceleration_target"] = out.pitch_acceleration
+            sig["rotation"] = out.rotation
+            sig["saturated"] = float(out.saturated)
+            sig["grf_target.x"], sig["grf_target.y"] = out.grf_target.tolist()
+        else:
+            sig["stiffness"] = sig["pitch_acceleration_target"] = sig["rotation"] = float("nan")
+            sig["saturated"] = 0.0
+            sig["grf_target.x"] = sig["grf_target.y"] = 0.0
+        for s, k_phase, k_role, k_gx, k_gy, k_len in self._side_keys:
             leg = e.legs[s]
-            sig[f"{s}.phase"] = float(PHASE_CODES[self.contacts[s].phase])
-            sig[f"{s}.role"] = 1.0 if s == prim else 0.0
-            sig[f"{s}.grf_est.x"] = float(leg.grf_filtered[0])
-            sig[f"{s}.grf_est.y"] = float(leg.grf_filtered[1])
-            sig[f"{s}.leg_length"] = leg.leg_length
-        for n, a in enumerate(ACTUATORS[:4]):
-            sig[f"{a}.tau_star"] = float(tau[n]) if stance_mask[n] else float("nan")
-            sig[f"{a}.tau_meas"] = float(e.spring_torques[n])
+            sig[k_phase] = float(PHASE_CODES[self.contacts[s].phase])
+            sig[k_role] = 1.0 if s == prim else 0.0
+            sig[k_gx], sig[k_gy] = leg.grf_filtered.tolist()
+            sig[k_len] = leg.leg_length
+        meas = e.spring_torques.tolist()
+        for n, (k_star, k_meas) in enumerate(self._actuator_keys):
+            sig[k_star] = tau[n] if stance_mask[n] else float("nan")
+            sig[k_meas] = meas[n]
         return Command(cmd)
 
     def signals(self) -> dict[str, float]:
@@ -314,18 +332,21 @@ class RunningController:
         return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch])
 
     def _set_targets(self, targets, mask, side, L, phi):
+        """Write the side's segment targets (rows: angle, rate, acceleration) into ``targets`` (a
+        3 x 4 array or three lists of 4) and set its entries of ``mask``."""
         (Lv, Ld, Ldd), (pv, pd, pdd) = L, phi
-        Lc, pc, _, _ = apply_leg_limits(float(Lv), float(pv), self.params.swing, self.ls)
-        if Lc != float(Lv):  # held at a limit: no rate or acceleration into it
+        Lv, pv = float(Lv), float(pv)
+        Lc, pc, _, _ = apply_leg_limits(Lv, pv, self.params.swing, self.ls)
+        if Lc != Lv:  # held at a limit: no rate or acceleration into it
             Ld = Ldd = 0.0
-        if pc != float(pv):
+        if pc != pv:
             pd = pdd = 0.0
         (tf, tfd, tfdd), (tb, tbd, tbdd) = segment_trajectory(Lc, float(Ld), float(Ldd), pc, float(pd),
                                                               float(pdd), self.ls)
         i, j = _SEA[side]
-        targets[:, i] = (tf, tfd, tfdd)
-        targets[:, j] = (tb, tbd, tbdd)
-        mask[[i, j]] = True
+        targets[0][i], targets[1][i], targets[2][i] = tf, tfd, tfdd
+        targets[0][j], targets[1][j], targets[2][j] = tb, tbd, tbdd
+        mask[i] = mask[j] = True
 
     def _alpha(self, t_policy: float):
         """alpha*, its rate and acceleration at ``t_policy`` s after apex (hop: Raibert placement)."""
@@ -433,7 +454,7 @@ class RunningController:
         plan = self.plans.get(side)
         before_apex = (not math.isfinite(self.apex_time)) or t < self.apex_time
         if before_apex and plan is not None and t < plan.start + plan.duration:
-            (L, phi), (Ld, phid), (Ldd, phidd) = (np.asarray(x) for x in plan(t))
+            (L, phi), (Ld, phid), (Ldd, phidd) = plan.floats(t)
             return (L, Ld, Ldd), (phi, phid, phidd), self._alpha(0.0)[0]
         tp = t - self.apex_time if math.isfinite(self.apex_time) else 0.0
         a, ad, add = self._alpha(tp)

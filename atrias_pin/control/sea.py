@@ -97,8 +97,8 @@ class SeaTorqueLoop:
         spring torques ``measured`` (N m) and motor velocities (rad/s, for the friction
         compensation); ``load_acceleration``: desired segment accelerations (rad/s^2; None: 0);
         ``desired_rate`` dtau*/dt (N m/s) if known, else estimated."""
-        des = np.asarray(desired, dtype=float)
-        mea = np.asarray(measured, dtype=float)
+        des = np.array(desired, dtype=float)  # copies: the next tick's previous values
+        mea = np.array(measured, dtype=float)
         mv = np.asarray(motor_velocity, dtype=float)
         if self.previous is None:
             self.reset(des, mea)
@@ -106,20 +106,23 @@ class SeaTorqueLoop:
         inv = 1.0 / self.dt
         rate_m = self.rate_measured((mea - m_prev) * inv)
         rate_d = self.rate_desired((des - d_prev) * inv) if desired_rate is None else np.asarray(desired_rate, dtype=float)
-        self.previous = (des.copy(), mea.copy())
+        self.previous = (des, mea)
         sp = self.sp
         load = mea if sp.schedule_on == "measured" else des
         kp, kd = self.gains(load)
         u = des + kp * (des - mea) + kd * (rate_d - rate_m) + self.a * np.tanh(self.k * mv)
-        load_acc = np.zeros(4) if load_acceleration is None else np.asarray(load_acceleration, dtype=float)
-        if load_acceleration is not None:
+        if load_acceleration is None:
+            load_acc = np.zeros(4)
+        else:
+            load_acc = np.asarray(load_acceleration, dtype=float)
             u = u + sp.feedforward_gain * sp.motor_inertia * load_acc
         notched = self.notch(u)
         if sp.notch_when_unloaded:
             out = np.where(np.abs(mea) < sp.torque_threshold, notched, u)
         else:
             out = notched
-        out = np.clip(out, -self.torque_limit, self.torque_limit)
+        lim = self.torque_limit
+        out = np.minimum(np.maximum(out, -lim), lim)  # np.clip's values, without its overhead
         self.last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
                      "load_acceleration": load_acc, "command": out}
         return out

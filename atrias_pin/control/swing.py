@@ -42,17 +42,27 @@ def apply_leg_limits(leg_length: float, leg_angle: float, params: SwingParams,
     Returns (L, phi, theta_front, theta_back) in m and rad."""
     lo, hi = params.leg_length_limits
     L = min(max(float(leg_length), lo), hi)
-    alo, ahi = (math.radians(x) for x in params.leg_angle_deg)
+    alo, ahi, flo, fhi, blo, bhi = _limits_rad(params)
     phi = min(max(float(leg_angle), alo), ahi)
     half = math.acos(L / (2.0 * segment_length))
     tf, tb = phi - half, phi + half
-    flo, fhi = (math.radians(x) for x in params.front_deg)
-    blo, bhi = (math.radians(x) for x in params.back_deg)
     tf2, tb2 = min(max(tf, flo), fhi), min(max(tb, blo), bhi)
     if tf2 != tf or tb2 != tb:
         rho = tb2 - tf2
         L, phi = 2.0 * segment_length * math.cos(0.5 * rho), 0.5 * (tf2 + tb2)
     return L, phi, tf2, tb2
+
+
+_LIMITS_RAD: dict = {}
+
+
+def _limits_rad(params: SwingParams) -> tuple[float, ...]:
+    """(phi lo, hi, theta_f lo, hi, theta_b lo, hi) in rad from the degrees of ``params``."""
+    key = (tuple(params.leg_angle_deg), tuple(params.front_deg), tuple(params.back_deg))
+    r = _LIMITS_RAD.get(key)
+    if r is None:
+        r = _LIMITS_RAD[key] = tuple(math.radians(x) for x in key[0] + key[1] + key[2])
+    return r
 
 
 def virtual_leg_targets(alpha, rest_length: float, pitch: float, com_offset=None,
@@ -165,6 +175,21 @@ class CubicTrajectory:
         self.b = (3.0 * (p1 - p0) - (2.0 * v0 + v1) * T) / T**2
         self.a = (2.0 * (p0 - p1) + (v0 + v1) * T) / T**3
         self.p1, self.v1 = p1, v1
+        self._lists = None
+
+    def floats(self, time: float):
+        """:meth:`__call__` for a cubic of 2 entries, in floats (the same arithmetic):
+        ((p_0, p_1), (v_0, v_1), (a_0, a_1))."""
+        if self._lists is None:
+            self._lists = tuple(x.tolist() for x in (self.a, self.b, self.c, self.d, self.p1, self.v1))
+        (a0, a1), (b0, b1), (c0, c1), (d0, d1), p1, v1 = self._lists
+        t = float(time) - self.start
+        if t >= self.duration:
+            return tuple(p1), tuple(v1), (0.0, 0.0)
+        t = max(t, 0.0)
+        return ((((a0 * t + b0) * t + c0) * t + d0, ((a1 * t + b1) * t + c1) * t + d1),
+                ((3.0 * a0 * t + 2.0 * b0) * t + c0, (3.0 * a1 * t + 2.0 * b1) * t + c1),
+                (6.0 * a0 * t + 2.0 * b0, 6.0 * a1 * t + 2.0 * b1))
 
     def __call__(self, time: float):
         """(position, velocity, acceleration) at absolute ``time`` (s)."""
@@ -235,18 +260,19 @@ class SwingPD:
             target, target_rate, target_acceleration = self._reference(
                 np.asarray(target, dtype=float), np.asarray(target_rate, dtype=float),
                 np.asarray(target_acceleration, dtype=float), angle, rate, active)
-        u = self.raw(target, target_rate, target_acceleration, angle, rate)
-        out = np.zeros(4)
+        u = self.raw(target, target_rate, target_acceleration, angle, rate).tolist()
+        out = [0.0, 0.0, 0.0, 0.0]
         lim = self.torque_limit
+        act = [True] * 4 if active is None else [bool(a) for a in active]
+        was, notches = self.was_active, self.notches
         for i in range(4):
-            on = True if active is None else bool(active[i])
-            if on:
-                x = float(u[i])
-                if not self.was_active[i]:
-                    self.notches[i].reset(x)
-                out[i] = min(max(self.notches[i](x), -lim), lim)
-            self.was_active[i] = on
-        return out
+            if act[i]:
+                x = u[i]
+                if not was[i]:
+                    notches[i].reset(x)
+                out[i] = min(max(notches[i](x), -lim), lim)
+            was[i] = act[i]
+        return np.array(out)
 
     def _reference(self, target, target_rate, target_acceleration, angle, rate, active):
         """One control period of the reference model (semi-implicit Euler; omega_n dt ~ 0.03)."""
