@@ -24,35 +24,58 @@ class LowPass:
         self.a = np.array([1.0, (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0])
         self._coef = (*self.b.tolist(), *self.a[1:].tolist())  # b0, b1, b2, a1, a2 as floats
         self.x1 = self.x2 = self.y1 = self.y2 = None
-        self._scalar = False
+        # the state's form: "array" (numpy), "scalar" (floats) or "list" (a short vector as lists of
+        # floats: the same arithmetic per entry without numpy's per-call overhead)
+        self._form = "array"
+        self._n = 0
 
     def reset(self, value) -> None:
         """Start at steady state ``value``."""
         v = np.array(value, dtype=float)
-        if v.ndim == 0:  # a scalar filter keeps its state in floats (same arithmetic, less overhead)
-            self._scalar = True
+        if v.ndim == 0:
+            self._form = "scalar"
             self.x1 = self.x2 = self.y1 = self.y2 = float(v)
             return
-        self._scalar = False
+        if v.ndim == 1 and v.size <= _SHORT:
+            self._form, self._n = "list", v.size
+            lv = v.tolist()
+            self.x1, self.x2, self.y1, self.y2 = lv, lv, lv, lv
+            return
+        self._form = "array"
         self.x1, self.x2, self.y1, self.y2 = v.copy(), v.copy(), v.copy(), v.copy()
+
+    def _to_array_form(self) -> None:
+        self._form = "array"
+        self.x1, self.x2, self.y1, self.y2 = (np.array(z, dtype=float) for z in (self.x1, self.x2, self.y1, self.y2))
 
     def __call__(self, x):
         if self.x1 is None:
             self.reset(x)
         b0, b1, b2, a1, a2 = self._coef
-        if self._scalar and isinstance(x, float):
+        form = self._form
+        if form == "scalar" and isinstance(x, float):
             y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
             self.x2, self.x1 = self.x1, x
             self.y2, self.y1 = self.y1, y
             return np.float64(y)
+        if form == "list" and isinstance(x, np.ndarray) and x.shape == (self._n,):
+            xl = x.astype(float, copy=False).tolist()
+            y = [b0 * u + b1 * u1 + b2 * u2 - a1 * w1 - a2 * w2
+                 for u, u1, u2, w1, w2 in zip(xl, self.x1, self.x2, self.y1, self.y2)]
+            self.x2, self.x1 = self.x1, xl
+            self.y2, self.y1 = self.y1, y
+            return np.array(y)
+        if form != "array":  # another shape or type than the start's: numpy from here on
+            self._to_array_form()
         x = np.array(x, dtype=float)  # a copy: the filter's state
-        if self._scalar:  # an array after a scalar start: the array arithmetic from here on
-            self._scalar = False
-            self.x1, self.x2, self.y1, self.y2 = (np.array(z) for z in (self.x1, self.x2, self.y1, self.y2))
         y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
         self.x2, self.x1 = self.x1, x
         self.y2, self.y1 = self.y1, y
         return y.copy()
+
+
+#: Vectors up to this length keep a :class:`LowPass`'s state in lists of floats.
+_SHORT = 8
 
 
 class VelocityEstimator:
@@ -141,14 +164,35 @@ class MovingAverage:
         self.buffer = np.repeat(v[None, ...], self.samples, axis=0)
         self.total = v * self.samples
         self.index = 0
+        # a 1-D input of 2 keeps its running sum in floats (the same sums; the buffer stays numpy)
+        self._pair = v.shape == (2,)
+        self._rows = self.buffer.tolist() if self._pair else None
 
     def __call__(self, x):
-        xa = np.asarray(x, dtype=float)
         if self.buffer is None:
-            self.reset(xa)
+            self.reset(np.asarray(x, dtype=float))
+        i = self.index
+        if self._pair and isinstance(x, np.ndarray) and x.shape == (2,):
+            x0, x1 = x.tolist()
+            r = self._rows[i]
+            t0, t1 = self.total.tolist()
+            t0, t1 = t0 + (x0 - r[0]), t1 + (x1 - r[1])
+            self._rows[i] = [x0, x1]
+            self.buffer[i] = x
+            i += 1
+            if i == self.samples:
+                i = 0
+                t0, t1 = self.buffer.sum(axis=0).tolist()
+            self.total = np.array([t0, t1])
+            self.index = i
+            n = self.samples
+            return np.array([t0 / n, t1 / n])
+        xa = np.asarray(x, dtype=float)
         i = self.index
         self.total = self.total + (xa - self.buffer[i])
         self.buffer[i] = xa
+        if self._rows is not None:
+            self._rows[i] = xa.tolist()
         i += 1
         if i == self.samples:
             i = 0

@@ -185,6 +185,14 @@ class ShiftedPolicy(_BasePolicy):
         return f"ShiftedPolicy({self.policy!r}, offset={self.offset!r})"
 
 
+def _horner(c, x: float) -> float:
+    """numpy.polynomial.polynomial.polyval(x, c) for a float x (the same operations)."""
+    c0 = c[-1] + x * 0
+    for i in range(2, len(c) + 1):
+        c0 = c[-i] + c0 * x
+    return c0
+
+
 class PolynomialPolicy(_BasePolicy):
     """alpha(t) = p(t) for t < switch_time, then a constant final angle [rad].
 
@@ -229,7 +237,27 @@ class PolynomialPolicy(_BasePolicy):
     def _evaluate(self, t):
         return np.where(t < self.switch_time, self._p(t), self.final_angle)
 
+    def _scalar_coefficients(self):
+        """(p, p') coefficients (lowest power first) for the float evaluation of a scalar time, or
+        None where numpy's evaluation maps the argument (a domain other than the window)."""
+        sc = getattr(self, "_scalar_coef", False)
+        if sc is False:
+            identity = all(tuple(map(float, q.mapparms())) == (0.0, 1.0) for q in (self._p, self._dp))
+            sc = self._scalar_coef = ((self._p.coef.tolist(), self._dp.coef.tolist()) if identity else None)
+        return sc
+
+    def __call__(self, t):
+        if type(t) is float:  # numpy's Horner scheme (polyval), in floats
+            sc = self._scalar_coefficients()
+            if sc is not None:
+                return _horner(sc[0], t) if t < self.switch_time else self.final_angle
+        return super().__call__(t)
+
     def rate(self, t):
+        if type(t) is float:
+            sc = self._scalar_coefficients()
+            if sc is not None:
+                return _horner(sc[1], t) if t < self.switch_time else 0.0
         arr = np.asarray(t, dtype=float)
         out = np.where(arr < self.switch_time, self._dp(arr), 0.0)
         return float(out) if arr.ndim == 0 else out
