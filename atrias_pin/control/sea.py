@@ -70,6 +70,23 @@ class SeaTorqueLoop:
         self.previous = None
         self.last: dict[str, np.ndarray] = {}
 
+    def _notch(self, u: list) -> list:
+        """The notch (its state: arrays of 4) on the four commands ``u`` (floats), entry by entry."""
+        nt = self.notch
+        if nt.s1 is None or np.ndim(nt.s1) == 0:
+            return np.asarray(nt(np.array(u)), dtype=float).tolist()
+        b0, b1, b2 = nt.b
+        _, a1, a2 = nt.a
+        y = []
+        s1n, s2n = [], []
+        for x, s1, s2 in zip(u, nt.s1.tolist(), nt.s2.tolist()):
+            yi = b0 * x + s1
+            y.append(yi)
+            s1n.append(b1 * x - a1 * yi + s2)
+            s2n.append(b2 * x - a2 * yi)
+        nt.s1, nt.s2 = np.array(s1n), np.array(s2n)
+        return y
+
     def gains(self, measured_torque) -> tuple[np.ndarray, np.ndarray]:
         """(kp, kd (s)) scheduled on |tau_m| (N m): eq. (5) or the code's table."""
         m = np.abs(np.asarray(measured_torque, dtype=float))
@@ -110,19 +127,24 @@ class SeaTorqueLoop:
         sp = self.sp
         load = mea if sp.schedule_on == "measured" else des
         kp, kd = self.gains(load)
-        u = des + kp * (des - mea) + kd * (rate_d - rate_m) + self.a * np.tanh(self.k * mv)
+        friction = self.a * np.tanh(self.k * mv)
+        # the rest per SEA in floats (the same arithmetic as on the arrays)
+        dl, ml = des.tolist(), mea.tolist()
+        u = [d + p * (d - m) + k * (r_d - r_m) + f for d, m, p, k, r_d, r_m, f in
+             zip(dl, ml, kp.tolist(), kd.tolist(), rate_d.tolist(), rate_m.tolist(), friction.tolist())]
         if load_acceleration is None:
             load_acc = np.zeros(4)
         else:
             load_acc = np.asarray(load_acceleration, dtype=float)
-            u = u + sp.feedforward_gain * sp.motor_inertia * load_acc
-        notched = self.notch(u)
+            ff = sp.feedforward_gain * sp.motor_inertia
+            u = [x + ff * a for x, a in zip(u, load_acc.tolist())]
+        notched = self._notch(u)
+        lim, thr = self.torque_limit, sp.torque_threshold
         if sp.notch_when_unloaded:
-            out = np.where(np.abs(mea) < sp.torque_threshold, notched, u)
+            out = [y if abs(m) < thr else x for y, x, m in zip(notched, u, ml)]
         else:
             out = notched
-        lim = self.torque_limit
-        out = np.minimum(np.maximum(out, -lim), lim)  # np.clip's values, without its overhead
+        out = np.array([min(max(x, -lim), lim) for x in out])
         self.last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
                      "load_acceleration": load_acc, "command": out}
         return out
