@@ -211,3 +211,54 @@ def test_inverse_dynamics_against_the_full_constrained_model(robot, rng):
     pdd = np.array([qdd[robot.v_index[n]] for n in names])
     ydd = t.T @ pdd + t.Tdot_v
     np.testing.assert_allclose(ydd, sol.ydd, atol=1e-5)
+
+
+_TERM_FIELDS = ("M", "h", "J", "Jdot_v", "S", "y", "ydot", "T", "Tdot_v", "M_p", "h_p", "S_p", "J_p",
+                "Jdot_p_v")
+
+
+def _max_rel(a, b):
+    return max(float(np.max(np.abs(getattr(a, f) - getattr(b, f)) / np.maximum(np.abs(getattr(b, f)), 1.0)))
+               for f in _TERM_FIELDS)
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_stance_kernel_python_is_stance_terms(robot, rng, side):
+    """The controller's StanceKernel (Python backend: constants precomputed, T^-1 in closed form)
+    gives stance_terms' terms to round-off, also at configurations with the springs deflected."""
+    from atrias_pin.model.stance import StanceKernel, stance_terms
+
+    kernel = StanceKernel(robot, side, backend="python")
+    assert kernel.backend == "python"
+    for _ in range(20):
+        q = random_configuration(robot, rng)
+        v = full_velocity(robot, rng.normal(scale=0.5, size=13))
+        ref = stance_terms(robot, q, v, side)
+        got = kernel.terms(q, v)
+        assert _max_rel(got, ref) < 1e-12
+        assert got.side == side and got.p_joints == ref.p_joints
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_stance_kernel_compiled_matches_python(robot, rng, side):
+    """The compiled port of the kernel (atrias_pin.sim._plant_core.StanceCore) against its Python
+    reference: every term to 1e-10 relative (max(|x|, 1))."""
+    from conftest import require_compiled_core
+    from atrias_pin.model.stance import StanceKernel
+
+    require_compiled_core()
+    py = StanceKernel(robot, side, backend="python")
+    cc = StanceKernel(robot, side, backend="compiled")
+    assert cc.backend == "compiled"
+    for _ in range(50):
+        q = random_configuration(robot, rng)
+        v = full_velocity(robot, rng.normal(scale=0.5, size=13))
+        assert _max_rel(cc.terms(q, v), py.terms_python(q, v)) < 1e-10
+
+
+def test_stance_kernel_backend_checked(robot):
+    from atrias_pin.model.errors import ModelInputError
+    from atrias_pin.model.stance import StanceKernel
+
+    with pytest.raises(ModelInputError, match="unknown stance backend"):
+        StanceKernel(robot, "left", backend="fortran")

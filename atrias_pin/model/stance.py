@@ -160,6 +160,16 @@ def stance_terms(robot, q, v, side: str) -> StanceTerms:
                        joints)
 
 
+#: Backends of :class:`StanceKernel`: ``auto`` (compiled when the core is built), ``compiled``,
+#: ``python`` (the reference).
+STANCE_BACKENDS = ("auto", "compiled", "python")
+#: Environment variable with the default backend of ``StanceKernel(backend=None)``.
+STANCE_BACKEND_ENV = "ATRIAS_STANCE_BACKEND"
+_STANCE_LAYOUT = (("M", (5, 5)), ("h", (5,)), ("J", (2, 5)), ("Jdot_v", (2,)), ("S", (5, 2)), ("y", (5,)),
+                  ("ydot", (5,)), ("T", (5, 5)), ("Tdot_v", (5,)), ("M_p", (5, 5)), ("h_p", (5,)),
+                  ("S_p", (5, 2)), ("J_p", (2, 5)), ("Jdot_p_v", (2,)))
+
+
 class StanceKernel:
     """:func:`stance_terms` for one ``side`` with its constants precomputed, for a control loop.
 
@@ -168,11 +178,22 @@ class StanceKernel:
     the counterweight's force and the torque selection ``S_p`` built once; it runs on its own
     Pinocchio data. :meth:`terms` takes a full ``q`` and ``v`` (float64 arrays of nv, not checked)
     and returns the :class:`StanceTerms`.
+
+    ``backend``: ``"python"`` (:meth:`terms_python`, the reference), ``"compiled"`` (the C++ port
+    in the compiled core, ``atrias_pin.sim._plant_core.StanceCore``: the same terms to ~1e-14,
+    about 10 us instead of 60) or ``"auto"`` (compiled when the core is built, else Python);
+    None: ``$ATRIAS_STANCE_BACKEND`` or ``auto``. ``self.backend`` is the one in use.
     """
 
-    def __init__(self, robot, side: str):
+    def __init__(self, robot, side: str, backend: str | None = None):
         check_robot(robot)
         check_side(side)
+        import os
+
+        requested = backend if backend is not None else os.environ.get(STANCE_BACKEND_ENV, "auto")
+        if requested not in STANCE_BACKENDS:
+            raise ModelInputError(f"backend = {requested!r}: unknown stance backend; allowed: "
+                                  f"{list(STANCE_BACKENDS)}")
         self.side = side
         self.model = model = robot.model
         self.data = model.createData()
@@ -194,8 +215,36 @@ class StanceKernel:
         self.cw_fid = robot.counterweight_frame
         self.cw_weight = -robot.counterweight_mass * robot.gravity
         self.cw_zero = np.zeros(model.nv)
+        self._core = None
+        if requested != "python":
+            self._core = _compiled_stance_core(self, robot, side)
+            if self._core is None and requested == "compiled":
+                from ..sim.compiled import CompiledCoreUnavailable, unavailable_reason
+
+                raise CompiledCoreUnavailable(
+                    f"backend = 'compiled': the compiled core has no StanceCore "
+                    f"({unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
+        self.backend = "compiled" if self._core is not None else "python"
 
     def terms(self, q, v) -> StanceTerms:
+        """The :class:`StanceTerms` at full ``q`` and ``v`` (float64 arrays of nv, not checked)."""
+        core = self._core
+        if core is None:
+            return self.terms_python(q, v)
+        out = np.empty(144)
+        core.compute(q, v, out)
+        t = _new_terms()
+        d = t.__dict__
+        o = 0
+        for name, shape in _STANCE_LAYOUT:
+            n = shape[0] * shape[1] if len(shape) == 2 else shape[0]
+            d[name] = out[o:o + n].reshape(shape)
+            o += n
+        d["side"], d["p_joints"] = self.side, self.joints
+        return t
+
+    def terms_python(self, q, v) -> StanceTerms:
+        """:meth:`terms` in Python (the reference of the compiled port)."""
         model, data, A, AT = self.model, self.data, self.A, self.AT
         pdot = v[self.p_index]
         v_red = A @ pdot
@@ -262,6 +311,22 @@ class StanceKernel:
                           Tdot_v=Tdot_v, M_p=M_p, h_p=h_p, S_p=S_p, J_p=J_p, Jdot_p_v=Jdot_p_v,
                           p_joints=self.joints)
         return t
+
+
+def _compiled_stance_core(kernel: StanceKernel, robot, side: str):
+    """The compiled core's StanceCore for ``kernel``, or None without the core (or one built
+    before it had a StanceCore)."""
+    from ..sim import compiled
+
+    module = compiled._load()
+    if module is None or not hasattr(module, "StanceCore"):
+        return None
+    v_index = robot.v_index
+    return module.StanceCore(
+        robot.model.saveToString(), np.ascontiguousarray(kernel.A, dtype=float),
+        [int(i) for i in kernel.p_index], [v_index[f"{side}_thigh_front"], v_index[f"{side}_thigh_back"]],
+        int(kernel.fid), int(kernel.root), bool(kernel.cw), int(kernel.cw_fid), float(kernel.cw_weight),
+        kernel.R, kernel.ls, int(kernel.i_front), int(kernel.i_back), int(kernel.i_pitch))
 
 
 def _new_terms() -> StanceTerms:

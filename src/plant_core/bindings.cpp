@@ -2,6 +2,7 @@
 // force laws, for atrias_pin/sim/compiled.py (which is the only intended user: the arguments are
 // checked there, not here).
 #include "plant_core.hpp"
+#include "stance_core.hpp"
 
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
@@ -232,6 +233,32 @@ NB_MODULE(_plant_core, m)
   m.doc() = "Compiled plant core of atrias_pin (C++ port of atrias_pin.sim.plant.Plant.step; see "
             "atrias_pin/sim/compiled.py)";
   m.attr("PINOCCHIO_BUILT_AGAINST") = ATRIAS_PINOCCHIO_VERSION;
+
+  nb::class_<StanceCore>(m, "StanceCore")
+    .def(
+      "__init__",
+      [](StanceCore * self, const std::string & text, Mat2 A, std::array<int, 5> p_index,
+         std::array<int, 2> s_cols, int foot_frame, int root_joint, bool cw, int cw_frame,
+         double cw_weight, double R, double ls, int i_front, int i_back, int i_pitch) {
+        need(A.ndim() == 2 && A.shape(1) == 5, "A: nv x 5 expected");
+        new (self) StanceCore(text, A.data(), p_index.data(), s_cols.data(), foot_frame, root_joint, cw,
+                              cw_frame, cw_weight, R, ls, i_front, i_back, i_pitch);
+        need(static_cast<int>(A.shape(0)) == self->nv(), "A: nv rows expected");
+      },
+      "model_text"_a, "A"_a, "p_index"_a, "s_cols"_a, "foot_frame"_a, "root_joint"_a, "cw"_a,
+      "cw_frame"_a, "cw_weight"_a, "R"_a, "ls"_a, "i_front"_a, "i_back"_a, "i_pitch"_a)
+    .def_prop_ro("nv", &StanceCore::nv)
+    .def(
+      "compute",
+      [](StanceCore & c, Vec1 q, Vec1 v, Vec1 out) {
+        need(static_cast<int>(q.size()) == c.nv() && static_cast<int>(v.size()) == c.nv(),
+             "q, v: nv numbers expected");
+        need(out.size() == static_cast<size_t>(STANCE_OUT), "out: 144 numbers expected");
+        c.compute(q.data(), v.data(), out.data());
+      },
+      "q"_a, "v"_a, "out"_a,
+      "StanceKernel.terms into out: M (25), h (5), J (10), Jdot_v (2), S (10), y (5), ydot (5), T "
+      "(25), Tdot_v (5), M_p (25), h_p (5), S_p (10), J_p (10), Jdot_p_v (2), row-major.");
 
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)

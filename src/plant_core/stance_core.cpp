@@ -1,0 +1,234 @@
+// Eq. (4)'s terms in the stance coordinates y = [x, z, L, gamma, theta]: a line-by-line port of
+// atrias_pin.model.stance.StanceKernel.terms (read that, and stance_terms, first).
+#include "stance_core.hpp"
+
+#include <pinocchio/algorithm/center-of-mass.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/multibody.hpp>
+
+#include <cmath>
+
+namespace atrias_core
+{
+  void load_model(pinocchio::Model & model, const std::string & text); // model_io.cpp
+
+  using Mat = Eigen::MatrixXd;
+  using Vec = Eigen::VectorXd;
+  using Mat5 = Eigen::Matrix<double, 5, 5, Eigen::RowMajor>;
+  using Mat25 = Eigen::Matrix<double, 2, 5, Eigen::RowMajor>;
+  using Mat52 = Eigen::Matrix<double, 5, 2, Eigen::RowMajor>;
+  using Vec5 = Eigen::Matrix<double, 5, 1>;
+  using Vec2 = Eigen::Matrix<double, 2, 1>;
+  using Vec3 = Eigen::Vector3d;
+  using Mat3x = Eigen::Matrix<double, 3, Eigen::Dynamic>;
+  using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+  struct StanceCore::Impl
+  {
+    pinocchio::Model model;
+    pinocchio::Data data;
+    Mat A; // nv x 5
+    int p_index[5];
+    Mat52 S_p;
+    pinocchio::FrameIndex fid, cw_fid;
+    pinocchio::JointIndex root;
+    bool cw;
+    double cw_weight, R, ls;
+    int i_front, i_back, i_pitch;
+    Vec zero, v_red, nle;
+    Mat M_full;
+    Mat6x J6, Jcw;
+    Mat3x Jcom;
+  };
+
+  StanceCore::StanceCore(const std::string & model_text, const double * A, const int * p_index,
+                         const int * s_cols, int foot_frame, int root_joint, bool cw, int cw_frame,
+                         double cw_weight, double R, double ls, int i_front, int i_back, int i_pitch)
+  : impl_(new Impl)
+  {
+    Impl & d = *impl_;
+    load_model(d.model, model_text);
+    d.data = pinocchio::Data(d.model);
+    const int nv = d.model.nv;
+    d.A = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 5, Eigen::RowMajor>>(A, nv, 5);
+    for (int k = 0; k < 5; ++k)
+      d.p_index[k] = p_index[k];
+    for (int r = 0; r < 5; ++r)
+      for (int c = 0; c < 2; ++c)
+        d.S_p(r, c) = d.A(s_cols[c], r);
+    d.fid = static_cast<pinocchio::FrameIndex>(foot_frame);
+    d.root = static_cast<pinocchio::JointIndex>(root_joint);
+    d.cw = cw;
+    d.cw_fid = static_cast<pinocchio::FrameIndex>(cw_frame);
+    d.cw_weight = cw_weight;
+    d.R = R;
+    d.ls = ls;
+    d.i_front = i_front;
+    d.i_back = i_back;
+    d.i_pitch = i_pitch;
+    d.zero = Vec::Zero(nv);
+    d.v_red = Vec::Zero(nv);
+    d.nle = Vec::Zero(nv);
+    d.M_full = Mat::Zero(nv, nv);
+    d.J6 = Mat6x::Zero(6, nv);
+    d.Jcw = Mat6x::Zero(6, nv);
+    d.Jcom = Mat3x::Zero(3, nv);
+  }
+
+  StanceCore::~StanceCore() = default;
+
+  int StanceCore::nv() const
+  {
+    return impl_->model.nv;
+  }
+
+  namespace
+  {
+    // _sagittal_jacobian: rows (R grad) . (jac[:2] A) and jac[2] A
+    Mat25 sagittal_jacobian(double R, const Vec3 & p, const Eigen::Matrix<double, 3, 5> & ja)
+    {
+      const double px = p[0], py = p[1];
+      const double r2 = px * px + py * py;
+      Mat25 out;
+      out.row(0) = (R * (-py / r2)) * ja.row(0) + (R * (px / r2)) * ja.row(1);
+      out.row(1) = ja.row(2);
+      return out;
+    }
+
+    // _sagittal_acceleration
+    Vec2 sagittal_acceleration(double R, const Vec3 & p, const Vec3 & dp, const Vec3 & ddp)
+    {
+      const double px = p[0], py = p[1];
+      const double r2 = px * px + py * py;
+      const double gx = -py / r2, gy = px / r2;
+      const double r4 = r2 * r2;
+      const double hxx = 2.0 * px * py / r4;
+      const double hyy = -2.0 * px * py / r4;
+      const double hxy = (py * py - px * px) / r4;
+      const double vx = dp[0], vy = dp[1];
+      const double quad = (vx * hxx + vy * hxy) * vx + (vx * hxy + vy * hyy) * vy;
+      return Vec2(R * (gx * ddp[0] + gy * ddp[1] + quad), ddp[2]);
+    }
+  } // namespace
+
+  void StanceCore::compute(const double * q_in, const double * v_in, double * out)
+  {
+    Impl & d = *impl_;
+    const pinocchio::Model & model = d.model;
+    pinocchio::Data & data = d.data;
+    const int nv = model.nv;
+    Eigen::Map<const Vec> q(q_in, model.nq), v(v_in, nv);
+    const Mat & A = d.A;
+    Vec5 pdot;
+    for (int k = 0; k < 5; ++k)
+      pdot[k] = v[d.p_index[k]];
+    d.v_red.noalias() = A * pdot;
+    const double ls = d.ls, R = d.R;
+
+    pinocchio::crba(model, data, q);
+    d.M_full = data.M;
+    d.M_full.triangularView<Eigen::StrictlyLower>() = d.M_full.transpose().triangularView<Eigen::StrictlyLower>();
+    const Mat5 M_p = A.transpose() * d.M_full * A;
+    d.nle = pinocchio::nonLinearEffects(model, data, q, d.v_red);
+    if (d.cw)
+    {
+      d.Jcw.setZero();
+      pinocchio::computeFrameJacobian(model, data, q, d.cw_fid, pinocchio::LOCAL_WORLD_ALIGNED, d.Jcw);
+      d.nle -= d.Jcw.row(2).transpose() * d.cw_weight;
+    }
+    const Vec5 h_p = -(A.transpose() * d.nle);
+    const Mat52 & S_p = d.S_p;
+
+    // foot
+    pinocchio::forwardKinematics(model, data, q, d.v_red, d.zero);
+    pinocchio::updateFramePlacement(model, data, d.fid);
+    const Vec3 foot = data.oMf[d.fid].translation();
+    const Vec3 foot_v = pinocchio::getFrameVelocity(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
+    const Vec3 foot_a =
+      pinocchio::getFrameClassicalAcceleration(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
+    pinocchio::computeJointJacobians(model, data, q);
+    d.J6.setZero();
+    pinocchio::getFrameJacobian(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
+    const Eigen::Matrix<double, 3, 5> jfa = d.J6.topRows<3>() * A;
+    const Mat25 J_p = sagittal_jacobian(R, foot, jfa);
+    const Vec2 Jdot_p_v = sagittal_acceleration(R, foot, foot_v, foot_a);
+
+    // robot COM (torso subtree), world-aligned
+    pinocchio::centerOfMass(model, data, q, d.v_red, d.zero, true);
+    const pinocchio::SE3 & oMr = data.oMi[d.root];
+    const Vec3 com = oMr.act(data.com[d.root]);
+    const Vec3 vcom = oMr.rotation() * data.vcom[d.root];
+    const Vec3 acom = oMr.rotation() * data.acom[d.root];
+    d.Jcom.setZero();
+    pinocchio::jacobianSubtreeCenterOfMass(model, data, q, d.root, d.Jcom);
+    const Eigen::Matrix<double, 3, 5> jca = d.Jcom * A;
+    const Mat25 J_com = sagittal_jacobian(R, com, jca);
+    const Vec2 com_acc = sagittal_acceleration(R, com, vcom, acom);
+
+    const double tf = q[d.i_front], tb = q[d.i_back], theta = q[d.i_pitch];
+    const double dtf = pdot[3], dtb = pdot[4];
+    const double rho = tb - tf, rho_dot = dtb - dtf;
+    const double c_half = std::cos(rho / 2.0);
+    const double L = 2.0 * ls * c_half;
+    const double gamma = theta + 0.5 * (tf + tb);
+    const double dL = ls * std::sin(rho / 2.0);
+    Mat5 T = Mat5::Zero();
+    T.topRows<2>() = J_com;
+    T(2, 3) = dL;
+    T(2, 4) = -dL;
+    T(3, 2) = 1.0;
+    T(3, 3) = 0.5;
+    T(3, 4) = 0.5;
+    T(4, 2) = 1.0;
+    Vec5 Tdot_v;
+    Tdot_v << com_acc[0], com_acc[1], -0.5 * ls * c_half * rho_dot * rho_dot, 0.0, 0.0;
+    Vec5 y;
+    y << R * std::atan2(com[0], -com[1]), com[2], L, gamma, theta;
+    const Vec5 ydot = T * pdot;
+
+    // _inverse_T: [[P^-1, -P^-1 Q D^-1], [0, D^-1]]
+    const double p00 = J_com(0, 0), p01 = J_com(0, 1), q00 = J_com(0, 2), q01 = J_com(0, 3), q02 = J_com(0, 4);
+    const double p10 = J_com(1, 0), p11 = J_com(1, 1), q10 = J_com(1, 2), q11 = J_com(1, 3), q12 = J_com(1, 4);
+    const double det = p00 * p11 - p01 * p10;
+    const double i00 = p11 / det, i01 = -p01 / det, i10 = -p10 / det, i11 = p00 / det;
+    const double k = 0.5 / dL;
+    const double w00 = (q01 - q02) * k, w01 = q01 + q02, w02 = q00 - q01 - q02;
+    const double w10 = (q11 - q12) * k, w11 = q11 + q12, w12 = q10 - q11 - q12;
+    Mat5 Ti;
+    Ti << i00, i01, -(i00 * w00 + i01 * w10), -(i00 * w01 + i01 * w11), -(i00 * w02 + i01 * w12),
+      i10, i11, -(i10 * w00 + i11 * w10), -(i10 * w01 + i11 * w11), -(i10 * w02 + i11 * w12),
+      0.0, 0.0, 0.0, 0.0, 1.0,
+      0.0, 0.0, k, 1.0, -1.0,
+      0.0, 0.0, -k, 1.0, -1.0;
+    Mat5 M = Ti.transpose() * M_p * Ti;
+    const Mat5 Ms = 0.5 * (M + M.transpose());
+    const Vec5 h = Ti.transpose() * (h_p + M_p * (Ti * Tdot_v));
+    const Mat52 S = Ti.transpose() * S_p;
+    const Mat25 J = J_p * Ti;
+    const Vec2 Jdot_v = Jdot_p_v - J * Tdot_v;
+
+    double * o = out;
+    auto put = [&o](const double * src, int n) {
+      for (int i = 0; i < n; ++i)
+        *o++ = src[i];
+    };
+    put(Ms.data(), 25);
+    put(h.data(), 5);
+    put(J.data(), 10);
+    put(Jdot_v.data(), 2);
+    put(S.data(), 10);
+    put(y.data(), 5);
+    put(ydot.data(), 5);
+    put(T.data(), 25);
+    put(Tdot_v.data(), 5);
+    put(M_p.data(), 25);
+    put(h_p.data(), 5);
+    put(S_p.data(), 10);
+    put(J_p.data(), 10);
+    put(Jdot_p_v.data(), 2);
+  }
+} // namespace atrias_core

@@ -1,0 +1,37 @@
+// The stance terms of the paper's eq. (4) from the full model: a port of
+// atrias_pin.model.stance.StanceKernel.terms (itself atrias_pin.model.stance.stance_terms with its
+// constants precomputed), which stays the reference. Pinocchio only in stance_core.cpp.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <string>
+
+namespace atrias_core
+{
+  //: Number of doubles StanceCore::compute writes: M (25), h (5), J (10), Jdot_v (2), S (10),
+  //: y (5), ydot (5), T (25), Tdot_v (5), M_p (25), h_p (5), S_p (10), J_p (10), Jdot_p_v (2),
+  //: matrices row-major.
+  constexpr int STANCE_OUT = 144;
+
+  class StanceCore
+  {
+  public:
+    // A: nv x 5 reduction (row-major, nv * 5 numbers); p_index: the five stance joints' velocity
+    // indices; s_cols: the velocity indices of the side's front and back thigh; foot, root and
+    // counterweight frame / joint ids; cw_weight = -m_cw g (used when cw); R the travel radius, ls
+    // the segment length; i_front, i_back, i_pitch configuration indices.
+    StanceCore(const std::string & model_text, const double * A, const int * p_index, const int * s_cols,
+               int foot_frame, int root_joint, bool cw, int cw_frame, double cw_weight, double R,
+               double ls, int i_front, int i_back, int i_pitch);
+    ~StanceCore();
+    int nv() const;
+    // q, v: nq, nv; out: STANCE_OUT doubles
+    void compute(const double * q, const double * v, double * out);
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+  };
+} // namespace atrias_core
