@@ -275,3 +275,21 @@ def test_load_observer_rejects_a_bad_gain(robot):
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="gain"):
             LoadObserver(robot, [4, 5], 1e-3, bad)
+
+
+def test_compiled_kinematics_match_python(robot, rng, monkeypatch):
+    """The estimator's COM and feet kinematics in the compiled core (EstimatorCore) against the
+    Pinocchio-from-Python reference ($ATRIAS_CONTROL_BACKEND = python), at random states: 1e-10."""
+    from conftest import require_compiled_core
+
+    require_compiled_core()
+    compiled_est = StateEstimator(robot)
+    assert compiled_est._kinematics_core is not None
+    monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    python_est = StateEstimator(robot)
+    assert python_est._kinematics_core is None
+    for _ in range(20):
+        q = random_configuration(robot, rng)
+        v = full_velocity(robot, rng.normal(size=13))
+        a, b = np.array(compiled_est._kinematics(q, v)), np.array(python_est._kinematics(q, v))
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)

@@ -235,6 +235,10 @@ class StateEstimator:
         self.applied_torques: np.ndarray | None = None
         self.load_observer: LoadObserver | None = None
         self._com_angle: float | None = None  # the COM's unwrapped boom angle (rad)
+        # the kinematics (COM, feet) in the compiled core when it is built ($ATRIAS_CONTROL_BACKEND
+        # = python: Pinocchio from Python, the reference)
+        self._kinematics_core = _compiled_estimator_core(robot, self.root, self.foot_ids)
+        self._kinematics_out = np.empty(18)
 
     # ------------------------------------------------------------------------------ per tick
     def reset(self, measurement: Measurement, velocities=None) -> Estimate:
@@ -289,13 +293,9 @@ class StateEstimator:
         th, dth = pos_l[self.pitch_ch], vel_l[self.pitch_ch]
         e.torso_pitch, e.torso_pitch_rate = th, dth
         # COM of the torso subtree and the feet, from the model's kinematics (one pass)
-        model, data = self.model, self.data
-        pin.centerOfMass(model, data, q, v, True)
+        kin = self._kinematics(q, v)
+        cx, cy, cz, vcx, vcy, vcz = kin[:6]
         R = self.robot.travel_radius
-        # subtree COMs are expressed in their root joint's frame: rotate them to the world
-        oMr = data.oMi[self.root]
-        cx, cy, cz = oMr.act(data.com[self.root]).tolist()
-        vcx, vcy, vcz = (oMr.rotation @ data.vcom[self.root]).tolist()
         ang = float(np.arctan2(cx, -cy))  # numpy's atan2 (math.atan2 differs in the last bit)
         r2 = cx * cx + cy * cy
         # the boom angle atan2 wraps at +-pi (half a lap, 6.4 m): keep the COM's travel continuous
@@ -309,8 +309,7 @@ class StateEstimator:
         c_norm = math.hypot(cx, cy)
         ls = self.segment_length
         taus = e.spring_torques.tolist()
-        oMf = data.oMf
-        for side, (i_f, i_b), k_front in self._leg_layout:
+        for n, (side, (i_f, i_b), k_front) in enumerate(self._leg_layout):
             leg = e.legs[side]
             tf, tb = pos_l[i_f], pos_l[i_b]
             dtf, dtb = vel_l[i_f], vel_l[i_b]
@@ -332,10 +331,7 @@ class StateEstimator:
             sin_g, cos_g = math.sin(g), math.cos(g)
             leg.grf = np.array([-force * sin_g, -force * cos_g])
             leg.grf_statics = np.array(statics_grf(t_f, t_b, tf, tb, th, ls))
-            fid = self.foot_ids[side]
-            pin.updateFramePlacement(model, data, fid)
-            px, py, pz = oMf[fid].translation.tolist()
-            pvx, pvy, pvz = pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()
+            px, py, pz, pvx, pvy, pvz = kin[6 + 6 * n:12 + 6 * n]
             a2 = float(np.arctan2(px, -py))
             p2 = px * px + py * py
             a2 = ang + math.remainder(a2 - ang, 2.0 * math.pi)
@@ -349,6 +345,47 @@ class StateEstimator:
             lever = leg.lever = math.hypot(px, py) / c_norm
             leg.com_offset = np.array([com_x - (foot_x - L * (sin_g / lever)), cz - (pz - L * cos_g)])
         return e
+
+    def _kinematics(self, q: np.ndarray, v: np.ndarray) -> list:
+        """[COM (3), its velocity (3), per side its foot (3) and the foot's velocity (3)] in the
+        world frame (floats): the torso subtree's COM (subtree COMs are expressed in their root
+        joint's frame: rotated to the world) and the foot frames, LOCAL_WORLD_ALIGNED."""
+        core = self._kinematics_core
+        if core is not None:
+            out = self._kinematics_out
+            core.compute(q, v, out)
+            return out.tolist()
+        model, data = self.model, self.data
+        pin.centerOfMass(model, data, q, v, True)
+        oMr = data.oMi[self.root]
+        kin = oMr.act(data.com[self.root]).tolist() + (oMr.rotation @ data.vcom[self.root]).tolist()
+        for side in SIDES:
+            fid = self.foot_ids[side]
+            pin.updateFramePlacement(model, data, fid)
+            kin += data.oMf[fid].translation.tolist()
+            kin += pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()
+        return kin
+
+
+def _compiled_estimator_core(robot, root: int, foot_ids: dict):
+    """The compiled core's EstimatorCore, or None (no core, a core without it, or
+    ``$ATRIAS_CONTROL_BACKEND = python``)."""
+    from ..model.stance import control_backend
+
+    requested = control_backend(None)
+    if requested == "python":
+        return None
+    from ..sim import compiled
+
+    module = compiled._load()
+    if module is None or not hasattr(module, "EstimatorCore"):
+        if requested == "compiled":
+            raise compiled.CompiledCoreUnavailable(
+                "$ATRIAS_CONTROL_BACKEND = 'compiled': the compiled core has no EstimatorCore "
+                f"({compiled.unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
+        return None
+    return module.EstimatorCore(robot.model.saveToString(), int(root), int(foot_ids[SIDES[0]]),
+                                int(foot_ids[SIDES[1]]))
 
 
 @dataclass

@@ -163,8 +163,9 @@ def stance_terms(robot, q, v, side: str) -> StanceTerms:
 #: Backends of :class:`StanceKernel`: ``auto`` (compiled when the core is built), ``compiled``,
 #: ``python`` (the reference).
 STANCE_BACKENDS = ("auto", "compiled", "python")
-#: Environment variable with the default backend of ``StanceKernel(backend=None)``.
-STANCE_BACKEND_ENV = "ATRIAS_STANCE_BACKEND"
+#: Environment variable with the default backend of the controller's compiled kernels
+#: (``StanceKernel(backend=None)`` and the state estimator's kinematics): one of STANCE_BACKENDS.
+STANCE_BACKEND_ENV = "ATRIAS_CONTROL_BACKEND"
 _STANCE_LAYOUT = (("M", (5, 5)), ("h", (5,)), ("J", (2, 5)), ("Jdot_v", (2,)), ("S", (5, 2)), ("y", (5,)),
                   ("ydot", (5,)), ("T", (5, 5)), ("Tdot_v", (5,)), ("M_p", (5, 5)), ("h_p", (5,)),
                   ("S_p", (5, 2)), ("J_p", (2, 5)), ("Jdot_p_v", (2,)))
@@ -182,18 +183,13 @@ class StanceKernel:
     ``backend``: ``"python"`` (:meth:`terms_python`, the reference), ``"compiled"`` (the C++ port
     in the compiled core, ``atrias_pin.sim._plant_core.StanceCore``: the same terms to ~1e-14,
     about 10 us instead of 60) or ``"auto"`` (compiled when the core is built, else Python);
-    None: ``$ATRIAS_STANCE_BACKEND`` or ``auto``. ``self.backend`` is the one in use.
+    None: ``$ATRIAS_CONTROL_BACKEND`` or ``auto``. ``self.backend`` is the one in use.
     """
 
     def __init__(self, robot, side: str, backend: str | None = None):
         check_robot(robot)
         check_side(side)
-        import os
-
-        requested = backend if backend is not None else os.environ.get(STANCE_BACKEND_ENV, "auto")
-        if requested not in STANCE_BACKENDS:
-            raise ModelInputError(f"backend = {requested!r}: unknown stance backend; allowed: "
-                                  f"{list(STANCE_BACKENDS)}")
+        requested = control_backend(backend)
         self.side = side
         self.model = model = robot.model
         self.data = model.createData()
@@ -311,6 +307,18 @@ class StanceKernel:
                           Tdot_v=Tdot_v, M_p=M_p, h_p=h_p, S_p=S_p, J_p=J_p, Jdot_p_v=Jdot_p_v,
                           p_joints=self.joints)
         return t
+
+
+def control_backend(backend: str | None) -> str:
+    """The requested backend of a controller kernel: ``backend``, or ``$ATRIAS_CONTROL_BACKEND``
+    (default ``auto``), checked against :data:`STANCE_BACKENDS`."""
+    import os
+
+    requested = backend if backend is not None else os.environ.get(STANCE_BACKEND_ENV, "auto")
+    if requested not in STANCE_BACKENDS:
+        raise ModelInputError(f"backend = {requested!r}: unknown stance backend; allowed: "
+                              f"{list(STANCE_BACKENDS)}")
+    return requested
 
 
 def _compiled_stance_core(kernel: StanceKernel, robot, side: str):

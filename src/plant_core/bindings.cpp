@@ -260,6 +260,22 @@ NB_MODULE(_plant_core, m)
       "StanceKernel.terms into out: M (25), h (5), J (10), Jdot_v (2), S (10), y (5), ydot (5), T "
       "(25), Tdot_v (5), M_p (25), h_p (5), S_p (10), J_p (10), Jdot_p_v (2), row-major.");
 
+  nb::class_<EstimatorCore>(m, "EstimatorCore")
+    .def(nb::init<const std::string &, int, int, int>(), "model_text"_a, "root_joint"_a, "left_foot"_a,
+         "right_foot"_a)
+    .def_prop_ro("nv", &EstimatorCore::nv)
+    .def(
+      "compute",
+      [](EstimatorCore & c, Vec1 q, Vec1 v, Vec1 out) {
+        need(static_cast<int>(q.size()) == c.nv() && static_cast<int>(v.size()) == c.nv(),
+             "q, v: nv numbers expected");
+        need(out.size() == static_cast<size_t>(ESTIMATOR_OUT), "out: 18 numbers expected");
+        c.compute(q.data(), v.data(), out.data());
+      },
+      "q"_a, "v"_a, "out"_a,
+      "StateEstimator's kinematics into out: COM (3), its velocity (3), then per foot (left, right) "
+      "its position (3) and velocity (3), world-aligned.");
+
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
     .def(

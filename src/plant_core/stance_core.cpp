@@ -231,4 +231,51 @@ namespace atrias_core
     put(J_p.data(), 10);
     put(Jdot_p_v.data(), 2);
   }
+
+  struct EstimatorCore::Impl
+  {
+    pinocchio::Model model;
+    pinocchio::Data data;
+    pinocchio::JointIndex root;
+    pinocchio::FrameIndex feet[2];
+  };
+
+  EstimatorCore::EstimatorCore(const std::string & model_text, int root_joint, int left_foot, int right_foot)
+  : impl_(new Impl)
+  {
+    Impl & d = *impl_;
+    load_model(d.model, model_text);
+    d.data = pinocchio::Data(d.model);
+    d.root = static_cast<pinocchio::JointIndex>(root_joint);
+    d.feet[0] = static_cast<pinocchio::FrameIndex>(left_foot);
+    d.feet[1] = static_cast<pinocchio::FrameIndex>(right_foot);
+  }
+
+  EstimatorCore::~EstimatorCore() = default;
+
+  int EstimatorCore::nv() const
+  {
+    return impl_->model.nv;
+  }
+
+  void EstimatorCore::compute(const double * q_in, const double * v_in, double * out)
+  {
+    Impl & d = *impl_;
+    const pinocchio::Model & model = d.model;
+    pinocchio::Data & data = d.data;
+    Eigen::Map<const Vec> q(q_in, model.nq), v(v_in, model.nv);
+    // pin.centerOfMass(model, data, q, v, True): forward kinematics (q, v) and the subtree COMs
+    pinocchio::centerOfMass(model, data, q, v, true);
+    const pinocchio::SE3 & oMr = data.oMi[d.root];
+    Eigen::Map<Vec3> com(out), vcom(out + 3);
+    com = oMr.act(data.com[d.root]);
+    vcom = oMr.rotation() * data.vcom[d.root];
+    for (int s = 0; s < 2; ++s)
+    {
+      const pinocchio::FrameIndex fid = d.feet[s];
+      Eigen::Map<Vec3> p(out + 6 + 6 * s), pv(out + 9 + 6 * s);
+      p = pinocchio::updateFramePlacement(model, data, fid).translation();
+      pv = pinocchio::getFrameVelocity(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
+    }
+  }
 } // namespace atrias_core

@@ -34,4 +34,24 @@ namespace atrias_core
     struct Impl;
     std::unique_ptr<Impl> impl_;
   };
+
+  //: Number of doubles EstimatorCore::compute writes.
+  constexpr int ESTIMATOR_OUT = 18;
+
+  // The kinematics of atrias_pin.control.estimation.StateEstimator._compute: the torso subtree's
+  // COM and its velocity (world), and both feet's positions and velocities (LOCAL_WORLD_ALIGNED).
+  class EstimatorCore
+  {
+  public:
+    EstimatorCore(const std::string & model_text, int root_joint, int left_foot, int right_foot);
+    ~EstimatorCore();
+    int nv() const;
+    // q, v: nq, nv; out: com (3), vcom (3), left foot (3), its velocity (3), right foot (3), its
+    // velocity (3)
+    void compute(const double * q, const double * v, double * out);
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+  };
 } // namespace atrias_core
