@@ -39,6 +39,22 @@ import numpy as np
 
 from ..model.stance import stance_kkt
 
+try:  # LAPACK's dgesv without numpy.linalg's per-call checks (a 7 x 7 solve: ~1 us against ~4)
+    from scipy.linalg.lapack import dgesv as _dgesv
+except ImportError:  # pragma: no cover - scipy is a dependency
+    _dgesv = None
+
+
+def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``numpy.linalg.solve(A, b)`` for a small square float system (the same LAPACK routine,
+    dgesv, and the same LinAlgError for a singular A)."""
+    if _dgesv is not None:
+        _, _, x, info = _dgesv(A, b)
+        if info == 0:
+            return x
+    return np.linalg.solve(A, b)
+
+
 #: Names of the nine candidates of the closed form.
 CANDIDATES = ("interior", "edge f+", "edge f-", "edge b+", "edge b-",
               "vertex x1+", "vertex x1-", "vertex x2+", "vertex x2-")
@@ -184,6 +200,8 @@ class StanceQP:
         self.A = np.zeros((7, 9))
         self.b = np.zeros(7)
         self.g = np.zeros(9)
+        self._K = np.zeros((7, 7))
+        self._BF = np.zeros(7)
 
     def solve(self, terms, force_target, limit: float) -> QPSolution:
         """Solve for the stance ``terms`` (:class:`~atrias_pin.model.StanceTerms` or anything with
@@ -191,8 +209,8 @@ class StanceQP:
         ``limit`` s (N m)."""
         F = np.asarray(force_target, dtype=float).reshape(2)
         s = float(limit)
-        K, rhs0, B = stance_kkt(terms)
-        z = np.linalg.solve(K, rhs0 + B @ F)
+        K, rhs0, B = self._kkt(terms, F)
+        z = solve(K, rhs0 + B)
         tau_t = z[5:]
         x1t, x2t = float(self._e1 @ tau_t), float(self._e2 @ tau_t)
         A, b, g = self.A, self.b, self.g
@@ -218,8 +236,20 @@ class StanceQP:
             qp.solve()
         x = qp.results.x.copy()
         res = float(np.max(np.abs(A @ x - b)))
-        return QPSolution(x[:5], x[5:7], x[7:9], tau_t.copy(), F.copy(), qp.results.info.status.name,
-                          int(qp.results.info.iter), res)
+        info = qp.results.info
+        out = object.__new__(QPSolution)  # the frozen dataclass's __init__ costs microseconds
+        out.__dict__.update(ydd=x[:5], tau=x[5:7], force=x[7:9], tau_target=tau_t.copy(), force_target=F.copy(),
+                            status=info.status.name, iterations=int(info.iter), residual=res)
+        return out
+
+    def _kkt(self, terms, F):
+        """(K, rhs0, J^T F on the first five rows) of stance_kkt, K built in place."""
+        K, B = self._K, self._BF
+        K[:5, :5] = terms.M
+        K[:5, 5:] = -terms.S
+        K[5:, :5] = terms.J
+        B[:5] = terms.J.T @ F
+        return K, np.concatenate([terms.h, -terms.Jdot_v]), B
 
 
 __all__ = ["Distribution", "distribute_torques", "distribute_segment_torques", "QPSolution", "StanceQP",

@@ -75,7 +75,7 @@ class LowPass:
 
 
 #: Vectors up to this length keep a :class:`LowPass`'s state in lists of floats.
-_SHORT = 8
+_SHORT = 16
 
 
 class VelocityEstimator:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.stance import StanceKernel, stance_kkt, stance_terms
-from .distribution import StanceQP, _distribute, distribute_segment_torques
+from .distribution import StanceQP, _distribute, distribute_segment_torques, solve
 from .params import ControlParams, LumpedModelParams, StanceParams, load_control_params
 
 
@@ -235,7 +235,7 @@ class StanceController:
         # eq. (4) solved directly (solve_stance_inverse_dynamics also checks the condition number
         # with an SVD, ~50 us a tick; the leg-length limit keeps the stance leg off the straight-leg
         # singularity)
-        tau_star = np.linalg.solve(K, rhs)[5:]
+        tau_star = solve(K, rhs)[5:]
         dist = self.params.distribution
         tf, tb = tau_star.tolist()
         x1, x2, _, case = _distribute(0.5 * (tf + tb), 0.5 * (tf - tb), self.torque_limit,
@@ -249,7 +249,7 @@ class StanceController:
             A[:, :5] = K[:, :5]
             A[:5, 5:] = -J.T
             rhs0 = np.concatenate([terms.h, -terms.Jdot_v])
-            achieved = np.linalg.solve(A, rhs0 - K[:, 5:] @ tau)[5:]
+            achieved = solve(A, rhs0 - K[:, 5:] @ tau)[5:]
         return tau_star, tau, achieved, saturated
 
     def step(self, estimate, side: str, energy_error: float) -> StanceOutput:

@@ -237,6 +237,7 @@ class SwingPD:
         self.reference = np.zeros((2, 4))  # ideal sources: the reference model's angle and rate
         self.a = np.array([p.sea.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.b = np.array([p.sea.friction_offset[n] for n in SEA_ACTUATOR_NAMES])
+        self._a_list, self._b_list = self.a.tolist(), self.b.tolist()
         self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
         self.was_active = [False] * 4
         self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
@@ -254,13 +255,27 @@ class SwingPD:
         return (self.kp * (np.asarray(target, dtype=float) - angle) + self.kd * (td - rate)
                 + self.feedforward_inertia * np.asarray(target_acceleration, dtype=float) + friction)
 
+    def _raw_floats(self, target, target_rate, target_acceleration, angle, rate) -> list:
+        """:meth:`raw` for four SEAs, in floats (the same arithmetic)."""
+        t, td, tdd, a, r = (np.asarray(x, dtype=float).tolist()
+                            for x in (target, target_rate, target_acceleration, angle, rate))
+        kp, kd, ff = self.kp, self.kd, self.feedforward_inertia
+        if self.ideal:
+            return [kp * (ti - ai) + kd * (tdi - ri) + ff * tddi + 0.0
+                    for ti, tdi, tddi, ai, ri in zip(t, td, tdd, a, r)]
+        out = []
+        for ti, tdi, tddi, ai, ri, fa, fb in zip(t, td, tdd, a, r, self._a_list, self._b_list):
+            sign = 1.0 if tdi > 0.0 else (-1.0 if tdi < 0.0 else (0.0 if tdi == 0.0 else tdi))  # np.sign
+            out.append(kp * (ti - ai) + kd * (tdi - ri) + ff * tddi + (fa * sign + fb))
+        return out
+
     def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
         angle, rate = np.asarray(angle, dtype=float), np.asarray(rate, dtype=float)
         if self.ideal:
             target, target_rate, target_acceleration = self._reference(
                 np.asarray(target, dtype=float), np.asarray(target_rate, dtype=float),
                 np.asarray(target_acceleration, dtype=float), angle, rate, active)
-        u = self.raw(target, target_rate, target_acceleration, angle, rate).tolist()
+        u = self._raw_floats(target, target_rate, target_acceleration, angle, rate)
         out = [0.0, 0.0, 0.0, 0.0]
         lim = self.torque_limit
         act = [True] * 4 if active is None else [bool(a) for a in active]
