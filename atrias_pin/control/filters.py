@@ -44,6 +44,18 @@ class LowPass:
         self._form = "array"
         self.x1, self.x2, self.y1, self.y2 = v.copy(), v.copy(), v.copy(), v.copy()
 
+    def step_list(self, x: list) -> list:
+        """:meth:`__call__` on a list of floats (a filter started on a short vector of that length),
+        returning a list: the same arithmetic without numpy."""
+        if self._form != "list" or len(x) != self._n:
+            return np.asarray(self(np.array(x, dtype=float)), dtype=float).tolist()
+        b0, b1, b2, a1, a2 = self._coef
+        y = [b0 * u + b1 * u1 + b2 * u2 - a1 * w1 - a2 * w2
+             for u, u1, u2, w1, w2 in zip(x, self.x1, self.x2, self.y1, self.y2)]
+        self.x2, self.x1 = self.x1, list(x)
+        self.y2, self.y1 = self.y1, y
+        return list(y)
+
     def _to_array_form(self) -> None:
         self._form = "array"
         self.x1, self.x2, self.y1, self.y2 = (np.array(z, dtype=float) for z in (self.x1, self.x2, self.y1, self.y2))

@@ -61,6 +61,7 @@ class SeaTorqueLoop:
         sp = self.sp
         self.a = np.array([sp.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.k = np.array([sp.friction_sensitivity[n] for n in SEA_ACTUATOR_NAMES])
+        self._a_list, self._k_list = self.a.tolist(), self.k.tolist()
         f = p.filters
         self.rate_measured = LowPass(f.torque_rate_cutoff_hz, dt)
         self.rate_desired = LowPass(f.torque_rate_cutoff_hz, dt)
@@ -114,24 +115,33 @@ class SeaTorqueLoop:
         spring torques ``measured`` (N m) and motor velocities (rad/s, for the friction
         compensation); ``load_acceleration``: desired segment accelerations (rad/s^2; None: 0);
         ``desired_rate`` dtau*/dt (N m/s) if known, else estimated."""
-        des = np.array(desired, dtype=float)  # copies: the next tick's previous values
-        mea = np.array(measured, dtype=float)
-        mv = np.asarray(motor_velocity, dtype=float)
         if self.previous is None:
-            self.reset(des, mea)
-        d_prev, m_prev = self.previous
+            self.reset(np.array(desired, dtype=float), np.array(measured, dtype=float))
+        # per SEA in floats: the arithmetic of the array form, with math.exp / math.tanh
+        dl = np.asarray(desired, dtype=float).tolist()
+        ml = np.asarray(measured, dtype=float).tolist()
+        mvl = np.asarray(motor_velocity, dtype=float).tolist()
+        d_prev, m_prev = (x.tolist() for x in self.previous)
         inv = 1.0 / self.dt
-        rate_m = self.rate_measured((mea - m_prev) * inv)
-        rate_d = self.rate_desired((des - d_prev) * inv) if desired_rate is None else np.asarray(desired_rate, dtype=float)
-        self.previous = (des, mea)
+        rate_m = self.rate_measured.step_list([(m - mp) * inv for m, mp in zip(ml, m_prev)])
+        if desired_rate is None:
+            rate_d = self.rate_desired.step_list([(d - dp) * inv for d, dp in zip(dl, d_prev)])
+        else:
+            rate_d = np.asarray(desired_rate, dtype=float).tolist()
+        self.previous = (np.array(dl), np.array(ml))
         sp = self.sp
-        load = mea if sp.schedule_on == "measured" else des
-        kp, kd = self.gains(load)
-        friction = self.a * np.tanh(self.k * mv)
-        # the rest per SEA in floats (the same arithmetic as on the arrays)
-        dl, ml = des.tolist(), mea.tolist()
-        u = [d + p * (d - m) + k * (r_d - r_m) + f for d, m, p, k, r_d, r_m, f in
-             zip(dl, ml, kp.tolist(), kd.tolist(), rate_d.tolist(), rate_m.tolist(), friction.tolist())]
+        load = ml if sp.schedule_on == "measured" else dl
+        if sp.schedule == "logistic":
+            # gains(): 1 / (1 + exp(tau_th - |tau|)), the exponent capped at 700
+            thr, kp_max, kd_min, kd_span = sp.torque_threshold, sp.kp_max, sp.kd_min, sp.kd_max - sp.kd_min
+            sched = [1.0 / (1.0 + math.exp(min(thr - abs(x), 700.0))) for x in load]
+            kp = [kp_max * x for x in sched]
+            kd = [kd_min + kd_span * x for x in sched]
+        else:
+            kp, kd = (g.tolist() for g in self.gains(np.array(load)))
+        u = [d + p * (d - m) + k * (r_d - r_m) + fa * math.tanh(fk * w)
+             for d, m, p, k, r_d, r_m, fa, fk, w in zip(dl, ml, kp, kd, rate_d, rate_m, self._a_list,
+                                                        self._k_list, mvl)]
         if load_acceleration is None:
             load_acc = np.zeros(4)
         else:
@@ -145,6 +155,7 @@ class SeaTorqueLoop:
         else:
             out = notched
         out = np.array([min(max(x, -lim), lim) for x in out])
+        kp, kd, rate_m, rate_d = np.array(kp), np.array(kd), np.array(rate_m), np.array(rate_d)
         self.last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
                      "load_acceleration": load_acc, "command": out}
         return out
