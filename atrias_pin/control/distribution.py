@@ -202,6 +202,8 @@ class StanceQP:
         self.g = np.zeros(9)
         self._K = np.zeros((7, 7))
         self._BF = np.zeros(7)
+        self._e_lists = (e1.tolist(), e2.tolist())
+        self._bounds = None  # (limit, lower, upper) of the inequalities
 
     def solve(self, terms, force_target, limit: float) -> QPSolution:
         """Solve for the stance ``terms`` (:class:`~atrias_pin.model.StanceTerms` or anything with
@@ -220,9 +222,14 @@ class StanceQP:
         A[5:, :5] = terms.J
         b[:5] = terms.h
         b[5:] = -terms.Jdot_v
-        g[:] = 0.0
-        g[5:7] = -2.0 * (self.hip_weight * x1t * self._e1 + self.leg_force_weight * x2t * self._e2)
-        lo, up = np.array([-s, -s]), np.array([s, s])
+        # g[5:7] = -2 (lambda1 x1* e1 + lambda2 x2* e2), in floats (the same operations)
+        c1, c2 = self.hip_weight * x1t, self.leg_force_weight * x2t
+        (e10, e11), (e20, e21) = self._e_lists
+        g[5] = -2.0 * (c1 * e10 + c2 * e20)
+        g[6] = -2.0 * (c1 * e11 + c2 * e21)
+        if self._bounds is None or self._bounds[0] != s:
+            self._bounds = (s, np.array([-s, -s]), np.array([s, s]))
+        _, lo, up = self._bounds
         qp = self.qp
         if not self.initialized:
             # the first solve starts from the equality-constrained guess: ProxSuite 0.8 crashes
@@ -235,7 +242,7 @@ class StanceQP:
             qp.update(g=g, A=A, b=b, l=lo, u=up, update_preconditioner=self.update_preconditioner)
             qp.solve()
         x = qp.results.x.copy()
-        res = float(np.max(np.abs(A @ x - b)))
+        res = float(np.abs(A @ x - b).max())
         info = qp.results.info
         out = object.__new__(QPSolution)  # the frozen dataclass's __init__ costs microseconds
         out.__dict__.update(ydd=x[:5], tau=x[5:7], force=x[7:9], tau_target=tau_t.copy(), force_target=F.copy(),

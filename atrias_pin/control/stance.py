@@ -220,7 +220,7 @@ class StanceController:
         """Step 5: (unconstrained tau, distributed tau, achieved GRF, saturated) for GRF* ``grf``."""
         if self.qp is not None:
             r = self.qp.solve(terms, grf, self.torque_limit)
-            saturated = bool(np.max(np.abs(r.tau)) >= self.torque_limit * (1 - 1e-9))
+            saturated = bool(np.abs(r.tau).max() >= self.torque_limit * (1 - 1e-9))
             return r.tau_target, r.tau, r.force, saturated
         # K z = rhs0 + B F (stance_kkt: K = [[M, -S], [J, 0]], rhs0 = [h; -Jdot ydot],
         # B = [J^T; 0]), built in place
