@@ -160,10 +160,12 @@ class LoadObserver:
         self.dt, self.gain = float(dt), float(gain)
         self.residual = np.zeros(len(rows))
         self._integral = self._M = None
+        self._lower = np.tril_indices(self.model.nv, -1)
 
     def _terms(self, q, v):
-        m = pin.crba(self.model, self.data, q)
-        m = np.triu(m) + np.triu(m, 1).T
+        m = pin.crba(self.model, self.data, q).copy()
+        lower = self._lower
+        m[lower] = m.T[lower]  # = np.triu(m) + np.triu(m, 1).T
         M = self.Ar @ m @ self.A
         h = self.Ar @ pin.nonLinearEffects(self.model, self.data, q, self.A @ v)
         return M, h
