@@ -113,11 +113,12 @@ def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, 
     a = np.array([alpha - step, alpha, alpha + step])
     phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius,
                                  lever)
-    dL, dphi = (L[2] - L[0]) / (2 * step), (phi[2] - phi[0]) / (2 * step)
-    ddL = (L[2] - 2 * L[1] + L[0]) / step**2
-    ddphi = (phi[2] - 2 * phi[1] + phi[0]) / step**2
-    Lt = (float(L[1]), dL * alpha_rate, ddL * alpha_rate**2 + dL * alpha_acceleration)
-    pt = (float(phi[1]), dphi * alpha_rate, ddphi * alpha_rate**2 + dphi * alpha_acceleration)
+    (L0, L1, L2), (p0, p1, p2) = L.tolist(), phi.tolist()  # floats: numpy's scalar arithmetic, faster
+    dL, dphi = (L2 - L0) / (2 * step), (p2 - p0) / (2 * step)
+    ddL = (L2 - 2 * L1 + L0) / step**2
+    ddphi = (p2 - 2 * p1 + p0) / step**2
+    Lt = (L1, dL * alpha_rate, ddL * alpha_rate**2 + dL * alpha_acceleration)
+    pt = (p1, dphi * alpha_rate, ddphi * alpha_rate**2 + dphi * alpha_acceleration)
     return Lt, pt
 
 
