@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from atrias_pin.control.params import load_control_params
 from atrias_pin.control.running import RunningController
 from atrias_pin.interface import ACTUATORS, Command, Controller, Measurement
 from atrias_pin.model import independent_coordinates, standing_configuration
@@ -97,22 +98,28 @@ def test_runs_on_flat_ground_at_300_nm(flat_run):
 
 
 def test_contact_detection_against_the_plant(hop_run):
-    """Every touchdown the controller detects (flight -> touchdown) follows a true touchdown of that
-    foot by 0-40 ms (the 95 Hz GRF filter and the 0.2 W threshold; measured 5-12 ms after the first),
-    and every take-off it detects precedes a true take-off by 0-40 ms (it fires when the estimated
-    load drops below 0.2 W = 118 N: measured 17-22 ms early)."""
+    """Every touchdown the controller detects (flight -> touchdown) comes 0-40 ms after the foot's
+    true GRF rose through the same 0.2 W threshold (118 N; the 95 Hz GRF filter: measured 5-12 ms
+    after the first contact), with the foot on the ground; and every take-off it detects precedes a
+    true take-off by 0-40 ms (it fires when the estimated load drops below 0.2 W: measured 17-22 ms
+    early). A touchdown whose load falls back under 0.2 W before reaching 0.5 W returns to swing
+    (Fig. 8's scuffing branch) while the foot may stay down, so the truth compared against is the
+    threshold crossing, not the first contact."""
     r, log, events = hop_run
     t = log.time.values
+    threshold = 0.2 * load_control_params().contact.body_weight
     n_checked = 0
     for side in ("left", "right"):
         ph = log[f"ctrl.{side}.phase"].values
+        fz = log[f"grf.{side}.z"].values
         td = t[1:][(ph[:-1] == 0) & (ph[1:] == 1)]
         to = t[1:][(ph[:-1] != 5) & (ph[1:] == 5)]
-        true_td = events[(events.side == side) & (events.event == "touchdown")].time.values
+        rises = t[1:][(fz[:-1] < threshold) & (fz[1:] >= threshold)]
         true_to = events[(events.side == side) & (events.event == "takeoff")].time.values
         for x in td[td > 0.1]:
-            before = true_td[true_td <= x + 1e-9]
+            before = rises[rises <= x + 1e-9]
             assert len(before) and 0.0 <= x - before.max() <= 0.040, (side, x)
+            assert fz[np.searchsorted(t, x)] > 0.0, (side, x)
             n_checked += 1
         for x in to:
             after = true_to[true_to >= x - 1e-9]

@@ -10,9 +10,9 @@ from scipy.integrate import solve_ivp
 
 from atrias_pin.control.estimation import StateEstimator
 from atrias_pin.control.params import load_control_params
-from atrias_pin.control.stance import (StanceController, friction_cone, modulated_stiffness, rotate,
-                                       rotation_sine, trunk_acceleration, virtual_leg_rate,
-                                       virtual_spring_grf)
+from atrias_pin.control.stance import (LumpedStanceTerms, StanceController, friction_cone,
+                                       modulated_stiffness, rotate, rotation_sine, segment_accelerations,
+                                       trunk_acceleration, virtual_leg_rate, virtual_spring_grf)
 from atrias_pin.interface import Measurement
 from atrias_pin.model import (full_velocity, independent_coordinates, random_configuration,
                               solve_stance_inverse_dynamics, stance_terms, standing_configuration,
@@ -138,13 +138,13 @@ def test_rotation_clip_and_friction_cone():
 
 
 # ------------------------------------------------------------------- the full model, constrained
-def _foot_constraint_force(robot, q, v, side, tau_segments):
+def _foot_constraint_force(robot, q, v, side, tau_segments, accelerations=False):
     """Independent check of eq. (4): the full 17-DOF model with the segment torques applied as
     ideal joint torques, the loop closures, the held joints (everything but the five stance joints,
     as eq. (4) assumes) and the foot's sagittal position as constraints; a KKT solve gives the
     accelerations and the constraint forces. Returns the foot's constraint force in the sagittal
-    frame (N), i.e. the GRF those torques produce. Constraint drifts by central differences of
-    C(q) v along v (step 1e-6)."""
+    frame (N), i.e. the GRF those torques produce (and, with ``accelerations``, the full joint
+    accelerations too). Constraint drifts by central differences of C(q) v along v (step 1e-6)."""
     names = stance_joints(side)
     held = [robot.v_index[n] for n in robot.independent_joints if n not in names]
     fid = robot.frame_id[f"{side}_foot"]
@@ -176,16 +176,20 @@ def _foot_constraint_force(robot, q, v, side, tau_segments):
     tau[robot.v_index[f"{side}_thigh_back"]] = tau_segments[1]
     kkt = np.block([[m, C.T], [C, np.zeros((nc, nc))]])
     sol = np.linalg.solve(kkt, np.concatenate([tau - nonlinear_effects(robot, q, v), -drift]))
-    return -sol[-2:]  # M qdd + nle = tau - C^T lambda: the force on the foot is -lambda
+    # M qdd + nle = tau - C^T lambda: the force on the foot is -lambda
+    return (-sol[-2:], sol[:robot.model.nv]) if accelerations else -sol[-2:]
 
 
 @pytest.mark.parametrize("solver", ["kkt", "qp"])
 def test_stance_torques_produce_the_grf_on_the_full_model(robot, rng, solver):
     """The stance controller's torques, applied to the full model with the foot held, produce the
     GRF it asked for: GRF* when the torques are within the limit, and otherwise the GRF its
-    distribution reports (eq. (4) solved for F at the limited torques). Both are direct linear
-    solves; the drift's central differences leave ~1e-9: tolerance 1e-6 N on forces of ~1000 N.
-    Random closure-consistent states with the five stance joints moving."""
+    distribution reports (eq. (4) solved for F at the limited torques), and the segment
+    accelerations it reports (``segment_accelerations``: eq. (4)'s ydd mapped to the two segment
+    joints, the load accelerations of the SEAs' feed-forward). All are direct linear solves; the
+    drift's central differences leave ~1e-9: tolerance 1e-6 N on forces of ~1000 N and 1e-5 rad/s^2
+    on accelerations of 1-100 rad/s^2. Random closure-consistent states with the five stance joints
+    moving."""
     sc = StanceController(robot, P.with_(distribution={"solver": solver}), torque_limit=250.0)
     seen = set()
     for i in range(8):
@@ -195,15 +199,39 @@ def test_stance_torques_produce_the_grf_on_the_full_model(robot, rng, solver):
         v = reduction_matrix(robot, side) @ np.array([v[robot.v_index[n]] for n in stance_joints(side)])
         t = stance_terms(robot, q, v, side)
         F = np.array([rng.normal(scale=80), rng.uniform(200, 1400)])
-        tau_star, tau, achieved, sat = sc.torques(t, F)
+        tau_star, tau, achieved, sat, ydd = sc.torques(t, F)
         seen.add(sat)
-        force = _foot_constraint_force(robot, q, v, side, tau)
+        force, qdd = _foot_constraint_force(robot, q, v, side, tau, accelerations=True)
         np.testing.assert_allclose(force, achieved, atol=1e-6)
+        seg = [qdd[robot.v_index[f"{side}_thigh_{part}"]] for part in ("front", "back")]
+        np.testing.assert_allclose(segment_accelerations(t, ydd), seg, atol=1e-5)
+        assert np.max(np.abs(seg)) > 1.0  # the check is not on a leg at rest
         if not sat:
             np.testing.assert_allclose(force, F, atol=1e-6)
         else:
             assert np.max(np.abs(tau)) == pytest.approx(250.0, rel=1e-9)
     assert seen == {True, False}
+
+
+def test_segment_accelerations_of_the_lumped_coordinates_by_finite_differences(rng):
+    """Lumped model, y = [x, y, L, gamma, theta]: the segment angles theta_f,b = (gamma - theta) -+
+    acos(L / 2 l_s) along y(t) = y + ydot t + ydd t^2 / 2, second central difference with step 1e-4
+    (truncation ~1e-7, round-off ~1e-8 on angles of ~3 rad): tolerance 1e-5 rad/s^2."""
+    ls = 0.5
+
+    def angles(y):
+        half = math.acos(y[2] / (2 * ls))
+        phi = y[3] - y[4]
+        return np.array([phi - half, phi + half])
+
+    for _ in range(20):
+        y = np.array([0.0, 1.0, rng.uniform(0.6, 0.95), rng.uniform(1.2, 1.9), rng.uniform(-0.3, 0.3)])
+        yd, ydd = rng.normal(scale=[1, 1, 0.8, 2, 1]), rng.normal(scale=[5, 5, 20, 40, 20])
+        terms = LumpedStanceTerms(np.eye(5), np.zeros(5), np.zeros((2, 5)), np.zeros(2), np.zeros((5, 2)), y, yd)
+        h = 1e-4
+        at = lambda t: angles(y + yd * t + 0.5 * ydd * t * t)  # noqa: E731
+        fd = (at(h) - 2 * at(0.0) + at(-h)) / h**2
+        np.testing.assert_allclose(segment_accelerations(terms, ydd, ls), fd, atol=1e-5)
 
 
 def test_lumped_model_close_to_the_full_model(robot, single_stance):

@@ -350,7 +350,10 @@ class SeaControlParams(_Table):
     offsets ``friction_offset`` b (N m) used by the swing position loop; ``notch_when_unloaded``;
     ``kd_min`` (s): a floor of the scheduled kd (0: eq. 5 as printed); ``schedule_on``: the torque
     the gains are scheduled on, ``"measured"`` |tau_m| (eq. 5) or ``"desired"`` |tau*| (ours: the
-    touchdown impact then does not switch the high gains on).
+    touchdown impact then does not switch the high gains on); ``stance_feedforward``: the load
+    acceleration of the stance SEAs' feed-forward, ``"desired"`` (Fig. 5: eq. (4)'s segment
+    accelerations, :func:`atrias_pin.control.stance.segment_accelerations`) or ``"none"`` (CTRL-0315's
+    active loop, which has no such term).
     """
 
     kp_max: float = _nonneg()
@@ -368,6 +371,7 @@ class SeaControlParams(_Table):
     friction_offset: Mapping[str, float] = _per_sea()
     notch_when_unloaded: bool = True
     schedule_on: str = _choice("measured", "desired")
+    stance_feedforward: str = _choice("desired", "none")
     _table = "control.sea"
 
     def _check(self) -> None:

@@ -227,6 +227,7 @@ class RunningController:
         swing_mask = np.zeros(4, dtype=bool)
         alpha_star = float("nan")
         out = None
+        load_acc = None  # the stance SEAs' load accelerations (Fig. 5 feed-forward)
         # --- primary leg
         if self.contacts[prim].in_stance:
             out = self.stance.step(e, prim, dE)
@@ -238,6 +239,9 @@ class RunningController:
             i, j = _SEA[prim]
             tau[i], tau[j] = out.tau
             stance_mask[[i, j]] = True
+            if self.params.sea.stance_feedforward == "desired":  # Fig. 5: the rotors follow their segments
+                load_acc = np.zeros(4)
+                load_acc[i], load_acc[j] = out.segment_accelerations
             self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
         else:
             self.prepare_plan = None
@@ -261,7 +265,7 @@ class RunningController:
             else self.estimator.motor_ch
         u_swing = self.swing_pd.step(swing_targets[0], swing_targets[1], swing_targets[2], pos[fb], vel[fb],
                                      swing_mask)
-        u_stance = self._sea_command(tau, e, stance_mask)
+        u_stance = self._sea_command(tau, e, stance_mask, load_acc)
         cmd[:4] = np.where(stance_mask, u_stance, u_swing)
         lat = self.params.lateral
         lo, hi = (math.radians(x) for x in lat.target_limits_deg)
@@ -307,11 +311,12 @@ class RunningController:
         return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers
-    def _sea_command(self, desired, e, mask) -> np.ndarray:
+    def _sea_command(self, desired, e, mask, load_acceleration=None) -> np.ndarray:
         if self.actuators == "ideal":
             return np.clip(desired, -self.torque_limit, self.torque_limit)
         des = np.where(mask, desired, e.spring_torques)
-        return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch])
+        return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch],
+                             load_acceleration=load_acceleration)
 
     def _set_targets(self, targets, mask, side, L, phi):
         (Lv, Ld, Ldd), (pv, pd, pdd) = L, phi

@@ -23,6 +23,10 @@ point of the model's foot sphere, the COM the robot's):
    at the configuration and velocity built from the encoders) or from the authors' lumped model
    (:func:`lumped_stance_terms`), then the torque distribution under the limit
    (:mod:`atrias_pin.control.distribution`: the nine-case closed form or one QP).
+6. The segment accelerations of that solution (:func:`segment_accelerations`): eq. (4)'s ydd with
+   the distributed torques, in the two segment joints (relative to the trunk, as the encoders
+   measure them). They are the load accelerations of Fig. 5's feed-forward K_ff I_m thetadd_l: the
+   SEA's rotor has to follow its segment.
 """
 
 from __future__ import annotations
@@ -145,6 +149,30 @@ def lumped_stance_terms(params: LumpedModelParams, com, com_velocity, leg_length
     return LumpedStanceTerms(M, h, J, Jdot_v, S, y, ydot)
 
 
+def segment_accelerations(terms, ydd, segment_length: float = 0.5) -> np.ndarray:
+    """The stance leg's segment accelerations (front, back; rad/s^2, the segment joints relative to
+    the trunk) for eq. (4)'s accelerations ``ydd`` (5) in the coordinates of ``terms``.
+
+    Full model (:class:`atrias_pin.model.StanceTerms`): y = T p + (drift), so
+    pdd = T^-1 (ydd - Tdot pdot) and the segments are p[3], p[4] (``stance_joints``). Lumped model
+    (:class:`LumpedStanceTerms`, y = [x, y, L, gamma, theta]): the hip angle phi = gamma - theta and
+    the splay rho = 2 acos(L / 2 l_s) give theta_f,b = phi -+ rho / 2, with
+    Ldd = -l_s sin(rho/2) rhodd - (l_s / 2) cos(rho/2) rhodot^2."""
+    ydd = np.asarray(ydd, dtype=float)
+    T = getattr(terms, "T", None)
+    if T is not None:
+        pdd = np.linalg.solve(T, ydd - terms.Tdot_v)
+        return np.array([pdd[3], pdd[4]])
+    L, Ld = float(terms.y[2]), float(terms.ydot[2])
+    ls = float(segment_length)
+    half = math.acos(min(max(L / (2.0 * ls), -1.0), 1.0))
+    s_, c_ = math.sin(half), math.cos(half)
+    rho_d = -Ld / (ls * s_)
+    rho_dd = -(float(ydd[2]) + 0.5 * ls * c_ * rho_d * rho_d) / (ls * s_)
+    phi_dd = float(ydd[3]) - float(ydd[4])
+    return np.array([phi_dd - 0.5 * rho_dd, phi_dd + 0.5 * rho_dd])
+
+
 # --------------------------------------------------------------------------------- the controller
 @dataclass
 class StanceOutput:
@@ -152,7 +180,9 @@ class StanceOutput:
     the stiffness ``stiffness``, the rotated and friction-limited target ``grf_target`` (GRF*),
     ``pitch_acceleration`` (thetadd*), ``rotation`` (theta_rot), ``virtual_length`` l_v and its rate,
     the unconstrained torques ``tau_unconstrained`` and the distributed ``tau`` (front, back),
-    the GRF those torques give ``grf_achieved`` (QP only; else the target), and ``saturated``."""
+    the GRF those torques give ``grf_achieved``, ``saturated``, and ``segment_accelerations``
+    (front, back; rad/s^2): eq. (4)'s segment accelerations with the distributed torques and that
+    GRF (:func:`segment_accelerations`)."""
 
     grf_spring: np.ndarray
     stiffness: float
@@ -165,6 +195,7 @@ class StanceOutput:
     tau: np.ndarray
     grf_achieved: np.ndarray
     saturated: bool
+    segment_accelerations: np.ndarray
 
 
 class StanceController:
@@ -207,29 +238,33 @@ class StanceController:
                                    estimate.torso_pitch_rate, leg.splay, self.segment_length)
 
     def torques(self, terms, grf):
-        """Step 5: (unconstrained tau, distributed tau, achieved GRF, saturated) for GRF* ``grf``."""
+        """Step 5: (unconstrained tau, distributed tau, achieved GRF, saturated, ydd) for GRF* ``grf``;
+        ydd: eq. (4)'s accelerations (5) with the distributed torques and the achieved GRF."""
         if self.qp is not None:
             r = self.qp.solve(terms, grf, self.torque_limit)
             saturated = bool(np.max(np.abs(r.tau)) >= self.torque_limit * (1 - 1e-9))
-            return r.tau_target, r.tau, r.force, saturated
+            return r.tau_target, r.tau, r.force, saturated, r.ydd
         K, rhs0, B = stance_kkt(terms)
         # eq. (4) solved directly (solve_stance_inverse_dynamics also checks the condition number
         # with an SVD, ~50 us a tick; the leg-length limit keeps the stance leg off the straight-leg
         # singularity)
-        tau_star = np.linalg.solve(K, rhs0 + B @ np.asarray(grf, dtype=float))[5:]
+        z = np.linalg.solve(K, rhs0 + B @ np.asarray(grf, dtype=float))
+        tau_star = z[5:]
         dist = self.params.distribution
         d = distribute_segment_torques(float(tau_star[0]), float(tau_star[1]), self.torque_limit,
                                        dist.hip_weight, dist.leg_force_weight)
         tau = np.array([d.tau_front, d.tau_back])
         achieved = np.asarray(grf, dtype=float)
+        ydd = z[:5]
         if d.saturated:  # the GRF the distributed torques produce (eq. (4) solved for F)
             # K z = rhs0 + B F with tau known: unknowns (ydd, F); 7 equations, 7 unknowns
             A = np.zeros((7, 7))
             A[:, :5] = K[:, :5]
             A[:, 5:] = -B
             rhs = rhs0 - K[:, 5:] @ tau
-            achieved = np.linalg.solve(A, rhs)[5:]
-        return tau_star, tau, achieved, d.saturated
+            sol = np.linalg.solve(A, rhs)
+            achieved, ydd = sol[5:], sol[:5]
+        return tau_star, tau, achieved, d.saturated, ydd
 
     def step(self, estimate, side: str, energy_error: float) -> StanceOutput:
         """Stance control of the ``side`` leg from an :class:`~atrias_pin.control.estimation.Estimate`
@@ -243,11 +278,13 @@ class StanceController:
             # it would at the COM, so ask for GRF* / lever to give the COM the SMM's force
             grf = grf / leg.lever
         t = self.terms(estimate, side)
-        tau_star, tau, achieved, sat = self.torques(t, grf)
+        tau_star, tau, achieved, sat, ydd = self.torques(t, grf)
+        acc = segment_accelerations(t, ydd, self.segment_length)
         return StanceOutput(grf_s, k, grf, thdd, rot, lv, lvd, np.asarray(tau_star), np.asarray(tau),
-                            np.asarray(achieved), sat)
+                            np.asarray(achieved), sat, acc)
 
 
 __all__ = ["virtual_spring_grf", "virtual_leg_rate", "modulated_stiffness", "trunk_acceleration",
            "rotation_sine", "rotate", "friction_cone", "LumpedStanceTerms", "lumped_stance_terms",
+           "segment_accelerations",
            "StanceOutput", "StanceController"]
