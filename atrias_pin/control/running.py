@@ -235,6 +235,7 @@ class RunningController:
         swing_mask = [False, False, False, False]
         alpha_star = float("nan")
         out = None
+        load_acc = None  # the stance SEAs' load accelerations (Fig. 5 feed-forward)
         # --- primary leg
         prim_stance = self.contacts[prim].in_stance
         if prim_stance:
@@ -248,6 +249,9 @@ class RunningController:
             i, j = _SEA[prim]
             tau[i], tau[j] = out.tau.tolist()
             stance_mask[i] = stance_mask[j] = True
+            if self.params.sea.stance_feedforward == "desired":  # Fig. 5: the rotors follow their segments
+                load_acc = [0.0, 0.0, 0.0, 0.0]
+                load_acc[i], load_acc[j] = out.segment_accelerations.tolist()
             self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
         else:
             self.prepare_plan = None
@@ -273,7 +277,7 @@ class RunningController:
         st = np.array(swing_targets)
         u_swing = self.swing_pd.step(st[0], st[1], st[2], pos[fb], vel[fb], np.array(swing_mask))
         tau_a = np.array(tau)
-        u_stance = self._sea_command(tau_a, e, np.array(stance_mask))
+        u_stance = self._sea_command(tau_a, e, np.array(stance_mask), load_acc)
         us, uw = u_stance.tolist(), u_swing.tolist()
         cmd4 = [us[n] if stance_mask[n] else uw[n] for n in range(4)]
         lat = self.params.lateral
@@ -325,11 +329,12 @@ class RunningController:
         return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers
-    def _sea_command(self, desired, e, mask) -> np.ndarray:
+    def _sea_command(self, desired, e, mask, load_acceleration=None) -> np.ndarray:
         if self.actuators == "ideal":
             return np.clip(desired, -self.torque_limit, self.torque_limit)
         des = np.where(mask, desired, e.spring_torques)
-        return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch])
+        return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch],
+                             load_acceleration=load_acceleration)
 
     def _set_targets(self, targets, mask, side, L, phi):
         """Write the side's segment targets (rows: angle, rate, acceleration) into ``targets`` (a
