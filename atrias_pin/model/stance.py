@@ -182,7 +182,7 @@ class StanceKernel:
 
     ``backend``: ``"python"`` (:meth:`terms_python`, the reference), ``"compiled"`` (the C++ port
     in the compiled core, ``atrias_pin.sim._plant_core.StanceCore``: the same terms to ~1e-14,
-    about 10 us instead of 60) or ``"auto"`` (compiled when the core is built, else Python);
+    17 us a call against the Python kernel's 96, docs/performance.md) or ``"auto"`` (compiled when the core is built, else Python);
     None: ``$ATRIAS_CONTROL_BACKEND`` or ``auto``. ``self.backend`` is the one in use.
     """
 
