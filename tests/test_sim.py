@@ -387,3 +387,25 @@ def test_hard_stop_law_and_its_jacobians(robot):
     t_p = plant._stops(q2, v2 + h * row / (row @ row))[0][k]
     t_m = plant._stops(q2, v2 - h * row / (row @ row))[0][k]
     assert dd[k] == pytest.approx((t_p - t_m) / (2 * h), rel=1e-6)
+
+
+def test_terrain_beyond_half_a_lap(robot, backend, tmp_path):
+    """The ground is looked up at the feet's travel R x with x unwrapped about the boom's yaw, so a
+    terrain longer than half a lap (a CSV profile, ``random_tiles(..., laps > 1)``) is met where it
+    is: standing at boom yaw 4 rad (travel 8.09 m, past the atan2 wrap at pi R = 6.36 m) on ground
+    raised 5 cm from 7 m on, both feet report that ground (to the bit: a table lookup) and the robot
+    stands 1 s on it, its COM within 1 cm of where it started (the same check on flat ground at
+    yaw 0 is test_standing_statics). Before the fix the lookup read the ground at 8.09 - 2 pi R =
+    -4.6 m (level), the feet hung 5 cm above it and the robot dropped."""
+    from atrias_pin.sim.terrain import PiecewiseTerrain
+
+    terrain = PiecewiseTerrain((0.0, 7.0), (0.0, 0.05))
+    q0 = standing_configuration(robot, ground_height=0.05, boom_yaw=4.0)
+    res = simulate(robot, StandingController(), terrain, duration=1.0, out_dir=tmp_path / "run",
+                   initial_configuration=q0)
+    assert res.status == "completed", res.reason
+    log = pd.read_parquet(tmp_path / "run" / "log.parquet")
+    assert 4.0 * robot.travel_radius > math.pi * robot.travel_radius + 1.0
+    for side in ("left", "right"):
+        assert (log[f"terrain_height.{side}"] == 0.05).all()
+    assert (log.com_z - log.com_z.iloc[0]).abs().max() < 0.01

@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import brentq
@@ -66,6 +68,13 @@ def check_side(side, name: str = "side") -> str:
 
 
 # ----------------------------------------------------------------------------------- sagittal map
+def travel_angle(angle: float, yaw: float) -> float:
+    """The travel angle (rad) of a point near the robot: ``angle`` (atan2's, in (-pi, pi]) moved by
+    whole turns to within half a turn of the boom's unwrapped ``yaw`` (the ``boom_yaw`` joint), so
+    that the travel R x keeps growing lap after lap (terrains longer than half a lap)."""
+    return yaw + math.remainder(angle - yaw, 2.0 * math.pi)
+
+
 def _angle_derivatives(p):
     """atan2(p_x, -p_y) with its gradient and Hessian w.r.t. (p_x, p_y)."""
     px, py = float(p[0]), float(p[1])

@@ -51,7 +51,7 @@ from ..interface import ACTUATORS, ENCODER_CHANNELS, Command
 from ..model.robot import Robot
 from ..model.urdf import SIDES
 from ..model.robot import SEA_ACTUATORS
-from ..model.wholebody import LWA, _angle_derivatives, independent_coordinates
+from ..model.wholebody import LWA, _angle_derivatives, independent_coordinates, travel_angle
 from .ground import NONE, STICK, ContactForce, FootContact, evaluate_contact
 from .params import SimParams
 from .terrain import FlatTerrain, Terrain
@@ -220,6 +220,8 @@ class Plant:
         self._zero_nv = np.zeros(robot.model.nv)
         self._max_pen = np.radians(params.hard_stops.max_penetration_deg)
         self.foot_ids = {s: robot.frame_id[f"{s}_foot"] for s in SIDES}
+        # the boom yaw's index in q: the terrain's travel is unwrapped about it
+        self._yaw_q = self.model.joints[self.model.getJointId("boom_yaw")].idx_q
         self.foot_radius = robot.params.geometry.foot_radius
         self.stop_names, self.stop_rows, self.stop_lower, self.stop_upper = _hard_stop_rows(robot)
         self.channel_index = np.array([robot.independent_joints.index(c) for c in ENCODER_CHANNELS])
@@ -359,7 +361,7 @@ class Plant:
             Jc[1] += r * Jw[0]
             point = centre - np.array([0.0, 0.0, r])
             vc = Jc @ vp
-            x, _, _ = _angle_derivatives(point)
+            x = travel_angle(_angle_derivatives(point)[0], float(qp[self._yaw_q]))
             h = float(self.terrain.height(radius * x))
             contact = state.contacts[side]
             if contact.mode == STICK and share:

@@ -64,7 +64,7 @@ from ..logs import RunWriter
 from ..model.robot import Robot
 from ..model.urdf import SIDES
 from ..model.wholebody import (_angle_derivatives, check_robot, com_state, robot_effective_point_mass,
-                               standing_configuration)
+                               standing_configuration, travel_angle)
 from .ground import NONE, SLIP, STICK, FootContact
 from .params import SimParams, load_sim_params
 from .plant import Plant, PlantError, PlantState
@@ -547,7 +547,7 @@ class Simulator:
         q = plant.Ap @ self._state.q  # the plant's own model (rotor spin angles when geared)
         pin.forwardKinematics(plant.model, plant.data, q)
         p = plant.data.oMi[self._hip_joint].translation
-        x, _, _ = _angle_derivatives(p)
+        x = travel_angle(_angle_derivatives(p)[0], float(q[plant._yaw_q]))
         return float(p[2] - plant.terrain.height(self.robot.travel_radius * x))
 
     # ------------------------------------------------------------------ read-outs

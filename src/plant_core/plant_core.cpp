@@ -50,6 +50,8 @@ namespace atrias_core
     const int nv = dyn_->model.nv;
     dyn_->zero = Vec::Zero(nv);
     dyn_->J6 = Mat6x::Zero(6, nv);
+    if (dyn_->model.existJointName("boom_yaw"))
+      yaw_q = dyn_->model.joints[dyn_->model.getJointId("boom_yaw")].idx_q();
   }
 
   PlantCore::~PlantCore() = default;
@@ -339,7 +341,8 @@ namespace atrias_core
       Jc.row(1) += r * Jw.row(0);
       const Vec3 point(centre[0], centre[1], centre[2] - r);
       d.vc[s].noalias() = Jc * d.vp;
-      const double x = std::atan2(point[0], -point[1]);
+      // the travel angle within half a turn of the boom's unwrapped yaw (model.travel_angle)
+      const double x = qp[yaw_q] + std::remainder(std::atan2(point[0], -point[1]) - qp[yaw_q], 6.283185307179586);
       const double h = terrain.height(travel_radius * x);
       FootContact & contact = feet[s];
       if (contact.mode == STICK && share != 0.0)

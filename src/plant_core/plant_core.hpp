@@ -164,6 +164,7 @@ namespace atrias_core
     Mat unscale2;     // outer(unscale, unscale)
     std::array<int, 2> foot_ids{};
     double foot_radius = 0.0, travel_radius = 0.0;
+    int yaw_q = 0;    // the boom yaw's index in q (the terrain's travel is unwrapped about it)
     int cw_frame = -1; // counterweight frame, -1 when the counterweight is not a force
     Vec3 cw_force = Vec3::Zero();
     Mat stop_rows;    // n_stops x 13
