@@ -86,8 +86,12 @@ def test_runs_on_flat_ground_at_300_nm(flat_run):
     apexes, both legs take turns, apex heights within [0.98, 1.12] m and speeds within [0.9, 2.1] m/s
     (the policy's fixed point: 1.057 m, 1.5 m/s; 30 s runs, in docs/control.md, average 1.04-1.05 m
     and 1.4-1.6 m/s), the trunk within 20 deg, the sagittal motor torque never beyond the limit."""
+    import json
+
     r, log, events = flat_run
     assert r.status == "completed", r.reason
+    meta = json.loads((r.path / "metadata.json").read_text())
+    assert meta["controller"] == "running" and meta["controller_backend"] in ("compiled", "python")
     apex = events[events.event == "apex"]
     assert len(apex) >= 9, apex
     assert apex.com_z.between(0.98, 1.12).all() and apex.com_vx.between(0.9, 2.1).all(), apex
@@ -185,13 +189,14 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     start = running_start(robot)
     rec = _Recorder(RunningController(robot, mode="run", actuators="sea", torque_limit=300.0,
                                       start="running"))
-    assert rec.inner.stance._kernels["left"].backend == "compiled"
+    assert rec.inner.stance._kernels["left"].backend == "compiled" and rec.inner.backend == "compiled"
     r = simulate(robot, rec, FlatTerrain(), duration=2.0, actuators=make_actuators(robot, "sea", "paper-300"),
                  initial_configuration=start.q, initial_velocity=start.v)
     assert r.status == "completed", r.reason
     monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
     py = RunningController(robot, mode="run", actuators="sea", torque_limit=300.0, start="running")
     assert py.stance._kernels["left"].backend == "python" and py.estimator._kinematics_core is None
+    assert py.backend == "python"
     py.reset(rec.measurements[0])
     got = np.array([py.step(m).torques for m in rec.measurements[1:]])
     want = np.array(rec.commands)

@@ -233,6 +233,7 @@ def test_standing_30s_on_tiles(robot, backend, tmp_path):
     log = pd.read_parquet(tmp_path / "run" / "log.parquet")  # pandas alone
     meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
     assert meta["status"] == "completed" and meta["seed"] == 3 and meta["terrain"]["kind"] == "tiles"
+    assert meta["plant_backend"] == backend
     assert len(log) == 30000 and log["time"].iloc[-1] == pytest.approx(30.0)
     for col in ("com_x", "com_z", "com_vx", "com_vz", "torso_pitch", "q.left_thigh_front",
                 "v.boom_roll", "tau.left_front", "grf.left.z", "contact.right", "terrain_height.left"):

@@ -128,6 +128,16 @@ class RunningController:
         self._lateral_ch = tuple((k, _CH[f"{s}_hip_abduction"]) for k, s in ((4, "left"), (5, "right")))
 
     # ------------------------------------------------------------------------------ protocol
+    @property
+    def backend(self) -> str:
+        """The backend of the controller's model kernels (eq. (4)'s stance terms, the estimator's
+        kinematics): ``"compiled"`` when both run in the compiled core, ``"python"`` when both run
+        from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``; recorded in a run's metadata)."""
+        kinds = {"compiled" if self.estimator._kinematics_core is not None else "python"}
+        if self.stance._kernels is not None:
+            kinds |= {k.backend for k in self.stance._kernels.values()}
+        return kinds.pop() if len(kinds) == 1 else "mixed"
+
     def reset(self, measurement: Measurement) -> None:
         t = measurement.time
         if self.start == "running":

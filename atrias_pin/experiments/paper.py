@@ -77,7 +77,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("terrain-4pct-300", "random tiles +-4 % of l0, SEA, paper-300 (the terrain claim at 300 N m)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
-               seeds=tuple(range(8)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
                paper={"runs without a fall": "robust to +-4 % (all runs)",
                       "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700", "random tiles +-20 % of l0, SEA, upgrade-700 (Fig. 10)",
@@ -101,7 +101,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                paper={"apex height (m)": "-", "forward speed (m/s)": "-", "runs without a fall": "-"}),
     Experiment("ideal-tiles-4pct", "random tiles +-4 % of l0 on ideal torque sources (layer 2 on the terrain claim)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "ideal"},
-               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
                paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig4-stiffness-clearance", "peak motor torque of vertical hopping over virtual "
                "stiffness and ground clearance (Fig. 4; reduced model)", kind="fig4",

@@ -96,6 +96,8 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
     if out_dir is not None:
         meta = dict(metadata or {})
         meta["controller"] = getattr(controller, "name", type(controller).__name__)
+        if getattr(controller, "backend", None) is not None:  # its model kernels' backend
+            meta["controller_backend"] = controller.backend
         sim.record(out_dir, overwrite=overwrite, metadata=meta)
     status, reason = "completed", ""
     wall0 = _time.perf_counter()

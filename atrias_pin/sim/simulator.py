@@ -635,6 +635,7 @@ class Simulator:
             "start": self.start,
             "integrator": params.step.integrator,
             "rotor_model": params.step.rotor_model,
+            "plant_backend": self.plant.backend,
             "terrain": self.plant.terrain.describe(),
             "parameters": {"robot": dataclasses.asdict(robot.params), **params.to_dict(),
                            "smm": {"mass": point_mass.mass, "gravity": point_mass.gravity,
