@@ -67,7 +67,10 @@ def _hand_loop(robot, make_controller, out_dir, **options):
     controller = make_controller(sim)
     energies = {}
     with sim:
-        sim.record(out_dir, metadata={**metadata, "controller": controller.name})
+        meta = {**metadata, "controller": controller.name}
+        if getattr(controller, "backend", None) is not None:  # as simulate() records it
+            meta["controller_backend"] = controller.backend
+        sim.record(out_dir, metadata=meta)
         controller.reset(sim.measurement())
         while not sim.done:
             result = sim.step(controller.step(sim.measurement()), signals=controller.signals)
