@@ -348,6 +348,12 @@ class StateEstimator:
             leg.com_offset = np.array([com_x - (foot_x - L * (sin_g / lever)), cz - (pz - L * cos_g)])
         return e
 
+    @property
+    def backend(self) -> str:
+        """Where the COM and feet kinematics run: ``"compiled"`` (the core's EstimatorCore) or
+        ``"python"`` (Pinocchio from Python)."""
+        return "compiled" if self._kinematics_core is not None else "python"
+
     def _kinematics(self, q: np.ndarray, v: np.ndarray) -> list:
         """[COM (3), its velocity (3), per side its foot (3) and the foot's velocity (3)] in the
         world frame (floats): the torso subtree's COM (subtree COMs are expressed in their root

@@ -133,7 +133,7 @@ class RunningController:
         """The backend of the controller's model kernels (eq. (4)'s stance terms, the estimator's
         kinematics): ``"compiled"`` when both run in the compiled core, ``"python"`` when both run
         from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``; recorded in a run's metadata)."""
-        kinds = {"compiled" if self.estimator._kinematics_core is not None else "python"}
+        kinds = {self.estimator.backend}
         if self.stance._kernels is not None:
             kinds |= {k.backend for k in self.stance._kernels.values()}
         return kinds.pop() if len(kinds) == 1 else "mixed"
