@@ -202,3 +202,69 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     want = np.array(rec.commands)
     assert np.abs(want[:, :4]).max() > 250.0  # stances were run, near or at the limit
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+
+
+def test_stance_table_against_the_plant_and_the_controller(flat_run, robot):
+    """logs.stance_table on the 6 s flat run: one row per touchdown with its take-off; the foot's
+    contact point from the model's kinematics lies on the plant's ground at touchdown (within 3
+    mm: the ground's compliance is 5 mm at body weight, the force is far below it at touchdown;
+    measured <= 1.3 mm), and the touchdown angle agrees with the controller's own alpha from the
+    encoders (within 0.01 rad: noise, filters and the 1 ms between the event and the log row;
+    measured <= 0.003)."""
+    from atrias_pin.logs.stances import STANCE_COLUMNS, stance_table
+
+    _, log, events = flat_run
+    t = stance_table(log, events, robot)
+    assert list(t.columns) == list(STANCE_COLUMNS)
+    ev = events[events.event.isin(("touchdown", "takeoff"))]
+    n = 0
+    for side in ("left", "right"):
+        kinds = ev[ev.side == side].event.tolist()
+        n += sum(1 for a, b in zip(kinds, kinds[1:]) if a == "touchdown" and b == "takeoff")
+    assert len(t) == n >= 9
+    tds = events[events.event == "touchdown"].set_index("time")
+    for _, row in t.iterrows():
+        com_z = tds.loc[row.touchdown_time, "com_z"]
+        com_z = float(com_z.iloc[0]) if hasattr(com_z, "iloc") else float(com_z)
+        assert abs(com_z - row.td_y - row.ground_z) < 3e-3, row
+        i = int(np.searchsorted(log.time.to_numpy(), row.touchdown_time - 1e-9))
+        assert abs(row.td_alpha - log["ctrl.alpha"].iloc[i]) < 0.01, row
+    assert (t.smm_outcome == "takeoff").all()
+    assert t.duration.between(0.2, 0.5).all() and t.smm_duration.between(0.2, 0.5).all()
+
+
+def test_compare_stances_on_the_smm_itself():
+    """compare_stances fed the SMM's own touchdown and take-off (from smm.stride) finds no
+    difference (1e-9 m/s, 1e-7 J) and the energy of eq. (1) at touchdown."""
+    import math
+
+    from atrias_pin.logs.stances import compare_stances, smm_energy
+    from atrias_pin.smm import PAPER_PARAMS as P, PAPER_POLICY, stride
+
+    td, to = [], []
+    for apex, speed in ((1.057112, 1.5), (1.09, 1.3)):
+        r = stride(P, apex, speed, 0.0, PAPER_POLICY)
+        x, y, vx, vy = r.touchdown_state
+        foot = x + P.rest_length * math.cos(r.touchdown_angle)
+        td.append((x - foot, y, vx, vy))
+        to.append((r.takeoff_state.x - foot, r.takeoff_state.y, r.takeoff_state.vx, r.takeoff_state.vy))
+    t = compare_stances(P, td, to)
+    assert np.abs(t.d_vx).max() < 1e-9 and np.abs(t.d_vz).max() < 1e-9
+    assert np.abs(t.energy_change).max() < 1e-7
+    x, y, vx, vy = td[0]
+    assert t.energy_touchdown[0] == pytest.approx(P.mass * (0.5 * (vx * vx + vy * vy) + P.gravity * y), rel=1e-12)
+    assert smm_energy(P, 0.0, 0.9, 0.0, 0.0) == pytest.approx(P.mass * P.gravity * 0.9
+                                                             + 0.5 * P.stiffness * (P.rest_length - 0.9) ** 2)
+
+
+def test_stance_table_bad_input(robot):
+    from atrias_pin.logs import LogArgumentError, LogTypeError
+    from atrias_pin.logs.stances import compare_stances, stance_table
+    from atrias_pin.smm import PAPER_PARAMS
+
+    with pytest.raises(LogTypeError, match="log = dict"):
+        stance_table({}, pd.DataFrame(), robot)
+    with pytest.raises(LogArgumentError, match="events lacks the columns"):
+        stance_table(pd.DataFrame({"time": [0.0]}), pd.DataFrame({"time": [0.0]}), robot)
+    with pytest.raises(LogArgumentError, match="must pair up"):
+        compare_stances(PAPER_PARAMS, np.zeros((2, 4)), np.zeros((1, 4)))

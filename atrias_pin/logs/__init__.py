@@ -19,13 +19,15 @@ Typical use::
     stats = logs.summary_stats(run.log, run.events, skip_steps=3)
 
 This package does not depend on the simulator (or on Pinocchio, apart from recording its
-version when it is importable).
+version when it is importable), except :func:`stances.stance_table`, which takes the robot model
+to find the feet and imports it when called.
 """
 
-from . import metrics, schema
+from . import metrics, schema, stances
 from .errors import LogArgumentError, LogSchemaError, LogTypeError, RunClosedError, RunDirectoryError
 from .jsonable import to_jsonable
 from .metrics import apex_table, flight_phases, summary_stats
+from .stances import compare_stances, stance_table
 from .reader import RunDirectory, find_runs, is_run_directory, read_run
 from .writer import RESERVED_METADATA_KEYS, RunWriter, package_versions, platform_info
 
@@ -33,6 +35,6 @@ __all__ = [
     "RunWriter", "RunDirectory", "read_run", "is_run_directory", "find_runs",
     "RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError",
     "RESERVED_METADATA_KEYS",
-    "apex_table", "flight_phases", "summary_stats", "to_jsonable",
-    "package_versions", "platform_info", "schema", "metrics",
+    "apex_table", "flight_phases", "summary_stats", "to_jsonable", "stance_table", "compare_stances",
+    "package_versions", "platform_info", "schema", "metrics", "stances",
 ]

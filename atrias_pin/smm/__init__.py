@@ -29,7 +29,17 @@ from .analysis import (
     tolerated_step,
 )
 from .batch import APEX, FELL, NO_FLIGHT, NO_TOUCHDOWN, BatchStrideResult, stride_batch
-from .dynamics import ENERGY_REFERENCES, OUTCOMES, StrideResult, TakeoffState, Trajectory, stride
+from .dynamics import (
+    ENERGY_REFERENCES,
+    OUTCOMES,
+    STANCE_OUTCOMES,
+    StanceResult,
+    StrideResult,
+    TakeoffState,
+    Trajectory,
+    stance_from_touchdown,
+    stride,
+)
 from .errors import (
     SMMError,
     SMMGroundRangeError,
@@ -52,6 +62,9 @@ from .policies import (
 from .synthesis import DeadbeatPolicy, apex_deadbeat_policy, deadbeat_angles, deadbeat_policy
 
 __all__ = [
+    "StanceResult",
+    "STANCE_OUTCOMES",
+    "stance_from_touchdown",
     "SMMParams",
     "ShiftedPolicy",
     "energy_angle_shift",

@@ -71,6 +71,9 @@ __all__ = [
     "StrideResult",
     "stride",
     "stance_energy",
+    "StanceResult",
+    "STANCE_OUTCOMES",
+    "stance_from_touchdown",
     "check_energy_reference",
     "check_apex_state",
 ]
@@ -417,3 +420,134 @@ def _sample_trajectory(params, y0, v0, t_td, foot_x, h, sol_a, sol_b, t_mc, to, 
     vy = np.concatenate([-g * t1, sa[3], sb[3], to.vy - g * dt3])
     phase = np.concatenate([np.zeros(n, int), np.ones(2 * n, int), np.full(n, 2)])
     return Trajectory(t, x, y, vx, vy, phase, foot_x)
+
+
+# ----------------------------------------------------------------------------------- one stance
+STANCE_OUTCOMES = ("takeoff", "fell", "no_contact")
+
+
+@dataclass(frozen=True)
+class StanceResult:
+    """One stance of the SMM from a given touchdown state (see :func:`stance_from_touchdown`).
+
+    Positions are of the COM relative to the foot [m] (x forward, y up), velocities of the COM
+    [m/s], times [s] from the given state. ``outcome``: ``"takeoff"`` (the leg reached l0 again,
+    extending), ``"fell"`` (the COM reached the ground, or stopped before passing over the foot,
+    or the stance did not end: ``reason`` says which; the speed check only for a COM moving
+    forward at touchdown) or ``"no_contact"`` (the leg was longer
+    than l0 and extending: the spring never engaged). Values that do not exist for the outcome
+    are NaN.
+    """
+
+    outcome: str
+    reason: str
+    duration: float
+    takeoff_position: tuple[float, float]
+    takeoff_velocity: tuple[float, float]
+    contact_time: float
+    max_compression: float
+    peak_force: float
+
+    @property
+    def ok(self) -> bool:
+        """True if the stance ended in a take-off."""
+        return self.outcome == "takeoff"
+
+
+def _pair(name: str, value, unit: str) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise SMMStateError(f"{name}={value!r} is not allowed; it must be two finite numbers (x, y) [{unit}]")
+    return _finite(f"{name}[0]", value[0], unit), _finite(f"{name}[1]", value[1], unit)
+
+
+def _ev_spring_engages(l0: float):
+    def ev(_t, s):
+        return math.hypot(s[0], s[1]) - l0
+
+    ev.terminal = True
+    ev.direction = -1.0
+    return ev
+
+
+def stance_from_touchdown(params: SMMParams, position, velocity, *, stiffness: float | None = None,
+                          max_time: float | None = None) -> StanceResult:
+    """The SMM's stance (eq. (1), energy conserved) from a touchdown state: the foot fixed at the
+    origin, the COM at ``position`` (x, y) [m] relative to it (y > 0) moving at ``velocity`` [m/s].
+
+    This is the SMM a robot's stance embeds: give it the robot's COM state relative to its foot at
+    touchdown and compare the take-off it returns with the robot's (``atrias_pin.logs.stances``).
+    If the leg is longer than l0 at the start, the COM first flies (ballistic) until the leg is
+    compressed to l0, where the spring engages (``contact_time``); a leg longer than l0 and
+    extending never engages (``"no_contact"``). ``stiffness``: the leg stiffness [N/m] (default
+    ``params.stiffness``); ``max_time`` [s]: give up after it (default 20 half-periods of the
+    spring, pi sqrt(m/k)). Integrated with DOP853 at rtol = atol = 1e-12, events by root finding
+    on the dense output, as :func:`stride`.
+
+    Raises:
+        SMMStateError: ``position`` or ``velocity`` not two finite numbers, or the COM at or below
+            the foot (y <= 0).
+        SMMParameterError: ``stiffness`` or ``max_time`` not a finite number > 0.
+    """
+    check_params(params)
+    px, py = _pair("position", position, "m")
+    vx, vy = _pair("velocity", velocity, "m/s")
+    if py <= 0.0:
+        raise SMMStateError(f"position={(px, py)!r} m is not allowed: the COM must be above the foot (y > 0)")
+    m, l0, g = params.mass, params.rest_length, params.gravity
+    k = params.stiffness
+    if stiffness is not None:
+        if isinstance(stiffness, bool) or not isinstance(stiffness, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(float(stiffness)) or float(stiffness) <= 0.0:
+            raise SMMParameterError(f"stiffness={stiffness!r} N/m is not allowed; it must be a finite number > 0")
+        k = float(stiffness)
+    t_scale = math.pi * math.sqrt(m / k)
+    if max_time is None:
+        t_max = 20.0 * t_scale
+    else:
+        if isinstance(max_time, bool) or not isinstance(max_time, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(float(max_time)) or float(max_time) <= 0.0:
+            raise SMMParameterError(f"max_time={max_time!r} s is not allowed; it must be a finite number > 0")
+        t_max = float(max_time)
+    nan = math.nan
+
+    def result(outcome, reason, duration=nan, pos=(nan, nan), vel=(nan, nan), t_c=nan, comp=nan):
+        return StanceResult(outcome, reason, duration, pos, vel, t_c, comp, k * comp if comp == comp else nan)
+
+    s0 = np.array([px, py, vx, vy], dtype=float)
+    t0 = 0.0
+    if math.hypot(px, py) > l0 * (1.0 + 1e-12):  # flight until the leg is compressed to l0
+        if px * vx + py * vy >= 0.0:
+            return result("no_contact", "the leg is longer than l0 and extending: the spring never engages")
+        # the COM is ballistic: y(t) = y0 + vy t - g t^2 / 2 reaches the ground for sure
+        t_ground = (vy + math.sqrt(vy * vy + 2.0 * g * py)) / g
+        sol = solve_ivp(lambda _t, s: (s[2], s[3], 0.0, -g), (0.0, t_ground), s0, method="DOP853",
+                        rtol=STANCE_RTOL, atol=STANCE_ATOL, events=[_ev_spring_engages(l0)],
+                        max_step=t_scale / 40.0)
+        if sol.t_events[0].size == 0:
+            return result("no_contact", "the leg did not come down to l0 before the COM reached the ground")
+        t0 = float(sol.t_events[0][0])
+        s0 = np.array(sol.y_events[0][0], dtype=float)
+    rhs = _stance_rhs(k / m, l0, g)
+    ev_to = _make_ev_takeoff(l0)
+    # "fell back" (the forward speed reaching 0 before take-off) only for a COM moving forward
+    events = [ev_to, _ev_ground] + ([_ev_back] if vx > 0.0 else [])
+    sol = _integrate(rhs, t0, s0, t0 + t_max, events, t_scale / 40.0, True)
+    ts = np.linspace(t0, float(sol.t[-1]), 400)
+    lengths = np.hypot(*sol.sol(ts)[:2])
+    comp = float(max(l0 - lengths.min(), 0.0))
+    # refine the deepest sample: where p . v = 0 between its neighbours
+    i = int(np.argmin(lengths))
+    lo, hi = ts[max(i - 1, 0)], ts[min(i + 1, len(ts) - 1)]
+    f = lambda t: float(np.dot(sol.sol(t)[:2], sol.sol(t)[2:]))  # noqa: E731
+    if lo < hi and f(lo) < 0.0 < f(hi):
+        from scipy.optimize import brentq
+        tm = brentq(f, lo, hi, xtol=1e-14)
+        comp = float(l0 - np.hypot(*sol.sol(tm)[:2]))
+    reason = _fell_reason_from(sol)
+    if reason is not None:
+        return result("fell", reason, t_c=t0, comp=comp)
+    if sol.t_events[0].size == 0:
+        return result("fell", "the stance did not end (no take-off)", t_c=t0, comp=comp)
+    t_to = float(sol.t_events[0][0])
+    qx, qy, ux, uy = (float(v) for v in sol.y_events[0][0])
+    return result("takeoff", "", t_to, (qx, qy), (ux, uy), t0, comp)
