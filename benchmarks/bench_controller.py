@@ -7,6 +7,11 @@ The paper's running controller (``RunningController``, mode ``run``) runs on fla
 flying start (the policy's apex at 1.5 m/s) on the SEA plant at 300 N m with sensor noise, driven
 from a Python loop over ``atrias_pin.sim.Simulator``. Times are ``time.perf_counter`` around
 ``controller.step`` (the controller alone) and around the whole tick (controller + plant).
+
+The last line times a fixed pure-Python workload of about the controller's median cost the same
+way, as many times: its p99 / p50 is the machine's own jitter (scheduling, caches, a shared
+VM), which the controller's p99 cannot beat. On the 2-core machine of docs/performance.md it is
+about 2.3, so a p99 of 200 us there needs a median near 85 us.
 """
 
 from __future__ import annotations
@@ -60,6 +65,29 @@ def main() -> None:
                   f"{x.max():9.0f}")
     print(f"closed loop: {sim.time / wall:.2f} x real time (controller {np.sum(ticks):.2f} s, "
           f"plant and simulator {np.sum(tick_wall) - np.sum(ticks):.2f} s of {wall:.2f} s wall)")
+    base = jitter_baseline(float(np.percentile(us, 50)), len(us))
+    print(f"machine jitter: a fixed workload of p50 {np.percentile(base, 50):.0f} us has p99 "
+          f"{np.percentile(base, 99):.0f} us (p99 / p50 = {np.percentile(base, 99) / np.percentile(base, 50):.2f}; "
+          f"the controller's: {np.percentile(us, 99) / np.percentile(us, 50):.2f})")
+
+
+def jitter_baseline(target_us: float, n: int) -> np.ndarray:
+    """Wall times (us) of ``n`` runs of a fixed pure-Python loop sized to ``target_us``."""
+    def work(k: int) -> float:
+        s = 0.0
+        for i in range(k):
+            s += i * 0.5
+        return s
+
+    t = time.perf_counter()
+    work(10000)
+    k = max(1, int(10000 * target_us * 1e-6 / (time.perf_counter() - t)))
+    out = np.empty(n)
+    for i in range(n):
+        t = time.perf_counter()
+        work(k)
+        out[i] = (time.perf_counter() - t) * 1e6
+    return out
 
 
 if __name__ == "__main__":
