@@ -45,6 +45,7 @@ def main(debug: bool) -> None:
       atrias sweep sweep.toml --out sweeps/demo   # a grid of runs on Dask
       atrias reproduce fig9-flat-300 --quick      # a paper claim, ours beside the paper's
       atrias view runs/<run> --html out.html
+      atrias stances runs/<run>    # each stance beside the spring-mass model's
     """
     global _DEBUG
     _DEBUG = debug
@@ -296,6 +297,55 @@ def reproduce_command(name, quick, out_dir, workers, scheduler, quiet):
             click.echo(f"stopped: {n}; the same command resumes", err=True)
             sys.exit(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
         click.echo((target / "claims.md").read_text())
+
+
+@main.command("stances")
+@click.argument("run", metavar="RUN", type=click.Path(path_type=Path))
+@click.option("--preset", default="paper", show_default=True,
+              help="Parameter preset of the model the run used (to find the feet).")
+@click.option("--csv", "csv_path", default=None, type=click.Path(path_type=Path),
+              help="Also write the whole table (every column) to this CSV file.")
+def stances_command(run: Path, preset: str, csv_path: Path | None) -> None:
+    """Each stance of a run next to the spring-mass model's stance from the same touchdown.
+
+    The robot's COM velocity at take-off against the SMM's (the paper's: 60.412 kg, 8820 N/m,
+    l0 1.037 m, g_red 5.9 m/s^2) from the same touchdown state relative to the foot, the
+    difference, the energy the robot's stance changed in the SMM's terms and the stance times
+    (atrias_pin.logs.stance_table; docs/run_directory.md).
+
+    \b
+    Examples:
+      atrias stances runs/<run>
+      atrias stances runs/<run> --csv stances.csv
+    """
+    import math
+
+    from .logs import read_run
+    from .logs.stances import stance_table
+    from .model import load_robot
+
+    data = read_run(run)
+    table = stance_table(data.log, data.events, load_robot(preset))
+    if csv_path is not None:
+        table.to_csv(csv_path, index=False)
+    click.echo(f"{len(table)} stances in {run} (status {data.status})")
+    if len(table) == 0:
+        return
+    click.echo(f"{'side':>5} {'td (s)':>7} {'ground':>7} {'alpha':>6} {'td vx':>6} {'td vz':>6} | "
+               f"{'to vx':>6} {'to vz':>6} | {'SMM vx':>6} {'SMM vz':>6} | {'d vx':>6} {'d vz':>6} "
+               f"{'dE (J)':>7} | {'T (s)':>6} {'SMM T':>6}")
+    for r in table.itertuples(index=False):
+        ground = f"{r.ground_z:+7.3f}" if math.isfinite(r.ground_z) else f"{'-':>7}"
+        click.echo(f"{r.side:>5} {r.touchdown_time:7.3f} {ground} {r.td_alpha:6.3f} {r.td_vx:+6.2f} "
+                   f"{r.td_vz:+6.2f} | {r.to_vx:+6.2f} {r.to_vz:+6.2f} | {r.smm_to_vx:+6.2f} "
+                   f"{r.smm_to_vz:+6.2f} | {r.d_vx:+6.2f} {r.d_vz:+6.2f} {r.energy_change:+7.1f} | "
+                   f"{r.duration:6.3f} {r.smm_duration:6.3f}")
+    ok = table[table.smm_outcome == "takeoff"]
+    if len(ok) > 1:
+        click.echo(f"mean +- sd over the {len(ok)} stances the SMM completes: d vx {ok.d_vx.mean():+.3f} "
+                   f"+- {ok.d_vx.std():.3f} m/s, d vz {ok.d_vz.mean():+.3f} +- {ok.d_vz.std():.3f} m/s, "
+                   f"dE {ok.energy_change.mean():+.1f} +- {ok.energy_change.std():.1f} J, stance "
+                   f"{ok.duration.mean():.3f} s (SMM {ok.smm_duration.mean():.3f} s)")
 
 
 def _cli_wording(message: str) -> str:

@@ -174,3 +174,25 @@ def test_more_bad_inputs_exit_2_without_traceback(tmp_path, args, fragment):
 def test_debug_shows_the_traceback():
     r = CliRunner().invoke(main, ["--debug", "run", "--duration", "nan"])
     assert r.exit_code != 0 and isinstance(r.exception, ValueError) and "duration = nan" in str(r.exception)
+
+
+def test_stances_prints_each_stance_and_writes_csv(tmp_path):
+    """atrias stances on a 1.2 s run from the flying start: one line per completed stance, the
+    summary, and a CSV with every column of logs.stance_table; a missing run exits 2 in one line."""
+    import pandas as pd
+
+    from atrias_pin.logs.stances import STANCE_COLUMNS
+
+    out = tmp_path / "run"
+    r = CliRunner().invoke(main, ["run", "--duration", "1.2", "--out", str(out), "--no-html", "--no-plot",
+                                  "--quiet"])
+    assert r.exit_code == 0, r.output
+    csv = tmp_path / "s.csv"
+    r = CliRunner().invoke(main, ["stances", str(out), "--csv", str(csv)])
+    assert r.exit_code == 0, r.output
+    table = pd.read_csv(csv)
+    assert list(table.columns) == list(STANCE_COLUMNS) and len(table) >= 2
+    assert f"{len(table)} stances in" in r.output and "mean +- sd" in r.output
+    assert len([line for line in r.output.splitlines() if line.strip().startswith(("left", "right"))]) == len(table)
+    r = CliRunner().invoke(main, ["stances", str(tmp_path / "nothing")])
+    assert r.exit_code == 2 and "does not exist" in r.output and "Traceback" not in r.output
