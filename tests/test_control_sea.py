@@ -176,3 +176,84 @@ def test_loop_on_the_standing_robot_is_stable(robot):
     for side in ("left", "right"):
         assert abs(e.legs[side].leg_length - 0.9) < 0.03
     assert np.max(np.abs(np.mean(errs[500:], axis=0))) < 15.0
+
+
+def _sea_inputs(rng, n=4000):
+    """A recorded-like random sequence for the loop: desired torques wandering over [-450, 450] N m
+    (loaded and unloaded, past every node of the table and past the 300 N m limit), measured ones
+    near them, motor velocities (+-25 rad/s), desired load accelerations (None on some ticks) and a
+    known desired rate on some ticks."""
+    t = np.arange(n) * 1e-3
+    base = np.stack([450.0 * np.sin(2 * np.pi * f * t + ph) for f, ph in ((0.7, 0.0), (1.1, 1.0), (1.9, 2.0),
+                                                                         (0.3, 3.0))], axis=1)
+    rows = []
+    for k in range(n):
+        desired = base[k] + rng.normal(0, 20.0, 4)
+        if k % 97 < 5:
+            desired[rng.integers(4)] = rng.choice([1e4, -1e4])  # far past the limit
+        if k % 211 < 7:
+            desired[rng.integers(4)] = 0.0  # exactly zero
+        measured = desired + rng.normal(0, 15.0, 4)
+        speed = rng.normal(0, 25.0, 4)
+        acc = None if k % 3 == 0 else rng.normal(0, 200.0, 4)
+        rate = rng.normal(0, 500.0, 4) if k % 50 == 7 else None
+        rows.append((desired, measured, speed, acc, rate))
+    return rows
+
+
+@pytest.mark.parametrize("sea", [{}, {"schedule": "table"}, {"schedule_on": "desired"},
+                                 {"notch_when_unloaded": False, "kd_min": 0.0},
+                                 {"schedule": "table", "schedule_on": "desired", "torque_threshold": 65.0}])
+def test_compiled_sea_loop_equals_the_python_reference(monkeypatch, rng, sea):
+    """The SEA loop's compiled kernel (SeaLoopCore) against the Python reference
+    ($ATRIAS_CONTROL_BACKEND = python) over 4 s of random inputs (_sea_inputs: loaded and unloaded,
+    so that the notch switch and both halves of the schedule act; with and without the load
+    acceleration and a given desired rate; saturated), each schedule and switch, with a reset in
+    the middle: the commands and every signal of ``last`` agree to 1e-10 (relative to 1 N m).
+    Both run the same operations in the same order in double precision (the same coefficient
+    doubles, libm's exp and tanh), so only round-off could differ (measured: bit for bit)."""
+    from conftest import require_compiled_core
+
+    require_compiled_core()
+    params = P.with_(sea=sea)
+    comp = SeaTorqueLoop(params, torque_limit=300.0)
+    assert comp.backend == "compiled"
+    monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    ref = SeaTorqueLoop(params, torque_limit=300.0)
+    assert ref.backend == "python"
+    rows = _sea_inputs(rng)
+    worst = 0.0
+    saturated = notched = loaded = 0
+    for k, (desired, measured, speed, acc, rate) in enumerate(rows):
+        if k == 2000:
+            for loop in (comp, ref):
+                loop.reset(desired, measured)
+        a = comp.step(desired, measured, speed, load_acceleration=acc, desired_rate=rate)
+        b = ref.step(desired, measured, speed, load_acceleration=acc, desired_rate=rate)
+        assert set(comp.last) == set(ref.last)
+        for key in ref.last:
+            worst = max(worst, float(np.max(np.abs(comp.last[key] - ref.last[key]))))
+        worst = max(worst, float(np.max(np.abs(a - b))))
+        saturated += int(np.sum(np.abs(b) == 300.0))
+        loaded += int(np.sum(np.abs(measured) >= params.sea.torque_threshold))
+        notched += int(np.sum(np.abs(measured) < params.sea.torque_threshold))
+    assert worst <= 1e-10, worst
+    assert saturated > 100 and loaded > 1000 and notched > 1000, (saturated, loaded, notched)
+
+
+def test_sea_loop_rejects_inputs_that_are_not_four_seas(monkeypatch):
+    """Both backends raise ControlInputError (a ValueError) for inputs that are not one number per
+    SEA, and accept lists."""
+    from atrias_pin.control._compiled import ControlInputError
+
+    for backend in ("auto", "python"):
+        monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", backend)
+        loop = SeaTorqueLoop(P)
+        u = loop.step([10.0, 20.0, 30.0, 40.0], [0.0] * 4, [0.0] * 4, load_acceleration=[1.0] * 4)
+        assert u.shape == (4,)
+        for bad in ((np.zeros(3), np.zeros(4), np.zeros(4), None), (np.zeros(4), np.zeros(4), np.zeros(5), None),
+                    (np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(2))):
+            with pytest.raises(ControlInputError, match="expected 4"):
+                loop.step(*bad[:3], load_acceleration=bad[3])
+        with pytest.raises(ValueError):
+            loop.reset(np.zeros(2), np.zeros(4))

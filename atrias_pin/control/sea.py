@@ -28,6 +28,11 @@ tau_m = k_sea (theta_motor - theta_segment) from the encoders:
 
 The output is the joint-side motor torque of the :class:`~atrias_pin.interface.Command` (the SEA
 plant's amplifiers turn it into a current).
+
+Backends (``$ATRIAS_CONTROL_BACKEND``, as the other controller kernels): with the compiled core
+built, :meth:`SeaTorqueLoop.step` runs in its ``SeaLoopCore`` (a line-by-line port of
+:meth:`SeaTorqueLoop._step_python`, which stays the reference; the two agree to round-off,
+tests/test_control_sea.py); ``python`` runs the reference.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ import math
 
 import numpy as np
 
+from ._compiled import compiled_control_class, four
 from .filters import LowPass, Notch
 from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
 
@@ -49,6 +55,10 @@ class SeaTorqueLoop:
     and the motor velocities (rad/s), and optionally the desired load accelerations (rad/s^2), all
     in SEA order (left_front, left_back, right_front, right_back); returns the motor torque commands
     (N m). Per-tick signals in ``last``.
+
+    With the compiled kernel (:attr:`backend` ``"compiled"``) the loop's state (the previous
+    torques, the rate filters, the notch) lives in the core; ``previous``, ``rate_measured``,
+    ``rate_desired`` and ``notch`` are then those of the Python reference, unused.
     """
 
     def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None):
@@ -69,7 +79,34 @@ class SeaTorqueLoop:
         self._nodes = np.array(sp.table_torques)
         self._kp_table, self._kd_table = np.array(sp.table_kp), np.array(sp.table_kd)
         self.previous = None
-        self.last: dict[str, np.ndarray] = {}
+        self._last: dict[str, np.ndarray] = {}
+        self._last_raw: np.ndarray | None = None  # the compiled kernel's last output, unpacked on demand
+        cls = compiled_control_class("SeaLoopCore")
+        nt = self.notch
+        self._core = None if cls is None else cls(
+            dt=dt, torque_limit=self.torque_limit, logistic=sp.schedule == "logistic",
+            schedule_measured=sp.schedule_on == "measured", torque_threshold=sp.torque_threshold,
+            kp_max=sp.kp_max, kd_min=sp.kd_min, kd_max=sp.kd_max, nodes=list(sp.table_torques),
+            table_kp=list(sp.table_kp), table_kd=list(sp.table_kd),
+            feedforward=sp.feedforward_gain * sp.motor_inertia, friction_a=self._a_list,
+            friction_k=self._k_list, notch_when_unloaded=bool(sp.notch_when_unloaded),
+            rate=self.rate_measured._coef, notch=(*nt.b, nt.a[1], nt.a[2]))
+
+    @property
+    def backend(self) -> str:
+        """``"compiled"`` (the core's SeaLoopCore) or ``"python"`` (the reference)."""
+        return "compiled" if self._core is not None else "python"
+
+    @property
+    def last(self) -> dict[str, np.ndarray]:
+        """The last tick's signals: ``kp``, ``kd`` (s), ``rate_measured``, ``rate_desired`` (N m/s),
+        ``load_acceleration`` (rad/s^2) and ``command`` (N m), arrays of 4 (SEA order)."""
+        raw = self._last_raw
+        if raw is not None:
+            self._last = {"kp": raw[4:8], "kd": raw[8:12], "rate_measured": raw[12:16],
+                          "rate_desired": raw[16:20], "load_acceleration": raw[20:24], "command": raw[:4]}
+            self._last_raw = None
+        return self._last
 
     def _notch(self, u: list) -> list:
         """The notch (its state: arrays of 4) on the four commands ``u`` (floats), entry by entry."""
@@ -102,8 +139,11 @@ class SeaTorqueLoop:
     def reset(self, desired=None, measured=None) -> None:
         """Start with zero rates (filters at rest) and the notch at the first command."""
         z = np.zeros(4)
-        des = z if desired is None else np.asarray(desired, dtype=float)
-        mea = z if measured is None else np.asarray(measured, dtype=float)
+        des = z if desired is None else four(desired, "desired")
+        mea = z if measured is None else four(measured, "measured")
+        if self._core is not None:
+            self._core.reset(des, mea)
+            return
         self.previous = (des.copy(), mea.copy())
         self.rate_measured.reset(z)
         self.rate_desired.reset(z)
@@ -114,20 +154,40 @@ class SeaTorqueLoop:
         """Motor torque commands (N m) for desired spring torques ``desired`` (N m), measured
         spring torques ``measured`` (N m) and motor velocities (rad/s, for the friction
         compensation); ``load_acceleration``: desired segment accelerations (rad/s^2; None: 0);
-        ``desired_rate`` dtau*/dt (N m/s) if known, else estimated."""
+        ``desired_rate`` dtau*/dt (N m/s) if known, else estimated. All in SEA order (4 each)."""
+        core = self._core
+        if core is None:
+            return self._step_python(desired, measured, motor_velocity, load_acceleration, desired_rate)
+        out = np.empty(24)
+        try:
+            core.step(desired, measured, motor_velocity,
+                      None if load_acceleration is None else np.asarray(load_acceleration, dtype=float),
+                      None if desired_rate is None else np.asarray(desired_rate, dtype=float), out)
+        except (TypeError, ValueError):
+            # not contiguous float arrays of 4: convert (or say which input is wrong) and retry
+            core.step(four(desired, "desired"), four(measured, "measured"),
+                      four(motor_velocity, "motor_velocity"),
+                      None if load_acceleration is None else four(load_acceleration, "load_acceleration"),
+                      None if desired_rate is None else four(desired_rate, "desired_rate"), out)
+        self._last_raw = out
+        return out[:4]
+
+    def _step_python(self, desired, measured, motor_velocity, load_acceleration=None,
+                     desired_rate=None) -> np.ndarray:
+        """:meth:`step` in Python: the reference of the compiled kernel."""
         if self.previous is None:
             self.reset(np.array(desired, dtype=float), np.array(measured, dtype=float))
         # per SEA in floats: the arithmetic of the array form, with math.exp / math.tanh
-        dl = np.asarray(desired, dtype=float).tolist()
-        ml = np.asarray(measured, dtype=float).tolist()
-        mvl = np.asarray(motor_velocity, dtype=float).tolist()
+        dl = four(desired, "desired").tolist()
+        ml = four(measured, "measured").tolist()
+        mvl = four(motor_velocity, "motor_velocity").tolist()
         d_prev, m_prev = (x.tolist() for x in self.previous)
         inv = 1.0 / self.dt
         rate_m = self.rate_measured.step_list([(m - mp) * inv for m, mp in zip(ml, m_prev)])
         if desired_rate is None:
             rate_d = self.rate_desired.step_list([(d - dp) * inv for d, dp in zip(dl, d_prev)])
         else:
-            rate_d = np.asarray(desired_rate, dtype=float).tolist()
+            rate_d = four(desired_rate, "desired_rate").tolist()
         self.previous = (np.array(dl), np.array(ml))
         sp = self.sp
         load = ml if sp.schedule_on == "measured" else dl
@@ -145,7 +205,7 @@ class SeaTorqueLoop:
         if load_acceleration is None:
             load_acc = np.zeros(4)
         else:
-            load_acc = np.asarray(load_acceleration, dtype=float)
+            load_acc = four(load_acceleration, "load_acceleration")
             ff = sp.feedforward_gain * sp.motor_inertia
             u = [x + ff * a for x, a in zip(u, load_acc.tolist())]
         notched = self._notch(u)
@@ -156,8 +216,8 @@ class SeaTorqueLoop:
             out = notched
         out = np.array([min(max(x, -lim), lim) for x in out])
         kp, kd, rate_m, rate_d = np.array(kp), np.array(kd), np.array(rate_m), np.array(rate_d)
-        self.last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
-                     "load_acceleration": load_acc, "command": out}
+        self._last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
+                      "load_acceleration": load_acc, "command": out}
         return out
 
 

@@ -1,6 +1,7 @@
 // nanobind module atrias_pin.sim._plant_core: the compiled plant core (see plant_core.hpp) and its
 // force laws, for atrias_pin/sim/compiled.py (which is the only intended user: the arguments are
 // checked there, not here).
+#include "control_core.hpp"
 #include "plant_core.hpp"
 #include "stance_core.hpp"
 
@@ -22,6 +23,8 @@ using namespace atrias_core;
 using Vec1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Mat2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using IVec1 = nb::ndarray<int32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using BVec1 = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using AnyD = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 
 namespace
 {
@@ -275,6 +278,99 @@ NB_MODULE(_plant_core, m)
       "q"_a, "v"_a, "out"_a,
       "StateEstimator's kinematics into out: COM (3), its velocity (3), then per foot (left, right) "
       "its position (3) and velocity (3), world-aligned.");
+
+  nb::class_<SeaLoopCore>(m, "SeaLoopCore")
+    .def(
+      "__init__",
+      [](SeaLoopCore * self, double dt, double torque_limit, bool logistic, bool schedule_measured,
+         double torque_threshold, double kp_max, double kd_min, double kd_max, std::vector<double> nodes,
+         std::vector<double> table_kp, std::vector<double> table_kd, double feedforward,
+         std::array<double, 4> friction_a, std::array<double, 4> friction_k, bool notch_when_unloaded,
+         std::array<double, 5> rate, std::array<double, 5> notch) {
+        SeaLoopConfig c{dt, torque_limit, logistic, schedule_measured, torque_threshold, kp_max, kd_min,
+                        kd_max, std::move(nodes), std::move(table_kp), std::move(table_kd), feedforward,
+                        friction_a, friction_k, notch_when_unloaded,
+                        Biquad{rate[0], rate[1], rate[2], rate[3], rate[4]},
+                        Biquad{notch[0], notch[1], notch[2], notch[3], notch[4]}};
+        try
+        {
+          new (self) SeaLoopCore(c);
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "dt"_a, "torque_limit"_a, "logistic"_a, "schedule_measured"_a, "torque_threshold"_a, "kp_max"_a,
+      "kd_min"_a, "kd_max"_a, "nodes"_a, "table_kp"_a, "table_kd"_a, "feedforward"_a, "friction_a"_a,
+      "friction_k"_a, "notch_when_unloaded"_a, "rate"_a, "notch"_a,
+      "SeaTorqueLoop's law for the four SEAs; rate and notch: (b0, b1, b2, a1, a2) of the torque-rate "
+      "low-pass and of the notch.")
+    .def_prop_ro("started", &SeaLoopCore::started)
+    .def(
+      "reset",
+      [](SeaLoopCore & c, Vec1 desired, Vec1 measured) {
+        c.reset(data_of(desired, 4, "desired"), data_of(measured, 4, "measured"));
+      },
+      "desired"_a, "measured"_a)
+    .def(
+      "step",
+      [](SeaLoopCore & c, Vec1 desired, Vec1 measured, Vec1 motor_velocity, std::optional<Vec1> load_acceleration,
+         std::optional<Vec1> desired_rate, Vec1 out) {
+        const double * la = load_acceleration ? data_of(*load_acceleration, 4, "load_acceleration") : nullptr;
+        const double * dr = desired_rate ? data_of(*desired_rate, 4, "desired_rate") : nullptr;
+        c.step(data_of(desired, 4, "desired"), data_of(measured, 4, "measured"),
+               data_of(motor_velocity, 4, "motor_velocity"), la, dr, data_of(out, SEA_LOOP_OUT, "out"));
+      },
+      "desired"_a, "measured"_a, "motor_velocity"_a, "load_acceleration"_a.none(), "desired_rate"_a.none(),
+      "out"_a.noconvert(),
+      "SeaTorqueLoop.step into out: command, kp, kd, rate_measured, rate_desired, load_acceleration "
+      "(4 each).");
+
+  nb::class_<SwingPDCore>(m, "SwingPDCore")
+    .def(
+      "__init__",
+      [](SwingPDCore * self, bool ideal, double kp, double kd, double feedforward_inertia,
+         std::array<double, 4> friction_a, std::array<double, 4> friction_b, double torque_limit,
+         std::array<double, 5> notch, double ref_kp, double ref_kd, double ref_inertia, double dt) {
+        SwingPDConfig c{ideal, kp, kd, feedforward_inertia, friction_a, friction_b, torque_limit,
+                        Biquad{notch[0], notch[1], notch[2], notch[3], notch[4]}, ref_kp, ref_kd,
+                        ref_inertia, dt};
+        try
+        {
+          new (self) SwingPDCore(c);
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "ideal"_a, "kp"_a, "kd"_a, "feedforward_inertia"_a, "friction_a"_a, "friction_b"_a, "torque_limit"_a,
+      "notch"_a, "ref_kp"_a, "ref_kd"_a, "ref_inertia"_a, "dt"_a,
+      "SwingPD's law for the four SEAs; notch: (b0, b1, b2, a1, a2).")
+    .def("reset", &SwingPDCore::reset)
+    .def(
+      "step",
+      [](SwingPDCore & c, Vec1 target, Vec1 target_rate, Vec1 target_acceleration, Vec1 angle, Vec1 rate,
+         std::optional<BVec1> active, std::optional<AnyD> reference, Vec1 out) {
+        need(!active || active->size() == 4, "active: 4 flags expected");
+        const bool * act = active ? active->data() : nullptr;
+        double * ref = reference ? data_of(*reference, 8, "reference") : nullptr;
+        try
+        {
+          c.step(data_of(target, 4, "target"), data_of(target_rate, 4, "target_rate"),
+                 data_of(target_acceleration, 4, "target_acceleration"), data_of(angle, 4, "angle"),
+                 data_of(rate, 4, "rate"), act, ref, data_of(out, 4, "out"));
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "target"_a, "target_rate"_a, "target_acceleration"_a, "angle"_a, "rate"_a, "active"_a.none(),
+      "reference"_a.noconvert().none(), "out"_a.noconvert(),
+      "SwingPD.step into out (4 commands); reference: the ideal sources' reference model (2 x 4, "
+      "updated in place) or None.");
 
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
