@@ -239,3 +239,65 @@ def test_reset_restarts_the_reference_at_the_measured_state():
     pd.reset()
     pd.step(np.full(4, 1.0), zero, zero, np.full(4, 1.0), zero)
     np.testing.assert_allclose(pd.reference[0], 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("ideal", [False, True])
+def test_compiled_swing_pd_equals_the_python_reference(monkeypatch, rng, ideal):
+    """The swing PD's compiled kernel (SwingPDCore) against the Python reference
+    ($ATRIAS_CONTROL_BACKEND = python) over 3000 ticks of random targets and measurements, the SEAs
+    switching between active and inactive (the notch, and for ideal sources the reference model,
+    restarting), target rates exactly zero on some ticks (sign 0), commands past the 300 N m limit,
+    and a reset: 1e-10 N m (and the ideal reference's state to 1e-10). The same operations in the
+    same order in double precision, so only round-off could differ (measured: bit for bit)."""
+    from conftest import require_compiled_core
+
+    require_compiled_core()
+    inertia = P.swing.segment_inertia if ideal else None
+    comp = SwingPD(P, 300.0, load_inertia=inertia)
+    assert comp.backend == "compiled"
+    monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    ref = SwingPD(P, 300.0, load_inertia=inertia)
+    assert ref.backend == "python"
+    active = np.ones(4, dtype=bool)
+    worst = 0.0
+    saturated = switches = zero_rates = 0
+    for k in range(3000):
+        if k % 37 == 0:
+            new = rng.random(4) < 0.6
+            switches += int(np.sum(new != active))
+            active = new
+        target = 3.0 + 0.3 * np.sin(k * 1e-2 + np.arange(4)) + rng.normal(0, 0.02, 4)
+        rate = rng.normal(0, 2.0, 4)
+        if k % 11 == 0:
+            rate[rng.integers(4)] = 0.0
+            zero_rates += 1
+        acc = rng.normal(0, 50.0, 4)
+        angle = target + rng.normal(0, 0.05 if k % 5 else 0.3, 4)
+        speed = rng.normal(0, 3.0, 4)
+        if k == 1500:
+            comp.reset()
+            ref.reset()
+        mask = None if k % 101 == 0 else active.copy()
+        a = comp.step(target, rate, acc, angle, speed, mask)
+        b = ref.step(target, rate, acc, angle, speed, mask)
+        worst = max(worst, float(np.max(np.abs(a - b))))
+        if ideal:
+            worst = max(worst, float(np.max(np.abs(comp.reference - ref.reference))))
+        saturated += int(np.sum(np.abs(b) == 300.0))
+    assert worst <= 1e-10, worst
+    assert switches > 50 and zero_rates > 100 and (ideal or saturated > 50), (switches, zero_rates, saturated)
+
+
+def test_swing_pd_rejects_inputs_that_are_not_four_seas(monkeypatch):
+    """Both backends raise ControlInputError for inputs that are not one number per SEA."""
+    from atrias_pin.control._compiled import ControlInputError
+
+    z = np.zeros(4)
+    for backend in ("auto", "python"):
+        monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", backend)
+        pd = SwingPD(P)
+        assert pd.step([3.0] * 4, z, z, z, z, [True, False, True, False]).shape == (4,)
+        with pytest.raises(ControlInputError, match="expected 4"):
+            pd.step(np.zeros(3), z, z, z, z)
+        with pytest.raises(ControlInputError, match="expected 4"):
+            pd.step(z, z, z, z, z, [True, True])

@@ -130,10 +130,11 @@ class RunningController:
     # ------------------------------------------------------------------------------ protocol
     @property
     def backend(self) -> str:
-        """The backend of the controller's model kernels (eq. (4)'s stance terms, the estimator's
-        kinematics): ``"compiled"`` when both run in the compiled core, ``"python"`` when both run
-        from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``; recorded in a run's metadata)."""
-        kinds = {self.estimator.backend}
+        """The backend of the controller's compiled kernels (eq. (4)'s stance terms, the estimator,
+        the SEA torque loop, the swing PD): ``"compiled"`` when all run in the compiled core,
+        ``"python"`` when all run from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``;
+        recorded in a run's metadata)."""
+        kinds = {self.estimator.backend, self.sea.backend, self.swing_pd.backend}
         if self.stance._kernels is not None:
             kinds |= {k.backend for k in self.stance._kernels.values()}
         return kinds.pop() if len(kinds) == 1 else "mixed"

@@ -21,7 +21,9 @@ the secondary leg's mirroring and retraction, and the position PD of Fig. 6 (pap
   the code's L_p - 0.15 m clamped to [0.65, 0.80] m.
 * Position PD per segment (:class:`SwingPD`): tau = kp (theta* - theta) + kd (thetadot* - thetadot)
   + I_r thetadd* + a sign(thetadot*) + b, then the 27 Hz notch and the torque limit; kp = 3000 N m/rad,
-  kd = 120 N m s/rad, I_r = 3.75 kg m^2, a and b per actuator (COMMON-0315).
+  kd = 120 N m s/rad, I_r = 3.75 kg m^2, a and b per actuator (COMMON-0315). With the compiled core
+  built (``$ATRIAS_CONTROL_BACKEND``, as the other controller kernels) :meth:`SwingPD.step` runs in
+  its ``SwingPDCore``, a line-by-line port of :meth:`SwingPD._step_python` (the reference).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._compiled import compiled_control_class, four
 from .filters import Notch
 from .params import SEA_ACTUATOR_NAMES, ControlParams, SwingParams, load_control_params
 
@@ -220,6 +223,10 @@ class SwingPD:
     ~ 28 rad/s, zeta = kd / (2 sqrt(kp I_r)) ~ 0.57 with the preset's values), started at the
     measured angle and rate when a segment becomes active. Without it a step in a target (the
     secondary's retraction at take-off) asks the PD for hundreds of N m at once.
+
+    With the compiled kernel (:attr:`backend` ``"compiled"``) the notches' state and which SEAs
+    were active live in the core (``notches`` and ``was_active`` are the reference's, unused);
+    ``reference`` is updated in place by either.
     """
 
     def __init__(self, params: ControlParams | None = None, torque_limit: float | None = None,
@@ -242,11 +249,25 @@ class SwingPD:
         self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
         self.was_active = [False] * 4
         self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
+        cls = compiled_control_class("SwingPDCore")
+        nt = self.notches[0]
+        self._core = None if cls is None else cls(
+            ideal=self.ideal, kp=self.kp, kd=self.kd, feedforward_inertia=self.feedforward_inertia,
+            friction_a=self._a_list, friction_b=self._b_list, torque_limit=self.torque_limit,
+            notch=(*nt.b, nt.a[1], nt.a[2]), ref_kp=self.sw.kp, ref_kd=self.sw.kd,
+            ref_inertia=self.sw.reflected_inertia, dt=p.timing.control_dt)
+
+    @property
+    def backend(self) -> str:
+        """``"compiled"`` (the core's SwingPDCore) or ``"python"`` (the reference)."""
+        return "compiled" if self._core is not None else "python"
 
     def reset(self) -> None:
         """Forget which SEAs were active: each restarts its notch (and, for ideal sources, its
         reference model) at the next tick it is active."""
         self.was_active = [False] * 4
+        if self._core is not None:
+            self._core.reset()
 
     def raw(self, target, target_rate, target_acceleration, angle, rate):
         """The PD law before the notch (N m)."""
@@ -258,8 +279,9 @@ class SwingPD:
 
     def _raw_floats(self, target, target_rate, target_acceleration, angle, rate) -> list:
         """:meth:`raw` for four SEAs, in floats (the same arithmetic)."""
-        t, td, tdd, a, r = (np.asarray(x, dtype=float).tolist()
-                            for x in (target, target_rate, target_acceleration, angle, rate))
+        t, td, tdd, a, r = (four(x, n).tolist() for x, n in (
+            (target, "target"), (target_rate, "target_rate"), (target_acceleration, "target_acceleration"),
+            (angle, "angle"), (rate, "rate")))
         kp, kd, ff = self.kp, self.kd, self.feedforward_inertia
         if self.ideal:
             return [kp * (ti - ai) + kd * (tdi - ri) + ff * tddi + 0.0
@@ -271,6 +293,29 @@ class SwingPD:
         return out
 
     def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
+        """Motor torque commands (N m, 4) for the targets (rad, rad/s, rad/s^2), the measured
+        angles (rad) and rates (rad/s) and the flags ``active`` (None: all), SEA order."""
+        core = self._core
+        if core is None:
+            return self._step_python(target, target_rate, target_acceleration, angle, rate, active)
+        out = np.empty(4)
+        ref = self.reference if self.ideal else None
+        act = None if active is None else np.asarray(active, dtype=bool)
+        try:
+            core.step(target, target_rate, target_acceleration, angle, rate, act, ref, out)
+        except (TypeError, ValueError):
+            # not contiguous float arrays of 4: convert (or say which input is wrong) and retry
+            if act is not None and act.shape != (4,):
+                four(act, "active")
+            if ref is not None:  # replaced by the caller: back to a 2 x 4 array of floats
+                self.reference = ref = np.ascontiguousarray(ref, dtype=float).reshape(2, 4)
+            core.step(four(target, "target"), four(target_rate, "target_rate"),
+                      four(target_acceleration, "target_acceleration"), four(angle, "angle"),
+                      four(rate, "rate"), None if act is None else np.ascontiguousarray(act), ref, out)
+        return out
+
+    def _step_python(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
+        """:meth:`step` in Python: the reference of the compiled kernel."""
         angle, rate = np.asarray(angle, dtype=float), np.asarray(rate, dtype=float)
         if self.ideal:
             target, target_rate, target_acceleration = self._reference(
@@ -279,7 +324,7 @@ class SwingPD:
         u = self._raw_floats(target, target_rate, target_acceleration, angle, rate)
         out = [0.0, 0.0, 0.0, 0.0]
         lim = self.torque_limit
-        act = [True] * 4 if active is None else [bool(a) for a in active]
+        act = [True] * 4 if active is None else [bool(a) for a in four(active, "active")]
         was, notches = self.was_active, self.notches
         for i in range(4):
             if act[i]:
