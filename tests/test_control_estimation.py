@@ -293,3 +293,65 @@ def test_compiled_kinematics_match_python(robot, rng, monkeypatch):
         v = full_velocity(robot, rng.normal(size=13))
         a, b = np.array(compiled_est._kinematics(q, v)), np.array(python_est._kinematics(q, v))
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
+
+
+def _estimates_differ(a, b) -> float:
+    """The largest difference between two Estimates' numbers (every field, both legs)."""
+    worst = 0.0
+    for k in ("velocities", "q", "v", "spring_torques", "torso_pitch", "torso_pitch_rate", "com", "com_velocity",
+              "com_velocity_average"):
+        worst = max(worst, float(np.max(np.abs(np.asarray(getattr(a, k)) - np.asarray(getattr(b, k))))))
+    for side in a.legs:
+        for k in a.legs[side].__dataclass_fields__:
+            worst = max(worst, float(np.max(np.abs(np.asarray(getattr(a.legs[side], k), dtype=float)
+                                                   - np.asarray(getattr(b.legs[side], k), dtype=float)))))
+    return worst
+
+
+@pytest.mark.parametrize("torques", ["springs", "commanded"])
+def test_compiled_estimator_tick_equals_the_python_reference(robot, rng, monkeypatch, torques):
+    """The estimator's whole tick in the compiled core (StateEstimatorCore: velocity filter,
+    configuration, spring torques, four-bar quantities, leg-line and statics GRFs, COM and feet in
+    the sagittal frame, the GRF low-passes and the COM velocity's moving average) against the
+    Python reference ($ATRIAS_CONTROL_BACKEND = python, Pinocchio from Python) over 2.5 s of
+    encoder readings: a random walk of all 13 channels with noise, the boom turning past the
+    atan2 cut at +-pi (the unwrapping), a reset with velocities in the middle, and more than two
+    windows of the moving average. Springs (k_sea (motor - segment)) or commanded torques
+    (``applied_torques``, as with ideal sources). Every field of the Estimate to 1e-10: the same
+    operations in double precision (numpy's atan2 and math.hypot taken from Python as the reference
+    does), only round-off differs (measured 1.8e-15; the kinematics through Pinocchio's C++ against
+    its Python bindings)."""
+    from conftest import require_compiled_core
+    from atrias_pin.interface import ENCODER_CHANNELS
+
+    require_compiled_core()
+    comp = StateEstimator(robot)
+    assert comp._step_core is not None and comp.backend == "compiled"
+    monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    ref = StateEstimator(robot)
+    assert ref._step_core is None and ref.backend == "python"
+    if torques == "commanded":
+        comp.applied_torques, ref.applied_torques = np.zeros(4), np.zeros(4)
+    ch = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
+    q0 = random_configuration(robot, rng)
+    pos = independent_coordinates(robot, q0)  # ENCODER_CHANNELS order (estimator.perm is the identity)
+    assert list(comp.perm) == list(range(13))
+    pos[ch["boom_yaw"]] = 3.0  # near the cut
+    worst, crossed = 0.0, False
+    for k in range(2500):
+        pos = pos + rng.normal(0.0, 2e-3, 13)
+        pos[ch["boom_yaw"]] += 2e-3  # 2 rad/s: past pi after ~70 ticks
+        crossed |= pos[ch["boom_yaw"]] > math.pi
+        m = Measurement(k * 1e-3, pos.copy())
+        if torques == "commanded":
+            t = rng.normal(0.0, 100.0, 4)
+            comp.applied_torques[:] = t
+            ref.applied_torques[:] = t
+        if k == 0 or k == 1300:
+            vel = rng.normal(0.0, 1.0, 13)
+            a, b = comp.reset(m, vel), ref.reset(m, vel)
+        else:
+            a, b = comp.update(m), ref.update(m)
+        worst = max(worst, _estimates_differ(a, b))
+    assert crossed
+    assert worst <= 1e-10, worst

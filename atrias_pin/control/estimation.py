@@ -241,6 +241,11 @@ class StateEstimator:
         # = python: Pinocchio from Python, the reference)
         self._kinematics_core = _compiled_estimator_core(robot, self.root, self.foot_ids)
         self._kinematics_out = np.empty(18)
+        # the whole tick in the compiled core (StateEstimatorCore, a port of update / _compute)
+        # when it is built, for the springs and for commanded torques; with a load observer (set
+        # before reset) the ticks run here
+        self._step_core = _compiled_step_core(self) if self._kinematics_core is not None else None
+        self._stepping = False  # this run's ticks in the step core (decided at reset)
 
     # ------------------------------------------------------------------------------ per tick
     def reset(self, measurement: Measurement, velocities=None) -> Estimate:
@@ -248,6 +253,15 @@ class StateEstimator:
         encoder ``velocities`` (rad/s, ENCODER_CHANNELS order) the caller knows (a flying start)."""
         pos = np.asarray(measurement.positions, dtype=float)
         vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=float)
+        core = self._step_core
+        self._stepping = core is not None and self.load_observer is None
+        if self._stepping:
+            if pos.shape != (len(ENCODER_CHANNELS),) or vel.shape != pos.shape:
+                raise ValueError(f"positions {pos.shape}, velocities {vel.shape}: expected "
+                                 f"{len(ENCODER_CHANNELS)} each (ENCODER_CHANNELS order)")
+            out = np.empty(self._step_size)
+            core.reset(pos, vel, self._commanded(), out)
+            return self._finish(measurement.time, pos, out)
         self._com_angle = None
         self.velocity.reset(pos)
         self.velocity.filter.reset(vel)
@@ -262,6 +276,16 @@ class StateEstimator:
     def update(self, measurement: Measurement) -> Estimate:
         """Estimate from one more measurement (s, rad); returns the updated :class:`Estimate`."""
         pos = np.asarray(measurement.positions, dtype=float)
+        if self._stepping:
+            out = np.empty(self._step_size)
+            try:
+                self._step_core.update(pos, self._commanded(), out)
+            except (TypeError, ValueError):
+                if pos.shape != (len(ENCODER_CHANNELS),):
+                    raise ValueError(f"positions {pos.shape}: expected {len(ENCODER_CHANNELS)} "
+                                     "(ENCODER_CHANNELS order)") from None
+                self._step_core.update(np.ascontiguousarray(pos), self._commanded(), out)
+            return self._finish(measurement.time, pos, out)
         if self.velocity.previous is None:
             return self.reset(measurement)
         vel = self.velocity(pos)
@@ -270,6 +294,41 @@ class StateEstimator:
             leg = e.legs[s]
             leg.grf_filtered = self.grf_filter[s](leg.grf)
         e.com_velocity_average = self.com_average(e.com_velocity)
+        return e
+
+    def _commanded(self):
+        """The commanded segment torques for the step core (None: the springs)."""
+        t = self.applied_torques
+        return None if t is None else np.ascontiguousarray(t, dtype=float)
+
+    def _finish(self, time: float, pos: np.ndarray, out: np.ndarray) -> Estimate:
+        """The step core's second part and the :class:`Estimate` filled from its ``out`` (a new
+        array each tick: the estimate's arrays are views of it, new every tick as the
+        reference's). The three boom angles and norms come from numpy.arctan2 and math.hypot, as
+        in :meth:`_compute` (libm's differ in the last bit now and then)."""
+        np.arctan2(out[-9:-6], out[-6:-3], out=out[-3:])
+        cx, lx, rx, cy, ly, ry = out[-9:-3].tolist()
+        self._step_core.finish(out, math.hypot(cx, cy), math.hypot(lx, ly), math.hypot(rx, ry))
+        e = self.estimate
+        e.time = float(time)
+        e.positions = pos
+        nq = self._step_nq
+        b = 13 + 2 * nq
+        e.velocities, e.q, e.v = out[:13], out[13:13 + nq], out[13 + nq:b]
+        e.spring_torques = out[b:b + 4]
+        e.com, e.com_velocity, e.com_velocity_average = out[b + 6:b + 8], out[b + 8:b + 10], out[b + 10:b + 12]
+        rest = out[b + 4:].tolist()
+        e.torso_pitch, e.torso_pitch_rate = rest[0], rest[1]
+        for n, side in enumerate(SIDES):
+            leg = e.legs[side]
+            k = 8 + 27 * n
+            (leg.theta_front, leg.theta_back, leg.leg_length, leg.leg_angle, leg.leg_angle_global, leg.splay,
+             leg.leg_length_rate, leg.leg_angle_rate, leg.spring_torque_front, leg.spring_torque_back,
+             leg.leg_force, leg.hip_torque, leg.lever) = rest[k:k + 13]
+            o = b + 4 + k + 13
+            leg.grf, leg.grf_filtered, leg.grf_statics = out[o:o + 2], out[o + 2:o + 4], out[o + 4:o + 6]
+            leg.foot, leg.foot_velocity, leg.foot_contact = out[o + 6:o + 8], out[o + 8:o + 10], out[o + 10:o + 12]
+            leg.com_offset = out[o + 12:o + 14]
         return e
 
     def _compute(self, time: float, pos: np.ndarray, vel: np.ndarray, observe: bool = False) -> Estimate:
@@ -350,8 +409,9 @@ class StateEstimator:
 
     @property
     def backend(self) -> str:
-        """Where the COM and feet kinematics run: ``"compiled"`` (the core's EstimatorCore) or
-        ``"python"`` (Pinocchio from Python)."""
+        """Where the estimator runs: ``"compiled"`` (the core's EstimatorCore for the kinematics,
+        and StateEstimatorCore for the whole tick unless a load observer is set) or ``"python"``
+        (the reference: Pinocchio from Python)."""
         return "compiled" if self._kinematics_core is not None else "python"
 
     def _kinematics(self, q: np.ndarray, v: np.ndarray) -> list:
@@ -394,6 +454,26 @@ def _compiled_estimator_core(robot, root: int, foot_ids: dict):
         return None
     return module.EstimatorCore(robot.model.saveToString(), int(root), int(foot_ids[SIDES[0]]),
                                 int(foot_ids[SIDES[1]]))
+
+
+def _compiled_step_core(est: "StateEstimator"):
+    """The compiled core's StateEstimatorCore for ``est`` (None: a core built before it had one)."""
+    from ._compiled import compiled_control_class
+
+    cls = compiled_control_class("StateEstimatorCore")
+    if cls is None:
+        return None
+    core = cls(est.robot.model.saveToString(), int(est.root), int(est.foot_ids[SIDES[0]]),
+               int(est.foot_ids[SIDES[1]]), A=np.ascontiguousarray(est.A, dtype=float),
+               perm=[int(i) for i in est.perm], motor_ch=[int(i) for i in est.motor_ch],
+               segment_ch=[int(i) for i in est.segment_ch],
+               leg_front=[int(est.leg_ch[s][0]) for s in SIDES], leg_back=[int(est.leg_ch[s][1]) for s in SIDES],
+               leg_sea=[k for _, _, k in est._leg_layout], pitch_ch=int(est.pitch_ch),
+               k_sea=est.k_sea.tolist(), R=float(est.robot.travel_radius), ls=est.segment_length,
+               foot_radius=est.foot_radius, dt=est.dt, velocity=est.velocity.filter._coef,
+               grf=est.grf_filter[SIDES[0]]._coef, samples=est.com_average.samples)
+    est._step_nq, est._step_size = core.nq, core.out_size
+    return core
 
 
 @dataclass

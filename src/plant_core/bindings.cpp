@@ -2,6 +2,7 @@
 // force laws, for atrias_pin/sim/compiled.py (which is the only intended user: the arguments are
 // checked there, not here).
 #include "control_core.hpp"
+#include "estimator_core.hpp"
 #include "plant_core.hpp"
 #include "stance_core.hpp"
 
@@ -371,6 +372,88 @@ NB_MODULE(_plant_core, m)
       "reference"_a.noconvert().none(), "out"_a.noconvert(),
       "SwingPD.step into out (4 commands); reference: the ideal sources' reference model (2 x 4, "
       "updated in place) or None.");
+
+  nb::class_<StateEstimatorCore>(m, "StateEstimatorCore")
+    .def(
+      "__init__",
+      [](StateEstimatorCore * self, const std::string & text, int root_joint, int left_foot, int right_foot,
+         Mat2 A, std::array<int, 13> perm, std::array<int, 4> motor_ch, std::array<int, 4> segment_ch,
+         std::array<int, 2> leg_front, std::array<int, 2> leg_back, std::array<int, 2> leg_sea, int pitch_ch,
+         std::array<double, 4> k_sea, double R, double ls, double foot_radius, double dt,
+         std::array<double, 5> velocity, std::array<double, 5> grf, int samples) {
+        need(A.ndim() == 2 && A.shape(1) == 13, "A: nq x 13 expected");
+        StateEstimatorConfig c;
+        c.A.assign(A.data(), A.data() + A.size());
+        c.perm = perm;
+        c.motor_ch = motor_ch;
+        c.segment_ch = segment_ch;
+        c.leg_front = leg_front;
+        c.leg_back = leg_back;
+        c.leg_sea = leg_sea;
+        c.pitch_ch = pitch_ch;
+        c.k_sea = k_sea;
+        c.R = R;
+        c.ls = ls;
+        c.foot_radius = foot_radius;
+        c.dt = dt;
+        c.velocity = Biquad{velocity[0], velocity[1], velocity[2], velocity[3], velocity[4]};
+        c.grf = Biquad{grf[0], grf[1], grf[2], grf[3], grf[4]};
+        c.samples = samples;
+        try
+        {
+          new (self) StateEstimatorCore(text, root_joint, left_foot, right_foot, c);
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "model_text"_a, "root_joint"_a, "left_foot"_a, "right_foot"_a, "A"_a, "perm"_a, "motor_ch"_a,
+      "segment_ch"_a, "leg_front"_a, "leg_back"_a, "leg_sea"_a, "pitch_ch"_a, "k_sea"_a, "R"_a, "ls"_a,
+      "foot_radius"_a, "dt"_a, "velocity"_a, "grf"_a, "samples"_a,
+      "StateEstimator's tick (SEA springs or commanded torques); velocity, grf: (b0, b1, b2, a1, a2) "
+      "of the velocity and GRF low-passes; samples: the COM velocity average's window.")
+    .def_prop_ro("nq", &StateEstimatorCore::nq)
+    .def_prop_ro("out_size", &StateEstimatorCore::out_size)
+    .def_prop_ro("started", &StateEstimatorCore::started)
+    .def(
+      "reset",
+      [](StateEstimatorCore & c, Vec1 pos, Vec1 vel, std::optional<Vec1> torques, Vec1 out) {
+        const double * t = torques ? data_of(*torques, 4, "torques") : nullptr;
+        c.reset(data_of(pos, 13, "positions"), data_of(vel, 13, "velocities"), t,
+                data_of(out, c.out_size(), "out"));
+      },
+      "positions"_a, "velocities"_a, "torques"_a.none(), "out"_a.noconvert())
+    .def(
+      "update",
+      [](StateEstimatorCore & c, Vec1 pos, std::optional<Vec1> torques, Vec1 out) {
+        need(c.started(), "StateEstimatorCore: update before reset");
+        const double * t = torques ? data_of(*torques, 4, "torques") : nullptr;
+        c.update(data_of(pos, 13, "positions"), t, data_of(out, c.out_size(), "out"));
+      },
+      "positions"_a, "torques"_a.none(), "out"_a.noconvert(),
+      "StateEstimator.update's first part into out (see finish).")
+    .def(
+      "finish",
+      [](StateEstimatorCore & c, Vec1 out, double norm_com, double norm_left, double norm_right) {
+        const double norms[3] = {norm_com, norm_left, norm_right};
+        try
+        {
+          c.finish(data_of(out, c.out_size(), "out"), norms);
+        }
+        catch (const std::logic_error & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "out"_a.noconvert(), "norm_com"_a, "norm_left"_a, "norm_right"_a,
+      "The tick's second part on out, after reset or update: out holds velocities (13), q (nq), v "
+      "(nq), spring torques (4), torso pitch and rate, com, com velocity, its average (2 each), then "
+      "per side (left, right) 27: theta_front, theta_back, leg_length, leg_angle, leg_angle_global, "
+      "splay, leg_length_rate, leg_angle_rate, spring_torque_front, spring_torque_back, leg_force, "
+      "hip_torque, lever, grf, grf_filtered, grf_statics, foot, foot_velocity, foot_contact, "
+      "com_offset (2 each), then x (3) and -y (3) of the COM and feet and their angles atan2(x, -y) "
+      "(3, which the caller may replace before finish); norms: hypot(x, y) of the three.");
 
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
