@@ -175,8 +175,8 @@ class _Recorder:
 
 
 def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch):
-    """The controller with its compiled kernels (the stance terms of eq. (4) and the estimator's
-    kinematics in the compiled core, the default when built) against the same controller on the
+    """The controller with its compiled kernels (the stance terms of eq. (4), the estimator's tick,
+    the SEA loop and the swing PD in the compiled core, the default when built) against the same controller on the
     Python reference ($ATRIAS_CONTROL_BACKEND = python), fed the same measurements: 2 s of running
     from the flying start on the SEA plant (touchdowns, stances, swings, saturated torques). The
     kernels agree to ~1e-14 relative and the rest is the same code, so the commands differ by
@@ -196,6 +196,7 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
     py = RunningController(robot, mode="run", actuators="sea", torque_limit=300.0, start="running")
     assert py.stance._kernels["left"].backend == "python" and py.estimator._kinematics_core is None
+    assert py.estimator._step_core is None and py.sea.backend == py.swing_pd.backend == "python"
     assert py.backend == "python"
     py.reset(rec.measurements[0])
     got = np.array([py.step(m).torques for m in rec.measurements[1:]])
