@@ -269,3 +269,39 @@ def test_stance_table_bad_input(robot):
         stance_table(pd.DataFrame({"time": [0.0]}), pd.DataFrame({"time": [0.0]}), robot)
     with pytest.raises(LogArgumentError, match="must pair up"):
         compare_stances(PAPER_PARAMS, np.zeros((2, 4)), np.zeros((1, 4)))
+
+
+@pytest.mark.parametrize("follow", ["stance_leg", "none"])
+def test_secondary_follows_the_stance_leg_while_running(robot, follow):
+    """swing.prepare_follow: while the primary is in stance (stage run) the secondary's commanded
+    length is max(the prepare plan's, min(L_stance - prepare_clearance, prepare_max_length)),
+    recomputed here from the estimate at each tick (1e-12); it binds in late stance (the stance leg
+    extends past 0.85 m + clearance); with "none" the plan's length is commanded throughout."""
+    from atrias_pin.model import running_start
+
+    params = load_control_params().with_(swing={"prepare_follow": follow})
+    sw = params.swing
+    start = running_start(robot)
+    ctrl = RunningController(robot, params, mode="run", actuators="sea", torque_limit=300.0, start="running")
+    seen = []
+    set_targets = ctrl._set_targets
+
+    def spy(targets, mask, side, L, phi):
+        if side != ctrl.primary and ctrl.contacts[ctrl.primary].in_stance and ctrl.prepare_plan is not None:
+            e = ctrl.estimator.estimate
+            plan_L = ctrl.prepare_plan.floats(e.time)[0][0]
+            seen.append((L[0], plan_L, e.legs[ctrl.primary].leg_length))
+        return set_targets(targets, mask, side, L, phi)
+
+    ctrl._set_targets = spy
+    r = simulate(robot, ctrl, FlatTerrain(), duration=2.0, actuators=make_actuators(robot, "sea", "paper-300"),
+                 initial_configuration=start.q, initial_velocity=start.v)
+    assert r.status == "completed" and len(seen) > 300
+    got, plan, stance = (np.array(x) for x in zip(*seen))
+    if follow == "none":
+        np.testing.assert_array_equal(got, plan)
+        return
+    want = np.maximum(plan, np.minimum(stance - sw.prepare_clearance, sw.prepare_max_length))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    bound = got > plan + 1e-9
+    assert bound.sum() > 50 and np.isclose(got.max(), sw.prepare_max_length)

@@ -410,6 +410,10 @@ class SwingParams(_Table):
     the shortest cubic the swing plans. While the primary leg is in stance the secondary moves to
     the apex configuration's leg angle over ``prepare_time`` (s) at the length ``prepare_length``
     (m) (CTRL-0315's "move to apex target": 0.35 s, 0.8 m, which keeps the foot off the ground).
+    ``prepare_follow``: ``"stance_leg"`` (ours): while running (stage ``run``) the secondary is then
+    at least as long as the stance leg minus ``prepare_clearance`` (m), up to ``prepare_max_length``
+    (m), so that it lengthens as the stance leg extends in rebound and starts its swing nearer its
+    apex length; ``"none"``: ``prepare_length`` throughout (CTRL-0315).
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
     the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
     (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
@@ -432,6 +436,9 @@ class SwingParams(_Table):
     min_time_to_apex: float = _pos()
     prepare_time: float = _pos()
     prepare_length: float = _in(0.0, 1.0, lo_open=True)
+    prepare_follow: str = _choice("stance_leg", "none")
+    prepare_clearance: float = _nonneg()
+    prepare_max_length: float = _in(0.0, 1.0, lo_open=True)
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

@@ -8,8 +8,9 @@ swing. The roles switch when the primary leaves stance (its take-off event). At 
 take-off energy E and the apex time are sampled (III-D2, III-D3) and the new primary plans a cubic
 from its state to the apex configuration alpha*(0), arriving at the predicted apex; after the apex
 it follows alpha*(t - t_apex). The secondary mirrors the primary (retracted) while both are in
-swing, and moves to the apex configuration's leg angle (at ``prepare_length``) while the primary is
-in stance. A secondary that is loaded while the primary is in swing (it landed first) becomes the
+swing, and moves to the apex configuration's leg angle (at ``prepare_length``, and while running at
+least the stance leg's length minus ``prepare_clearance``, up to ``prepare_max_length``) while the
+primary is in stance. A secondary that is loaded while the primary is in swing (it landed first) becomes the
 primary: the paper does not say; this keeps the roles consistent with the contacts.
 
 Modes: ``"run"`` (the paper's policy, E_sys target), ``"hop"`` (virtual-spring hopping, paper IV-B:
@@ -271,6 +272,13 @@ class RunningController:
         # --- secondary leg
         if prim_stance and self.prepare_plan is not None:
             (L, phi), (Ld, phid), (Ldd, phidd) = self.prepare_plan.floats(t)
+            sw = self.params.swing
+            if sw.prepare_follow == "stance_leg" and self.stage == "run":
+                # at least the stance leg's length minus the clearance (up to the maximum)
+                pl = e.legs[prim]
+                follow = min(pl.leg_length - sw.prepare_clearance, sw.prepare_max_length)
+                if follow > L:
+                    L, Ld, Ldd = follow, (pl.leg_length_rate if follow < sw.prepare_max_length else 0.0), 0.0
             self._set_targets(swing_targets, swing_mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
         else:
             pl = e.legs[prim]
