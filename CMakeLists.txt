@@ -72,6 +72,7 @@ add_library(atrias_plant_physics STATIC
   src/plant_core/stance_core.cpp
   src/plant_core/control_core.cpp
   src/plant_core/estimator_core.cpp
+  src/plant_core/running_core.cpp
   src/plant_core/model_io.cpp)
 target_include_directories(atrias_plant_physics PUBLIC src/plant_core)
 target_link_libraries(atrias_plant_physics PUBLIC pinocchio::pinocchio_default Boost::serialization)

@@ -39,12 +39,13 @@ from ..model.robot import SEA_ACTUATORS
 from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY
-from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
+from ._compiled import ControlInputError
+from .contact import PHASE_CODES, POSTURE_PHASES, STANCE_PHASES, ContactEvent, ContactPhase, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
 from .filters import LowPass
 from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
 from .sea import SeaTorqueLoop
-from .stance import StanceController
+from .stance import StanceController, StanceOutput
 from .standing import StandingController
 from .swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rates, apply_leg_limits,
                     mirror_leg_angle, secondary_leg_length, segment_trajectory)
@@ -52,6 +53,115 @@ from .swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rat
 MODES = ("stand", "hop", "run")
 _CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
 _SEA = {"left": (0, 1), "right": (2, 3)}  # (front, back) indices in ACTUATORS
+
+
+_STAGES = ("stand", "hop", "accelerate", "run")
+_EVENT_KINDS = tuple(p.value for p in ContactPhase) + ("scuff",)
+_PHASES = tuple(ContactPhase)
+#: The compiled tick's signals, in the order of its output (and of RunningController.step's dict).
+_SIGNAL_NAMES = (("time", "energy", "energy_error", "energy_offset", "target_energy", "stage", "apex_time",
+                  "alpha_star", "alpha", "primary", "stiffness", "pitch_acceleration_target", "rotation",
+                  "saturated", "grf_target.x", "grf_target.y")
+                 + tuple(f"{s}.{k}" for s in SIDES for k in ("phase", "role", "grf_est.x", "grf_est.y",
+                                                             "leg_length"))
+                 + tuple(f"{a}.{k}" for a in ACTUATORS[:4] for k in ("tau_star", "tau_meas")))
+_CORE_OUT = 6 + len(_SIGNAL_NAMES)
+#: RunningController attributes the compiled tick keeps in its core, and their index in its state().
+_STATE_INDEX = {"apex_time": 2, "energy_offset": 3, "target_energy": 4, "start_time": 11,
+                "accelerate_from": 12, "last_stance_duration": 14}
+_CORE_ATTRIBUTES = frozenset({"primary", "stage", "energy", "events", "last_stance", "strides_at_speed",
+                              *_STATE_INDEX})
+
+
+def _positions(measurement: Measurement) -> np.ndarray:
+    """The measurement's 13 encoder positions as a contiguous float64 array (or a named error)."""
+    pos = measurement.positions
+    if type(pos) is np.ndarray and pos.dtype == np.float64 and pos.shape == (len(ENCODER_CHANNELS),) \
+            and pos.flags.c_contiguous:
+        return pos
+    pos = np.ascontiguousarray(pos, dtype=float)
+    if pos.shape != (len(ENCODER_CHANNELS),):
+        raise ControlInputError(f"positions {pos.shape}: expected {len(ENCODER_CHANNELS)} "
+                                "(ENCODER_CHANNELS order)")
+    return pos
+
+
+_ATAN2_LOOP = None
+
+
+def _numpy_atan2_loop() -> tuple[int, int]:
+    """(address, data) of numpy's float64 arctan2 inner loop (the ufunc's ``dd->d`` entry, read from
+    its PyUFuncObject: PyObject_HEAD, four ints, then the ``functions`` and ``data`` arrays), or
+    (0, 0) (the core then uses libm's atan2) when the layout is not the one expected or the loop
+    called here does not give numpy.arctan2's results on a sample."""
+    global _ATAN2_LOOP
+    if _ATAN2_LOOP is not None:
+        return _ATAN2_LOOP
+    import ctypes
+
+    _ATAN2_LOOP = (0, 0)
+    try:
+        uf = np.arctan2
+        i = uf.types.index("dd->d")
+        base = id(uf) + 2 * ctypes.sizeof(ctypes.c_void_p)  # after PyObject_HEAD
+        nin, nout, nargs = (ctypes.c_int * 3).from_address(base)
+        off = base + 4 * ctypes.sizeof(ctypes.c_int)
+        functions, data = (ctypes.c_void_p * 2).from_address(off)
+        ntypes = ctypes.c_int.from_address(off + 2 * ctypes.sizeof(ctypes.c_void_p)).value
+        if (nin, nout, nargs, ntypes) != (2, 1, 3, uf.ntypes) or not functions:
+            return _ATAN2_LOOP
+        fn = ctypes.c_void_p.from_address(functions + i * ctypes.sizeof(ctypes.c_void_p)).value
+        dat = ctypes.c_void_p.from_address(data + i * ctypes.sizeof(ctypes.c_void_p)).value if data else None
+        loop = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)(fn)
+        rng = np.random.default_rng(1)
+        x, y = rng.uniform(-3.0, 3.0, 4096), rng.uniform(-3.0, 3.0, 4096)
+        out = np.empty_like(x)
+        args = (ctypes.c_void_p * 3)(x.ctypes.data, y.ctypes.data, out.ctypes.data)
+        dims, steps = (ctypes.c_ssize_t * 1)(x.size), (ctypes.c_ssize_t * 3)(8, 8, 8)
+        loop(args, dims, steps, dat)
+        if np.array_equal(out, np.arctan2(x, y)):
+            _ATAN2_LOOP = (int(fn), int(dat or 0))
+    except (AttributeError, ValueError, TypeError, OSError):
+        pass
+    return _ATAN2_LOOP
+
+
+class _CoreContact:
+    """A leg's :class:`~atrias_pin.control.contact.ContactStateMachine` as the compiled tick keeps it
+    (read-only: phase, in_stance, posture_active, entered, events, last touchdown / take-off)."""
+
+    def __init__(self, core, index: int, params, side: str):
+        self._core, self._index, self.params, self.side = core, index, params, side
+        self.f_touchdown, self.f_loaded = params.touchdown_force, params.loaded_force
+
+    @property
+    def phase(self) -> ContactPhase:
+        return _PHASES[self._core.contact(self._index)[0]]
+
+    @property
+    def in_stance(self) -> bool:
+        return self.phase in STANCE_PHASES
+
+    @property
+    def posture_active(self) -> bool:
+        return self.phase in POSTURE_PHASES
+
+    @property
+    def entered(self) -> float:
+        return self._core.contact(self._index)[1]
+
+    @property
+    def events(self) -> list:
+        _, entered, code, _, _ = self._core.contact(self._index)
+        return [] if code < 0 else [ContactEvent(_EVENT_KINDS[code], entered, self.side)]
+
+    @property
+    def last_touchdown_time(self) -> float:
+        return self._core.contact(self._index)[3]
+
+    @property
+    def last_takeoff_time(self) -> float:
+        return self._core.contact(self._index)[4]
 
 
 def _other(side: str) -> str:
@@ -67,14 +177,18 @@ class RunningController:
     ``torque_limit`` (N m): the run's sagittal limit; ``actuators``: ``"sea"`` or ``"ideal"``;
     ``primary``: the side that starts as primary; ``start``: ``"rest"`` (standing or dropped: in
     mode ``run`` it hops, speeds up and then follows the policy, ``[control.start]``) or
-    ``"running"`` (already running at the policy's apex: the policy from the first flight).
+    ``"running"`` (already running at the policy's apex: the policy from the first flight);
+    ``compiled_tick``: run the whole tick in the compiled core's ``RunningControllerCore`` when the
+    core has it, the backend allows it (``$ATRIAS_CONTROL_BACKEND``) and the configuration is
+    supported (see :meth:`compiled_tick_support`); False keeps the tick in Python (its compiled
+    kernels still used), the executable reference.
     """
 
     name = "running"
 
     def __init__(self, robot, params: ControlParams | None = None, mode: str = "run", policy=None,
                  torque_limit: float | None = None, actuators: str = "sea", primary: str = "left",
-                 start: str = "rest"):
+                 start: str = "rest", compiled_tick: bool = True):
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}: must be one of {list(MODES)}")
         if actuators not in ("sea", "ideal"):
@@ -106,6 +220,7 @@ class RunningController:
         else:
             mass, gravity = p.energy.mass, p.energy.gravity
         self.energy = TakeoffEnergy(mass, gravity)
+        self._energy_mass, self._energy_gravity = mass, gravity
         self.hop_energy = mass * gravity * p.hop.apex_height
         self.target_energy = p.energy.target_energy if mode == "run" else self.hop_energy
         self.stance = StanceController(robot, p, self.torque_limit)
@@ -126,20 +241,155 @@ class RunningController:
         lo, hi = (math.radians(x) for x in lat.target_limits_deg)
         self._lateral_target = min(max(math.radians(lat.flight_angle_deg), lo), hi)
         self._lateral_ch = tuple((k, _CH[f"{s}_hip_abduction"]) for k, s in ((4, "left"), (5, "right")))
+        # the whole tick in the compiled core (None: the tick in Python)
+        self._core = self._compiled_tick() if compiled_tick else None
+        self._core_out = None  # the core's last output (commands, signals)
 
     # ------------------------------------------------------------------------------ protocol
     @property
     def backend(self) -> str:
-        """The backend of the controller's compiled kernels (eq. (4)'s stance terms, the estimator,
-        the SEA torque loop, the swing PD): ``"compiled"`` when all run in the compiled core,
-        ``"python"`` when all run from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``;
-        recorded in a run's metadata)."""
+        """Where the controller runs (recorded in a run's metadata): ``"compiled"`` when the whole
+        tick runs in the compiled core (``RunningControllerCore``); else the backend of its
+        compiled kernels (eq. (4)'s stance terms, the estimator, the SEA torque loop, the swing PD):
+        ``"kernels"`` when all of them run in the compiled core (the rest of the tick in Python),
+        ``"python"`` when all run from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``)."""
+        if self._core is not None:
+            return "compiled"
         kinds = {self.estimator.backend, self.sea.backend, self.swing_pd.backend}
         if self.stance._kernels is not None:
             kinds |= {k.backend for k in self.stance._kernels.values()}
-        return kinds.pop() if len(kinds) == 1 else "mixed"
+        kind = kinds.pop() if len(kinds) == 1 else "mixed"
+        return "kernels" if kind == "compiled" else kind
+
+    def compiled_tick_support(self) -> str | None:
+        """Why this configuration cannot run its whole tick in the compiled core (None: it can):
+        the core supports modes ``run`` and ``hop``, SEA actuators, the ``kkt`` distribution, eq. (4)
+        from the full model and a :class:`~atrias_pin.smm.PolynomialPolicy`, with every compiled
+        kernel in use."""
+        from ..smm.policies import PolynomialPolicy
+
+        p = self.params
+        if self.mode not in ("run", "hop"):
+            return f"mode {self.mode!r}"
+        if self.actuators != "sea":
+            return f"actuators {self.actuators!r}"
+        if p.distribution.solver != "kkt":
+            return f"distribution solver {p.distribution.solver!r}"
+        if p.stance.dynamics != "full" or self.stance._kernels is None:
+            return f"stance dynamics {p.stance.dynamics!r}"
+        if type(self.policy) is not PolynomialPolicy or self.policy._scalar_coefficients() is None:
+            return f"policy {type(self.policy).__name__}"
+        if any(k._core is None for k in self.stance._kernels.values()):
+            return "stance kernels in Python"
+        if self.estimator._step_core is None or self.estimator.load_observer is not None:
+            return "estimator tick in Python"
+        if self.sea._core is None or self.swing_pd._core is None:
+            return "SEA loop or swing PD in Python"
+        return None
+
+    def _compiled_tick(self):
+        """The compiled core's RunningControllerCore for this controller, or None."""
+        from ._compiled import compiled_control_class
+
+        cls = compiled_control_class("RunningControllerCore")
+        if cls is None or self.compiled_tick_support() is not None:
+            return None
+        p, robot = self.params, self.robot
+        st, sp, sw, en, hop, lat = p.start, p.stance, p.swing, p.energy, p.hop, p.lateral
+        alo, ahi, flo, fhi, blo, bhi = (math.radians(x) for x in (*sw.leg_angle_deg, *sw.front_deg,
+                                                                   *sw.back_deg))
+        pc, dpc = self.policy._scalar_coefficients()
+        est = self.estimator
+        config = dict(
+            mode_run=self.mode == "run", start_running=self.start == "running",
+            first_primary=SIDES.index(self.first_primary),
+            running_velocity_boom=st.running_speed / robot.travel_radius, boom_yaw_ch=_CH["boom_yaw"],
+            motor_ch=[int(i) for i in est.motor_ch], segment_ch=[int(i) for i in est.segment_ch],
+            f_touchdown=self.contacts["left"].f_touchdown, f_loaded=self.contacts["left"].f_loaded,
+            max_leg_length=p.contact.max_leg_length, escape_time=p.contact.escape_time,
+            min_stance_time=p.contact.min_stance_time,
+            mass=self.energy.mass, gravity=self.energy.gravity, target_energy=en.target_energy,
+            hop_energy=self.hop_energy, integral_gain=en.integral_gain, integral_limit=en.integral_limit,
+            height_takeoff_foot=en.height_reference == "takeoff_foot",
+            running_speed=st.running_speed, acceleration=st.acceleration, hop_time=st.hop_time,
+            speed_tolerance=st.speed_tolerance, running_apex_height=st.running_apex_height,
+            switch_strides=int(st.switch_strides), start_energy_system=st.energy == "system",
+            hop_apex_height=hop.apex_height, hop_desired_speed=hop.desired_speed,
+            placement_gain=hop.placement_gain,
+            k0=sp.stiffness, k_lo=sp.stiffness_bounds[0], k_hi=sp.stiffness_bounds[1],
+            energy_gain=sp.energy_gain, energy_sign=1.0 if sp.energy_sign == "adds" else -1.0,
+            rest_length=sp.rest_length, trunk_kp=sp.trunk_kp, trunk_target=sp.trunk_target,
+            trunk_kd=sp.trunk_kd, trunk_inertia=sp.trunk_inertia,
+            rotation_limit=self.stance._rotation_limit, friction_angle=sp.friction_angle,
+            boom_compensation=bool(sp.boom_compensation), hip_weight=p.distribution.hip_weight,
+            leg_force_weight=p.distribution.leg_force_weight, torque_limit=self.torque_limit,
+            feedforward_desired=p.sea.stance_feedforward == "desired",
+            L_lo=sw.leg_length_limits[0], L_hi=sw.leg_length_limits[1], phi_lo=alo, phi_hi=ahi,
+            f_lo=flo, f_hi=fhi, b_lo=blo, b_hi=bhi, mirror=("trunk", "vertical", "code").index(sw.mirror),
+            retraction_paper=sw.retraction == "paper", retracted_length=sw.retracted_length,
+            retraction_lo=sw.retraction_limits[0], retraction_hi=sw.retraction_limits[1],
+            retraction_delta=sw.retraction_delta, prepare_length=sw.prepare_length,
+            prepare_time=sw.prepare_time, min_time_to_apex=sw.min_time_to_apex,
+            feedback_segment=sw.feedback == "segment", primary_filter=self.primary_filter._coef,
+            lat_kp=lat.kp, lat_kd=lat.kd, lat_max=lat.max_torque, lat_target=self._lateral_target,
+            lateral_ch=[ch for _, ch in self._lateral_ch], ls=self.ls, foot_radius=self.foot_radius,
+            policy_p=list(pc), policy_dp=list(dpc), switch_time=self.policy.switch_time,
+            final_angle=self.policy.final_angle)
+        config["atan2_loop"], config["atan2_data"] = _numpy_atan2_loop()
+        k = self.stance._kernels
+        return cls(config, est._step_core, k["left"]._core, k["right"]._core, self.sea._core,
+                   self.swing_pd._core)
+
+    # ------------------------------------------------------------------------------ compiled tick
+    def _reset_compiled(self, measurement: Measurement) -> None:
+        core = self._core
+        core.reset(float(measurement.time), _positions(measurement))
+        for name in _CORE_ATTRIBUTES:  # read from the core from here on (__getattr__)
+            self.__dict__.pop(name, None)
+        self.contacts = {s: _CoreContact(core, n, self.params.contact, s) for n, s in enumerate(SIDES)}
+        self._core_out = None
+
+    def _step_compiled(self, measurement: Measurement) -> Command:
+        out = np.empty(_CORE_OUT)
+        self._core.step(float(measurement.time), _positions(measurement), out)
+        self._core_out = out
+        return Command(out[:6])
+
+    def __getattr__(self, name: str):
+        # the attributes the compiled tick keeps in its core (only reached when not in __dict__)
+        core = self.__dict__.get("_core")
+        if core is None or name not in _CORE_ATTRIBUTES or not core.started:
+            raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
+        if name == "events":
+            codes = core.events()
+            if codes == (-1, -1):
+                return []
+            t = float(self._core_out[6]) if self._core_out is not None else float("nan")
+            return [ContactEvent(_EVENT_KINDS[c], t, s) for c, s in zip(codes, SIDES) if c >= 0]
+        if name == "last_stance":
+            v = core.last_stance()
+            if v is None:
+                return None
+            a = np.array(v)
+            return StanceOutput(a[0:2], v[2], a[3:5], v[5], v[6], v[7], v[8], a[9:11], a[11:13], a[13:15],
+                                bool(v[15]), a[16:18])
+        st = core.state()
+        if name == "energy":
+            e = TakeoffEnergy(self.__dict__["_energy_mass"], self.__dict__["_energy_gravity"])
+            e.energy, e.takeoff_time, e.apex_time = st[5], st[6], st[7]
+            e.takeoff_velocity, e.takeoff_height = (st[8], st[9]), st[10]
+            return e
+        if name == "primary":
+            return SIDES[int(st[0])]
+        if name == "stage":
+            return _STAGES[int(st[1])]
+        if name in ("strides_at_speed",):
+            return int(st[13])
+        return st[_STATE_INDEX[name]]
 
     def reset(self, measurement: Measurement) -> None:
+        if self._core is not None:
+            return self._reset_compiled(measurement)
         t = measurement.time
         if self.start == "running":
             # told: at the policy's apex, moving at its speed (the boom turning, the rest still)
@@ -186,6 +436,8 @@ class RunningController:
                 self._plan_to_apex(s, e, t)
 
     def step(self, measurement: Measurement) -> Command:
+        if self._core is not None:
+            return self._step_compiled(measurement)
         e = self.estimator.update(measurement)
         t = measurement.time
         sig = self._signals
@@ -337,6 +589,9 @@ class RunningController:
         return Command(cmd)
 
     def signals(self) -> dict[str, float]:
+        if self._core is not None:
+            out = self._core_out
+            return {} if out is None else dict(zip(_SIGNAL_NAMES, out[6:].tolist()))
         return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers

@@ -4,6 +4,7 @@
 #include "control_core.hpp"
 #include "estimator_core.hpp"
 #include "plant_core.hpp"
+#include "running_core.hpp"
 #include "stance_core.hpp"
 
 #include <nanobind/eigen/dense.h>
@@ -41,6 +42,68 @@ namespace
     if (a.size() != size)
       throw nb::value_error((std::string(name) + ": wrong size").c_str());
     return a.data();
+  }
+
+
+  // a RunningConfig field from the Python dict (KeyError names a missing one)
+  nb::handle field(const nb::dict & d, const char * name)
+  {
+    if (!d.contains(name))
+      throw nb::key_error((std::string("RunningControllerCore config: no ") + name).c_str());
+    return d[name];
+  }
+  double fnum(const nb::dict & d, const char * name) { return nb::cast<double>(field(d, name)); }
+  int fint(const nb::dict & d, const char * name) { return nb::cast<int>(field(d, name)); }
+  bool fbool(const nb::dict & d, const char * name) { return nb::cast<bool>(field(d, name)); }
+
+  RunningConfig running_config(const nb::dict & d)
+  {
+    RunningConfig c;
+#define NUM(x) c.x = fnum(d, #x)
+#define INT(x) c.x = fint(d, #x)
+#define BOOL(x) c.x = fbool(d, #x)
+    BOOL(mode_run); BOOL(start_running); INT(first_primary); NUM(running_velocity_boom); INT(boom_yaw_ch);
+    c.motor_ch = nb::cast<std::array<int, N_SEA>>(field(d, "motor_ch"));
+    c.segment_ch = nb::cast<std::array<int, N_SEA>>(field(d, "segment_ch"));
+    NUM(f_touchdown); NUM(f_loaded); NUM(max_leg_length); NUM(escape_time); NUM(min_stance_time);
+    NUM(mass); NUM(gravity); NUM(target_energy); NUM(hop_energy); NUM(integral_gain); NUM(integral_limit);
+    BOOL(height_takeoff_foot);
+    NUM(running_speed); NUM(acceleration); NUM(hop_time); NUM(speed_tolerance); NUM(running_apex_height);
+    INT(switch_strides); BOOL(start_energy_system);
+    NUM(hop_apex_height); NUM(hop_desired_speed); NUM(placement_gain);
+    NUM(k0); NUM(k_lo); NUM(k_hi); NUM(energy_gain); NUM(energy_sign); NUM(rest_length); NUM(trunk_kp);
+    NUM(trunk_target); NUM(trunk_kd); NUM(trunk_inertia); NUM(rotation_limit); NUM(friction_angle);
+    BOOL(boom_compensation); NUM(hip_weight); NUM(leg_force_weight); NUM(torque_limit);
+    BOOL(feedforward_desired);
+    NUM(L_lo); NUM(L_hi); NUM(phi_lo); NUM(phi_hi); NUM(f_lo); NUM(f_hi); NUM(b_lo); NUM(b_hi);
+    INT(mirror); BOOL(retraction_paper); NUM(retracted_length); NUM(retraction_lo); NUM(retraction_hi);
+    NUM(retraction_delta); NUM(prepare_length); NUM(prepare_time); NUM(min_time_to_apex);
+    BOOL(feedback_segment);
+    {
+      auto f = nb::cast<std::array<double, 5>>(field(d, "primary_filter"));
+      c.primary_filter = Biquad{f[0], f[1], f[2], f[3], f[4]};
+    }
+    NUM(lat_kp); NUM(lat_kd); NUM(lat_max); NUM(lat_target);
+    c.lateral_ch = nb::cast<std::array<int, 2>>(field(d, "lateral_ch"));
+    NUM(ls); NUM(foot_radius);
+    c.policy_p = nb::cast<std::vector<double>>(field(d, "policy_p"));
+    c.policy_dp = nb::cast<std::vector<double>>(field(d, "policy_dp"));
+    NUM(switch_time); NUM(final_angle);
+    c.atan2_loop = nb::cast<std::uintptr_t>(field(d, "atan2_loop"));
+    c.atan2_data = nb::cast<std::uintptr_t>(field(d, "atan2_data"));
+#undef NUM
+#undef INT
+#undef BOOL
+    if (c.first_primary < 0 || c.first_primary > 1 || c.mirror < 0 || c.mirror > 2)
+      throw nb::value_error("RunningControllerCore config: first_primary must be 0 or 1, mirror 0, 1 or 2");
+    for (int ch : c.motor_ch)
+      need(ch >= 0 && ch < N_ENC, "RunningControllerCore config: motor_ch out of range");
+    for (int ch : c.segment_ch)
+      need(ch >= 0 && ch < N_ENC, "RunningControllerCore config: segment_ch out of range");
+    for (int ch : c.lateral_ch)
+      need(ch >= 0 && ch < N_ENC, "RunningControllerCore config: lateral_ch out of range");
+    need(c.boom_yaw_ch >= 0 && c.boom_yaw_ch < N_ENC, "RunningControllerCore config: boom_yaw_ch out of range");
+    return c;
   }
 
   // contact modes and anchors between the Python arrays and FootContact
@@ -454,6 +517,76 @@ NB_MODULE(_plant_core, m)
       "hip_torque, lever, grf, grf_filtered, grf_statics, foot, foot_velocity, foot_contact, "
       "com_offset (2 each), then x (3) and -y (3) of the COM and feet and their angles atan2(x, -y) "
       "(3, which the caller may replace before finish); norms: hypot(x, y) of the three.");
+
+
+  nb::class_<RunningControllerCore>(m, "RunningControllerCore")
+    .def(
+      "__init__",
+      [](RunningControllerCore * self, nb::dict config, StateEstimatorCore & estimator, StanceCore & left,
+         StanceCore & right, SeaLoopCore & sea, SwingPDCore & swing) {
+        try
+        {
+          new (self) RunningControllerCore(running_config(config), estimator, left, right, sea, swing);
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "config"_a, "estimator"_a, "left"_a, "right"_a, "sea"_a, "swing"_a, nb::keep_alive<1, 3>(),
+      nb::keep_alive<1, 4>(), nb::keep_alive<1, 5>(), nb::keep_alive<1, 6>(), nb::keep_alive<1, 7>(),
+      "The running controller's whole tick (RunningController.step's port) on the compiled kernels "
+      "given (kept alive; their state is the controller's)")
+    .def_prop_ro_static("out_size", [](nb::handle) { return RUN_OUT; })
+    .def_prop_ro("started", &RunningControllerCore::started)
+    .def(
+      "reset",
+      [](RunningControllerCore & c, double t, Vec1 pos) {
+        c.reset(t, data_of(pos, N_ENC, "positions"));
+      },
+      "time"_a, "positions"_a.noconvert())
+    .def(
+      "step",
+      [](RunningControllerCore & c, double t, Vec1 pos, Vec1 out) {
+        need(c.started(), "RunningControllerCore: step before reset");
+        const double * p = data_of(pos, N_ENC, "positions");
+        double * o = data_of(out, RUN_OUT, "out");
+        try
+        {
+          c.step(t, p, o);
+        }
+        catch (const std::domain_error & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "time"_a, "positions"_a.noconvert(), "out"_a.noconvert(),
+      "One tick: out = the 6 commands (ACTUATORS order), then the 34 signals")
+    .def("estimate", [](RunningControllerCore & c) { return c.estimate(); },
+         "The estimator's last output (StateEstimatorCore's layout)")
+    .def("state", &RunningControllerCore::state,
+         "primary, stage, apex_time, energy_offset, target_energy, energy, takeoff_time, energy apex_time, "
+         "takeoff vx, vy, takeoff height, start_time, accelerate_from, strides_at_speed, "
+         "last_stance_duration, stance ticks, saturated ticks, rebounds")
+    .def("last_stance",
+         [](RunningControllerCore & c) -> std::optional<std::vector<double>> {
+           const double * s = c.last_stance();
+           if (s == nullptr)
+             return std::nullopt;
+           return std::vector<double>(s, s + RUN_STANCE);
+         })
+    .def("contact",
+         [](RunningControllerCore & c, int side) {
+           need(side == 0 || side == 1, "side: 0 (left) or 1 (right)");
+           const ContactMachine & m = c.contact(side);
+           return std::make_tuple(m.phase, m.entered, m.event, m.last_touchdown, m.last_takeoff);
+         },
+         "side"_a, "(phase code, entered, this tick's event code or -1 (6: scuff), last touchdown, last takeoff)")
+    .def_static("python_hypot", &python_hypot, "x"_a, "y"_a, "math.hypot's algorithm (the port's)")
+    .def("events",
+         [](RunningControllerCore & c) {
+           return std::make_tuple(c.contact(0).event, c.contact(1).event);
+         });
 
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
