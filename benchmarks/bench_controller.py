@@ -1,7 +1,7 @@
 """The running controller's cost: per-tick wall time (p50, p99, max) by phase, and the closed-loop
 real-time factor, on this machine.
 
-Run: python benchmarks/bench_controller.py [--seconds 10] [--solver kkt|qp]
+Run: python benchmarks/bench_controller.py [--seconds 10] [--solver kkt|qp] [--tick compiled|python]
 
 The paper's running controller (``RunningController``, mode ``run``) runs on flat ground from the
 flying start (the policy's apex at 1.5 m/s) on the SEA plant at 300 N m with sensor noise, driven
@@ -31,13 +31,17 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds")
     ap.add_argument("--solver", choices=("kkt", "qp"), default="kkt",
                     help="torque distribution: the nine-case closed form or the ProxSuite QP")
+    ap.add_argument("--tick", choices=("compiled", "python"), default="compiled",
+                    help="the controller's whole tick in the compiled core (when supported; the "
+                         "default) or in Python (its kernels compiled)")
     args = ap.parse_args()
     robot = load_robot()
     params = load_control_params().with_(distribution={"solver": args.solver})
     start = running_start(robot)
     sim = Simulator(robot, "flat", actuators="sea", torque_limit="paper-300",
                     initial_configuration=start.q, initial_velocity=start.v, duration=args.seconds)
-    ctrl = RunningController(robot, params, mode="run", torque_limit=300.0, start="running")
+    ctrl = RunningController(robot, params, mode="run", torque_limit=300.0, start="running",
+                             compiled_tick=args.tick == "compiled")
     ctrl.reset(sim.measurement())
     ticks, stance, tick_wall = [], [], []
     t_all = time.perf_counter()
@@ -55,7 +59,7 @@ def main() -> None:
     wall = time.perf_counter() - t_all
     us = np.array(ticks) * 1e6
     st = np.array(stance)
-    print(f"running controller ({args.solver}), flat ground, SEA 300 N m, {sim.time:.2f} s simulated "
+    print(f"running controller ({args.solver}, backend {ctrl.backend}), flat ground, SEA 300 N m, {sim.time:.2f} s simulated "
           f"({sim.status}), {len(us)} ticks")
     print(f"{'ticks':>14} | {'n':>6} | {'p50 (us)':>9} | {'p99 (us)':>9} | {'max (us)':>9}")
     for name, sel in (("all", np.ones(len(us), bool)), ("primary stance", st), ("flight/swing", ~st)):

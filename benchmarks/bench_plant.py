@@ -25,8 +25,9 @@ Each case runs ``--repeat`` times (interleaved: ours and MuJoCo alternate) and t
 best of them, the speed least disturbed by other work on the machine (its load average is printed).
 
 Running case (the second table): the closed loop with ``RunningController(robot, mode="hop")`` on
-the SEA plant (paper-300) from single-leg standing at dt = 0.5 ms, on both backends: the
-controller's share of the tick and the loop's real-time factor.
+the SEA plant (paper-300) from single-leg standing at dt = 0.5 ms, on both backends and with the
+controller's tick in Python (its kernels compiled) and in the compiled core: the controller's share
+of the tick and the loop's real-time factor.
 """
 
 from __future__ import annotations
@@ -115,12 +116,14 @@ def _single_leg_start(robot):
                                   leg_angles={"left": np.pi + 0.02, "right": np.pi})
 
 
-def run_hop(robot, seconds, backend, dt=5e-4):
-    """(controller us per tick, plant steps/s, closed-loop RTF, fell) of ``hop`` on the SEA plant."""
+def run_hop(robot, seconds, backend, dt=5e-4, compiled_tick=True):
+    """(controller us per tick, plant steps/s, closed-loop RTF, fell, controller backend) of ``hop``
+    on the SEA plant; ``compiled_tick`` False keeps the controller's tick in Python."""
     params = load_sim_params().with_step(dt=dt)
     plant = Plant(robot, params, actuators=make_actuators(robot, "sea", "paper-300"), backend=backend)
     st = plant.initial_state(_single_leg_start(robot))
-    ctrl = RunningController(robot, mode="hop", actuators="sea", torque_limit=300.0)
+    ctrl = RunningController(robot, mode="hop", actuators="sea", torque_limit=300.0,
+                             compiled_tick=compiled_tick)
     ctrl.reset(Measurement(0.0, plant.encoders(st)))
     n = params.step.substeps
     ctrl_wall = plant_wall = 0.0
@@ -138,7 +141,7 @@ def run_hop(robot, seconds, backend, dt=5e-4):
             fell = f"fell at {st.time:.2f} s"
             break
     wall = time.perf_counter() - t0
-    return ctrl_wall / ticks * 1e6, st.time / dt / plant_wall, st.time / wall, fell
+    return ctrl_wall / ticks * 1e6, st.time / dt / plant_wall, st.time / wall, fell, ctrl.backend
 
 
 def main() -> None:
@@ -180,13 +183,20 @@ def main() -> None:
     print()
     print(f"hop (RunningController(robot, mode='hop')) on the SEA plant (paper-300) from single-leg "
           f"standing, dt = 0.5 ms, {args.hop_seconds:g} s")
-    print("| backend | controller (us/tick) | plant steps/s | plant-only RTF | closed-loop RTF | |")
-    print("|---|---|---|---|---|---|")
+    print("(controller backend: compiled = the whole tick in the compiled core, kernels = the tick in")
+    print("Python with its compiled kernels, python = all in Python)")
+    print("| backend | controller backend | controller (us/tick) | plant steps/s | plant-only RTF | "
+          "closed-loop RTF | |")
+    print("|---|---|---|---|---|---|---|")
     for backend in backends():
-        runs = [run_hop(robot, args.hop_seconds, backend) for _ in range(max(1, args.repeat))]
-        us, steps, rtf = min(r[0] for r in runs), max(r[1] for r in runs), max(r[2] for r in runs)
-        fell = runs[0][3]
-        print(f"| {backend} | {us:.0f} | {steps:.0f} | {steps * 5e-4:.1f} | {rtf:.2f} | {fell} |")
+        for tick in (False, True):
+            runs = [run_hop(robot, args.hop_seconds, backend, compiled_tick=tick)
+                    for _ in range(max(1, args.repeat))]
+            us, steps, rtf = min(r[0] for r in runs), max(r[1] for r in runs), max(r[2] for r in runs)
+            fell, cb = runs[0][3], runs[0][4]
+            if not tick or cb == "compiled":
+                print(f"| {backend} | {cb} | {us:.0f} | {steps:.0f} | {steps * 5e-4:.1f} | {rtf:.2f} | "
+                      f"{fell} |")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -188,8 +188,8 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     require_compiled_core()
     start = running_start(robot)
     rec = _Recorder(RunningController(robot, mode="run", actuators="sea", torque_limit=300.0,
-                                      start="running"))
-    assert rec.inner.stance._kernels["left"].backend == "compiled" and rec.inner.backend == "compiled"
+                                      start="running", compiled_tick=False))
+    assert rec.inner.stance._kernels["left"].backend == "compiled" and rec.inner.backend == "kernels"
     r = simulate(robot, rec, FlatTerrain(), duration=2.0, actuators=make_actuators(robot, "sea", "paper-300"),
                  initial_configuration=start.q, initial_velocity=start.v)
     assert r.status == "completed", r.reason
@@ -203,6 +203,143 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     want = np.array(rec.commands)
     assert np.abs(want[:, :4]).max() > 250.0  # stances were run, near or at the limit
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+
+
+class _SignalRecorder(_Recorder):
+    """A :class:`_Recorder` that also keeps the signals, the events and a few attributes per tick."""
+
+    def __init__(self, inner):
+        super().__init__(inner)
+        self.ticks = []
+
+    def step(self, measurement):
+        cmd = super().step(measurement)
+        self.ticks.append(_tick_record(self.inner))
+        return cmd
+
+
+def _tick_record(c):
+    """What other code reads from a RunningController after a tick."""
+    return (c.signals(), [(e.kind, e.time, e.side) for e in c.events], c.primary, c.stage, c.apex_time,
+            c.energy.energy, c.energy_offset, c.target_energy,
+            tuple(c.contacts[s].phase for s in ("left", "right")),
+            tuple(c.contacts[s].in_stance for s in ("left", "right")))
+
+
+def _replay(c, measurements):
+    c.reset(measurements[0])
+    cmds, ticks = [], []
+    for m in measurements[1:]:
+        cmds.append(np.array(c.step(m).torques))
+        ticks.append(_tick_record(c))
+    return np.array(cmds), ticks
+
+
+def _compare_ticks(got, want, atol):
+    """Signals within ``atol`` (NaN where the reference has NaN), the events, roles, stages and
+    phases identical, the apex time, energy and offset within ``atol``. Returns the largest
+    signal difference."""
+    worst = 0.0
+    for n, (g, w) in enumerate(zip(got, want)):
+        gs, ws = g[0], w[0]
+        assert list(gs) == list(ws), n
+        a, b = np.array(list(gs.values())), np.array(list(ws.values()))
+        assert np.array_equal(np.isnan(a), np.isnan(b)), (n, [k for k, x, y in zip(gs, a, b)
+                                                               if np.isnan(x) != np.isnan(y)])
+        ok = ~np.isnan(b)
+        worst = max(worst, float(np.abs(a[ok] - b[ok]).max()))
+        assert g[1] == w[1] and g[2] == w[2] and g[3] == w[3] and g[8] == w[8] and g[9] == w[9], n
+        for x, y in zip(g[4:8], w[4:8]):
+            assert (np.isnan(x) and np.isnan(y)) or abs(x - y) <= atol, (n, g[4:8], w[4:8])
+    assert worst <= atol, worst
+    return worst
+
+
+@pytest.fixture(scope="module")
+def compiled_tick_recordings(robot):
+    """Measurements of three closed-loop runs with the compiled tick (the default when built) on
+    the SEA plant at 300 N m: 4 s of running from the flying start, 3 s of ``hop`` dropped from
+    rest, and ``run`` from rest (hop, speed up) on flat ground until its fall (about 4.6 s), each
+    with the compiled controller's commands and per-tick records."""
+    from conftest import require_compiled_core
+    from atrias_pin.model import drop_configuration, running_start
+
+    require_compiled_core()
+    start = running_start(robot)
+    act = make_actuators(robot, "sea", "paper-300")
+    cases = {"running start": (dict(mode="run", start="running"), 4.0,
+                               dict(initial_configuration=start.q, initial_velocity=start.v)),
+             "hop from a drop": (dict(mode="hop"), 3.0, dict(initial_configuration=drop_configuration(robot))),
+             "run from rest, falls": (dict(mode="run"), 6.0,
+                                      dict(initial_configuration=drop_configuration(robot)))}
+    out = {}
+    for name, (kw, duration, init) in cases.items():
+        rec = _SignalRecorder(RunningController(robot, actuators="sea", torque_limit=300.0, **kw))
+        assert rec.inner.backend == "compiled", rec.inner.compiled_tick_support()
+        r = simulate(robot, rec, FlatTerrain(), duration=duration, actuators=act, **init)
+        out[name] = (kw, r, rec)
+    return out
+
+
+@pytest.mark.parametrize("reference", ["kernels", "python"])
+def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_recordings, reference):
+    """The whole tick in the compiled core (RunningControllerCore) against the Python tick (the
+    reference: with its compiled kernels, and all in Python, $ATRIAS_CONTROL_BACKEND = python), fed
+    the same measurements of three closed-loop runs (running from the flying start; hop from a
+    drop; run from rest through the stages hop and accelerate, then a fall): the commands agree
+    tick by tick within 1e-9 N m, every signal within 1e-9 (NaN where the reference's is NaN),
+    and the events, roles, stages and contact phases are identical.
+
+    Why 1e-9 holds: the core takes numpy's own float64 arctan2 loop (numpy's SIMD atan2 differs
+    from libm's in the last bit for ~8 % of arguments) and a port of math.hypot's algorithm (which
+    differs from libm's hypot for ~0.6 %); with libm's, the finite differences of the swing targets
+    amplified those bits to 1.8e-4 N m. What is left is the 7 x 7 solves (Eigen's LU against
+    LAPACK's dgesv) and the order of a few sums: measured <= 6e-12 N m and 2e-12 in the signals."""
+    if reference == "python":
+        monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    for name, (kw, r, rec) in compiled_tick_recordings.items():
+        py = RunningController(robot, actuators="sea", torque_limit=300.0, compiled_tick=False, **kw)
+        assert py.backend == reference
+        got, ticks = _replay(py, rec.measurements)
+        want = np.array(rec.commands)
+        assert np.abs(want[:, :4]).max() > 250.0, name  # stances near or at the limit
+        np.testing.assert_allclose(want, got, rtol=0, atol=1e-9, err_msg=name)
+        _compare_ticks(rec.ticks, ticks, 1e-9)
+        kinds = {e[0] for t in ticks for e in t[1]}
+        assert {"touchdown", "locked", "rebound", "takeoff", "flight"} <= kinds, (name, kinds)
+        if name == "run from rest, falls":
+            assert r.status != "completed" and {t[3] for t in ticks} == {"hop", "accelerate"}
+        if name == "running start":
+            assert {t[3] for t in ticks} == {"run"} and {t[2] for t in ticks} == {"left", "right"}
+
+
+def test_compiled_tick_only_where_supported(robot, monkeypatch):
+    """The compiled tick runs only in its supported configuration (modes run and hop, SEA
+    actuators, the kkt distribution, the full model's eq. (4), a PolynomialPolicy); anything else
+    keeps the Python tick, and so does $ATRIAS_CONTROL_BACKEND = python. A bad measurement is a
+    named error."""
+    from conftest import require_compiled_core
+    from atrias_pin.control._compiled import ControlInputError
+    from atrias_pin.smm import ConstantAnglePolicy
+
+    require_compiled_core()
+    p = load_control_params()
+    assert RunningController(robot, mode="hop").backend == "compiled"
+    assert RunningController(robot, mode="run", start="running").backend == "compiled"
+    for kw, why in ((dict(mode="stand"), "mode"), (dict(actuators="ideal"), "actuators"),
+                    (dict(params=p.with_(distribution={"solver": "qp"})), "solver"),
+                    (dict(params=p.with_(stance={"dynamics": "lumped"})), "dynamics"),
+                    (dict(policy=ConstantAnglePolicy(1.9)), "policy")):
+        c = RunningController(robot, **kw)
+        assert c.backend in ("kernels", "mixed") and why in c.compiled_tick_support(), kw
+    assert RunningController(robot, compiled_tick=False).backend == "kernels"
+    c = RunningController(robot, mode="hop")
+    qi = independent_coordinates(robot, _single_leg_start(robot))
+    c.reset(Measurement(0.0, qi))
+    with pytest.raises(ControlInputError, match="13"):
+        c.step(Measurement(0.001, qi[:5]))
+    monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
+    assert RunningController(robot, mode="hop").backend == "python"
 
 
 def test_stance_table_against_the_plant_and_the_controller(flat_run, robot):
