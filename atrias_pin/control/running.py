@@ -23,6 +23,17 @@ Lateral (abduction) control: a PD to ``flight_angle_deg`` with CTRL-0315's gains
 ``max_torque`` (its gravity compensation and stance feed-forward, whose sign convention we could not
 map to ours, are left out).
 
+Compiled tick: with the compiled core built, the whole of :meth:`RunningController.step` (and
+:meth:`~RunningController.reset`) runs in its ``RunningControllerCore`` (a line-by-line port on the
+other compiled kernels) for the supported configuration (modes ``run`` and ``hop``, SEA actuators,
+the ``kkt`` distribution, the full model's eq. (4), a :class:`~atrias_pin.smm.PolynomialPolicy`);
+:attr:`RunningController.backend` is then ``"compiled"``. The attributes read after a tick
+(``primary``, ``stage``, ``apex_time``, ``energy``, ``energy_offset``, ``target_energy``,
+``events``, ``last_stance``, ``contacts[side].phase`` / ``in_stance``) then read the core; the
+estimator's :class:`~atrias_pin.control.estimation.Estimate` object is not updated. The Python tick
+stays the reference (``compiled_tick=False``; tests/test_control_running.py holds the two to 1e-9 N
+m on recorded closed-loop runs).
+
 Actuators: with ``actuators="sea"`` (default) stance torques go through the SEA loop and swing
 targets through the position PD, both as motor torques; with ``"ideal"`` the stance torques are the
 command (torque sources on the segments) and the swing PD's output too.
@@ -347,7 +358,6 @@ class RunningController:
         for name in _CORE_ATTRIBUTES:  # read from the core from here on (__getattr__)
             self.__dict__.pop(name, None)
         self.contacts = {s: _CoreContact(core, n, self.params.contact, s) for n, s in enumerate(SIDES)}
-        self._core_out = None
 
     def _step_compiled(self, measurement: Measurement) -> Command:
         out = np.empty(_CORE_OUT)
