@@ -257,12 +257,14 @@ def _compare_ticks(got, want, atol):
 
 @pytest.fixture(scope="module")
 def compiled_tick_recordings(robot):
-    """Measurements of three closed-loop runs with the compiled tick (the default when built) on
+    """Measurements of four closed-loop runs with the compiled tick (the default when built) on
     the SEA plant at 300 N m: 4 s of running from the flying start, 3 s of ``hop`` dropped from
-    rest, and ``run`` from rest (hop, speed up) on flat ground until its fall (about 4.6 s), each
-    with the compiled controller's commands and per-tick records."""
+    rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 4.6 s), and
+    running from the flying start on random tiles (+-10 % of l0, seed 3) until its fall (about
+    3.1 s), each with the compiled controller's commands and per-tick records."""
     from conftest import require_compiled_core
     from atrias_pin.model import drop_configuration, running_start
+    from atrias_pin.sim.terrain import random_tiles
 
     require_compiled_core()
     start = running_start(robot)
@@ -271,12 +273,16 @@ def compiled_tick_recordings(robot):
                                dict(initial_configuration=start.q, initial_velocity=start.v)),
              "hop from a drop": (dict(mode="hop"), 3.0, dict(initial_configuration=drop_configuration(robot))),
              "run from rest, falls": (dict(mode="run"), 6.0,
-                                      dict(initial_configuration=drop_configuration(robot)))}
+                                      dict(initial_configuration=drop_configuration(robot))),
+             "tiles, falls": (dict(mode="run", start="running"), 4.0,
+                              dict(initial_configuration=start.q, initial_velocity=start.v))}
+    tiles = random_tiles(robot.travel_radius, 0.9, amplitude=0.1, seed=3)
     out = {}
     for name, (kw, duration, init) in cases.items():
         rec = _SignalRecorder(RunningController(robot, actuators="sea", torque_limit=300.0, **kw))
         assert rec.inner.backend == "compiled", rec.inner.compiled_tick_support()
-        r = simulate(robot, rec, FlatTerrain(), duration=duration, actuators=act, **init)
+        terrain = tiles if name.startswith("tiles") else FlatTerrain()
+        r = simulate(robot, rec, terrain, duration=duration, actuators=act, **init)
         out[name] = (kw, r, rec)
     return out
 
@@ -285,8 +291,9 @@ def compiled_tick_recordings(robot):
 def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_recordings, reference):
     """The whole tick in the compiled core (RunningControllerCore) against the Python tick (the
     reference: with its compiled kernels, and all in Python, $ATRIAS_CONTROL_BACKEND = python), fed
-    the same measurements of three closed-loop runs (running from the flying start; hop from a
-    drop; run from rest through the stages hop and accelerate, then a fall): the commands agree
+    the same measurements of four closed-loop runs (running from the flying start; hop from a
+    drop; run from rest through the stages hop and accelerate, then a fall; running on tiles to a
+    fall): the commands agree
     tick by tick within 1e-9 N m, every signal within 1e-9 (NaN where the reference's is NaN),
     and the events, roles, stages and contact phases are identical.
 
@@ -309,6 +316,8 @@ def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_r
         assert {"touchdown", "locked", "rebound", "takeoff", "flight"} <= kinds, (name, kinds)
         if name == "run from rest, falls":
             assert r.status != "completed" and {t[3] for t in ticks} == {"hop", "accelerate"}
+        if name == "tiles, falls":
+            assert r.status != "completed" and {t[3] for t in ticks} == {"run"}
         if name == "running start":
             assert {t[3] for t in ticks} == {"run"} and {t[2] for t in ticks} == {"left", "right"}
 
