@@ -147,7 +147,7 @@ class _CoreContact:
 
     @property
     def phase(self) -> ContactPhase:
-        return _PHASES[self._core.contact(self._index)[0]]
+        return _PHASES[self._core.phase(self._index)]
 
     @property
     def in_stance(self) -> bool:
@@ -302,8 +302,10 @@ class RunningController:
         """The compiled core's RunningControllerCore for this controller, or None."""
         from ._compiled import compiled_control_class
 
+        if self.compiled_tick_support() is not None:
+            return None
         cls = compiled_control_class("RunningControllerCore")
-        if cls is None or self.compiled_tick_support() is not None:
+        if cls is None:
             return None
         p, robot = self.params, self.robot
         st, sp, sw, en, hop, lat = p.start, p.stance, p.swing, p.energy, p.hop, p.lateral
@@ -383,14 +385,14 @@ class RunningController:
             a = np.array(v)
             return StanceOutput(a[0:2], v[2], a[3:5], v[5], v[6], v[7], v[8], a[9:11], a[11:13], a[13:15],
                                 bool(v[15]), a[16:18])
+        if name == "primary":
+            return SIDES[core.primary]
         st = core.state()
         if name == "energy":
             e = TakeoffEnergy(self.__dict__["_energy_mass"], self.__dict__["_energy_gravity"])
             e.energy, e.takeoff_time, e.apex_time = st[5], st[6], st[7]
             e.takeoff_velocity, e.takeoff_height = (st[8], st[9]), st[10]
             return e
-        if name == "primary":
-            return SIDES[int(st[0])]
         if name == "stage":
             return _STAGES[int(st[1])]
         if name in ("strides_at_speed",):

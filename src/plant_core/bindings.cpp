@@ -582,6 +582,14 @@ NB_MODULE(_plant_core, m)
            return std::make_tuple(m.phase, m.entered, m.event, m.last_touchdown, m.last_takeoff);
          },
          "side"_a, "(phase code, entered, this tick's event code or -1 (6: scuff), last touchdown, last takeoff)")
+    .def_prop_ro("primary", &RunningControllerCore::primary, "the primary side (0 left, 1 right)")
+    .def(
+      "phase",
+      [](RunningControllerCore & c, int side) {
+        need(side == 0 || side == 1, "side: 0 (left) or 1 (right)");
+        return c.contact(side).phase;
+      },
+      "side"_a, "the side's contact phase code (flight 0 ... takeoff 5)")
     .def_static("python_hypot", &python_hypot, "x"_a, "y"_a, "math.hypot's algorithm (the port's)")
     .def("events",
          [](RunningControllerCore & c) {

@@ -112,6 +112,7 @@ namespace atrias_core
     // RunningController.step: out RUN_OUT doubles (commands, signals)
     void step(double t, const double * pos, double * out);
     bool started() const { return started_; }
+    int primary() const { return primary_; }
     // the estimator's last output (the Estimate's numbers)
     const std::vector<double> & estimate() const { return est_; }
     // state numbers for Python's attributes (see the binding)
