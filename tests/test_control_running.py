@@ -322,6 +322,36 @@ def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_r
             assert {t[3] for t in ticks} == {"run"} and {t[2] for t in ticks} == {"left", "right"}
 
 
+@pytest.mark.parametrize("variant", [
+    dict(swing={"mirror": "code", "retraction": "code", "feedback": "segment"}, sea={"stance_feedforward": "none"}),
+    dict(swing={"mirror": "vertical"}, energy={"height_reference": "takeoff_foot"},
+         stance={"energy_sign": "code-0315", "boom_compensation": True}),
+    dict(start={"energy": "ramp"}, energy={"point_mass": "model"}),
+], ids=["mirror-code-segment-no-ff", "mirror-vertical-takeoff-foot-0315-boom", "ramp-model-mass"])
+def test_compiled_tick_with_other_parameters(robot, variant):
+    """The compiled tick's other branches (the mirror and retraction variants, segment feedback, no
+    stance feed-forward, the take-off foot's height reference, CTRL-0315's energy sign, the boom
+    compensation, the ramped start energy, the model's point mass) against the Python tick on 2 s
+    from the flying start and 2 s from rest, fed the same measurements: 1e-9 N m (measured <= 1e-11)."""
+    from conftest import require_compiled_core
+    from atrias_pin.model import drop_configuration, running_start
+
+    require_compiled_core()
+    params = load_control_params().with_(**variant)
+    start = running_start(robot)
+    for kw, init in ((dict(mode="run", start="running"),
+                      dict(initial_configuration=start.q, initial_velocity=start.v)),
+                     (dict(mode="run"), dict(initial_configuration=drop_configuration(robot)))):
+        rec = _SignalRecorder(RunningController(robot, params, actuators="sea", torque_limit=300.0, **kw))
+        assert rec.inner.backend == "compiled"
+        simulate(robot, rec, FlatTerrain(), duration=2.0, actuators=make_actuators(robot, "sea", "paper-300"),
+                 **init)
+        py = RunningController(robot, params, actuators="sea", torque_limit=300.0, compiled_tick=False, **kw)
+        got, ticks = _replay(py, rec.measurements)
+        np.testing.assert_allclose(np.array(rec.commands), got, rtol=0, atol=1e-9, err_msg=str(kw))
+        _compare_ticks(rec.ticks, ticks, 1e-9)
+
+
 def test_compiled_tick_only_where_supported(robot, monkeypatch):
     """The compiled tick runs only in its supported configuration (modes run and hop, SEA
     actuators, the kkt distribution, the full model's eq. (4), a PolynomialPolicy); anything else
