@@ -276,7 +276,7 @@ class RunningController:
         """Why this configuration cannot run its whole tick in the compiled core (None: it can):
         the core supports modes ``run`` and ``hop``, SEA actuators, the ``kkt`` distribution, eq. (4)
         from the full model and a :class:`~atrias_pin.smm.PolynomialPolicy`, with every compiled
-        kernel in use."""
+        kernel in use and numpy's arctan2 loop found (see :func:`_numpy_atan2_loop`)."""
         from ..smm.policies import PolynomialPolicy
 
         p = self.params
@@ -296,6 +296,9 @@ class RunningController:
             return "estimator tick in Python"
         if self.sea._core is None or self.swing_pd._core is None:
             return "SEA loop or swing PD in Python"
+        if _numpy_atan2_loop() == (0, 0):
+            # libm's atan2 would part from the reference by round-off amplified to ~1e-4 N m
+            return "numpy's arctan2 loop not found (the core would not match the Python tick)"
         return None
 
     def _compiled_tick(self):
