@@ -260,8 +260,8 @@ def compiled_tick_recordings(robot):
     """Measurements of four closed-loop runs with the compiled tick (the default when built) on
     the SEA plant at 300 N m: 4 s of running from the flying start, 3 s of ``hop`` dropped from
     rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 4.6 s), and
-    running from the flying start on random tiles (+-10 % of l0, seed 3) until its fall (about
-    3.1 s), each with the compiled controller's commands and per-tick records."""
+    running from the flying start on random tiles (+-20 % of l0, seed 3) until its fall (about
+    2.5 s), each with the compiled controller's commands and per-tick records."""
     from conftest import require_compiled_core
     from atrias_pin.model import drop_configuration, running_start
     from atrias_pin.sim.terrain import random_tiles
@@ -276,7 +276,7 @@ def compiled_tick_recordings(robot):
                                       dict(initial_configuration=drop_configuration(robot))),
              "tiles, falls": (dict(mode="run", start="running"), 4.0,
                               dict(initial_configuration=start.q, initial_velocity=start.v))}
-    tiles = random_tiles(robot.travel_radius, 0.9, amplitude=0.1, seed=3)
+    tiles = random_tiles(robot.travel_radius, 0.9, amplitude=0.2, seed=3)  # falls at 2.5 s
     out = {}
     for name, (kw, duration, init) in cases.items():
         rec = _SignalRecorder(RunningController(robot, actuators="sea", torque_limit=300.0, **kw))
@@ -323,11 +323,12 @@ def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_r
 
 
 @pytest.mark.parametrize("variant", [
-    dict(swing={"mirror": "code", "retraction": "code", "feedback": "segment"}, sea={"stance_feedforward": "none"}),
+    dict(swing={"mirror": "code", "retraction": "code", "feedback": "segment", "prepare_follow": "none"},
+         sea={"stance_feedforward": "none"}),
     dict(swing={"mirror": "vertical"}, energy={"height_reference": "takeoff_foot"},
          stance={"energy_sign": "code-0315", "boom_compensation": True}),
     dict(start={"energy": "ramp"}, energy={"point_mass": "model"}),
-], ids=["mirror-code-segment-no-ff", "mirror-vertical-takeoff-foot-0315-boom", "ramp-model-mass"])
+], ids=["mirror-code-segment-no-ff-no-follow", "mirror-vertical-takeoff-foot-0315-boom", "ramp-model-mass"])
 def test_compiled_tick_with_other_parameters(robot, variant):
     """The compiled tick's other branches (the mirror and retraction variants, segment feedback, no
     stance feed-forward, the take-off foot's height reference, CTRL-0315's energy sign, the boom
@@ -458,7 +459,9 @@ def test_secondary_follows_the_stance_leg_while_running(robot, follow):
     params = load_control_params().with_(swing={"prepare_follow": follow})
     sw = params.swing
     start = running_start(robot)
-    ctrl = RunningController(robot, params, mode="run", actuators="sea", torque_limit=300.0, start="running")
+    # the Python tick (the reference; the compiled tick's equivalence: test_compiled_tick_*)
+    ctrl = RunningController(robot, params, mode="run", actuators="sea", torque_limit=300.0, start="running",
+                             compiled_tick=False)
     seen = []
     set_targets = ctrl._set_targets
 

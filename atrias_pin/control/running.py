@@ -347,6 +347,8 @@ class RunningController:
             retraction_lo=sw.retraction_limits[0], retraction_hi=sw.retraction_limits[1],
             retraction_delta=sw.retraction_delta, prepare_length=sw.prepare_length,
             prepare_time=sw.prepare_time, min_time_to_apex=sw.min_time_to_apex,
+            prepare_follow=sw.prepare_follow == "stance_leg", prepare_clearance=sw.prepare_clearance,
+            prepare_max_length=sw.prepare_max_length,
             feedback_segment=sw.feedback == "segment", primary_filter=self.primary_filter._coef,
             lat_kp=lat.kp, lat_kd=lat.kd, lat_max=lat.max_torque, lat_target=self._lateral_target,
             lateral_ch=[ch for _, ch in self._lateral_ch], ls=self.ls, foot_radius=self.foot_radius,

@@ -107,12 +107,14 @@ def alpha_joint_targets(alpha: float, pitch: float, params: SwingParams, rest_le
 
 
 def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, pitch: float,
-                    params: SwingParams, rest_length: float, step: float = 1e-5, com_offset=None,
+                    params: SwingParams, rest_length: float, step: float = 1e-4, com_offset=None,
                     foot_radius: float = 0.0, lever: float = 1.0):
     """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch and
     COM offset: the chain rule with d/dalpha of :func:`virtual_leg_targets` by central differences
-    (step ``step`` rad; truncation ~1e-10 relative). Returns ((L, Ld, Ldd), (phi, phid, phidd)),
-    limits not applied."""
+    (step ``step`` rad: the second difference's round-off, eps |L| / step^2, is 2e-8 at 1e-4, its
+    truncation ~step^2 / 12 of the fourth derivative ~1e-9; at 1e-5 the round-off was 2e-6, and it
+    turned the last bit of the COM offset into 1e-4 N m of command). Returns ((L, Ld, Ldd),
+    (phi, phid, phidd)), limits not applied."""
     a = np.array([alpha - step, alpha, alpha + step])
     phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius,
                                  lever)

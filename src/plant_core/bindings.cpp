@@ -78,6 +78,7 @@ namespace
     NUM(L_lo); NUM(L_hi); NUM(phi_lo); NUM(phi_hi); NUM(f_lo); NUM(f_hi); NUM(b_lo); NUM(b_hi);
     INT(mirror); BOOL(retraction_paper); NUM(retracted_length); NUM(retraction_lo); NUM(retraction_hi);
     NUM(retraction_delta); NUM(prepare_length); NUM(prepare_time); NUM(min_time_to_apex);
+    BOOL(prepare_follow); NUM(prepare_clearance); NUM(prepare_max_length);
     BOOL(feedback_segment);
     {
       auto f = nb::cast<std::array<double, 5>>(field(d, "primary_filter"));

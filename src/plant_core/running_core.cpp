@@ -328,7 +328,7 @@ namespace atrias_core
     const double lever = c_.boom_compensation ? lg[12] : 1.0;
     const double ox = lg[25], oy = lg[26];
     const double pitch = scal()[0];
-    const double step = 1e-5;
+    const double step = 1e-4; // swing.alpha_leg_rates' step
     const double l0 = c_.rest_length;
     double L[3], p[3], fx[3], fy[3], gamma[3];
     const double as[3] = {a3[0] - step, a3[0], a3[0] + step};
@@ -817,7 +817,20 @@ namespace atrias_core
     {
       double p[2], v[2], a[2];
       prepare_.eval(t, p, v, a);
-      const double L3[3] = {p[0], v[0], a[0]}, p3[3] = {p[1], v[1], a[1]};
+      double L3[3] = {p[0], v[0], a[0]};
+      const double p3[3] = {p[1], v[1], a[1]};
+      if (c_.prepare_follow && stage_ == 3)
+      {
+        // at least the stance leg's length minus the clearance (up to the maximum)
+        const double * pl = leg(prim);
+        const double follow = pmin(pl[2] - c_.prepare_clearance, c_.prepare_max_length);
+        if (follow > L3[0])
+        {
+          L3[0] = follow;
+          L3[1] = follow < c_.prepare_max_length ? pl[6] : 0.0;
+          L3[2] = 0.0;
+        }
+      }
       set_targets(targets, swing_mask, sec, L3, p3);
     }
     else

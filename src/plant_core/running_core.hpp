@@ -62,6 +62,8 @@ namespace atrias_core
     bool retraction_paper;
     double retracted_length, retraction_lo, retraction_hi, retraction_delta, prepare_length,
       prepare_time, min_time_to_apex;
+    bool prepare_follow; // swing.prepare_follow == "stance_leg"
+    double prepare_clearance, prepare_max_length;
     bool feedback_segment;
     Biquad primary_filter;
     // lateral
