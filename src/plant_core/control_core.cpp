@@ -3,37 +3,13 @@
 // first). Python's min / max are written out as the comparisons Python makes, so that a NaN
 // passes through the same way.
 #include "control_core.hpp"
+#include "py_numerics.hpp"
 
 #include <cmath>
 #include <stdexcept>
 
 namespace atrias_core
 {
-  namespace
-  {
-    // Python's min(a, b) and max(a, b): the first argument unless the second compares smaller
-    // (larger)
-    inline double py_min(double a, double b)
-    {
-      return b < a ? b : a;
-    }
-    inline double py_max(double a, double b)
-    {
-      return b > a ? b : a;
-    }
-    // numpy.maximum(a, b): NaN if either is NaN
-    inline double np_maximum(double a, double b)
-    {
-      if (std::isnan(a) || std::isnan(b))
-        return std::isnan(a) ? a : b;
-      return a >= b ? a : b;
-    }
-    // numpy.sign
-    inline double np_sign(double x)
-    {
-      return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
-    }
-  } // namespace
 
   // ------------------------------------------------------------------------------ SEA loop
   SeaLoopCore::SeaLoopCore(const SeaLoopConfig & config)
@@ -110,22 +86,11 @@ namespace atrias_core
     {
       // LowPass.step_list on the backward differences
       const double xm = (measured[i] - m_prev_[i]) * inv;
-      const double ym = lp.b0 * xm + lp.b1 * rm_x1_[i] + lp.b2 * rm_x2_[i] - lp.a1 * rm_y1_[i] - lp.a2 * rm_y2_[i];
-      rm_x2_[i] = rm_x1_[i];
-      rm_x1_[i] = xm;
-      rm_y2_[i] = rm_y1_[i];
-      rm_y1_[i] = ym;
-      rate_m[i] = ym;
+      rate_m[i] = lp.step(xm, rm_x1_[i], rm_x2_[i], rm_y1_[i], rm_y2_[i]);
       if (desired_rate == nullptr)
       {
         const double xd = (desired[i] - d_prev_[i]) * inv;
-        const double yd =
-          lp.b0 * xd + lp.b1 * rd_x1_[i] + lp.b2 * rd_x2_[i] - lp.a1 * rd_y1_[i] - lp.a2 * rd_y2_[i];
-        rd_x2_[i] = rd_x1_[i];
-        rd_x1_[i] = xd;
-        rd_y2_[i] = rd_y1_[i];
-        rd_y1_[i] = yd;
-        rate_d[i] = yd;
+        rate_d[i] = lp.step(xd, rd_x1_[i], rd_x2_[i], rd_y1_[i], rd_y2_[i]);
       }
       else
         rate_d[i] = desired_rate[i];

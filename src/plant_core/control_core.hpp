@@ -21,6 +21,16 @@ namespace atrias_core
   struct Biquad
   {
     double b0, b1, b2, a1, a2;
+    // one sample of LowPass (direct form I): y = b0 u + b1 u1 + b2 u2 - a1 y1 - a2 y2, then shift
+    double step(double u, double & u1, double & u2, double & y1, double & y2) const
+    {
+      const double y = b0 * u + b1 * u1 + b2 * u2 - a1 * y1 - a2 * y2;
+      u2 = u1;
+      u1 = u;
+      y2 = y1;
+      y1 = y;
+      return y;
+    }
   };
 
   struct SeaLoopConfig

@@ -12,15 +12,10 @@ namespace atrias_core
   {
     constexpr double TWO_PI = 2.0 * M_PI;
 
-    // LowPass one entry (direct form I): y = b0 u + b1 u1 + b2 u2 - a1 w1 - a2 w2, then shift
+    // LowPass one entry
     inline double low_pass(const Biquad & f, double u, double & x1, double & x2, double & y1, double & y2)
     {
-      const double y = f.b0 * u + f.b1 * x1 + f.b2 * x2 - f.a1 * y1 - f.a2 * y2;
-      x2 = x1;
-      x1 = u;
-      y2 = y1;
-      y1 = y;
-      return y;
+      return f.step(u, x1, x2, y1, y2);
     }
   } // namespace
 

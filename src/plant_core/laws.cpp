@@ -2,6 +2,7 @@
 // Line-by-line ports of atrias_pin/sim/ground.py (evaluate_contact), atrias_pin/sim/actuators.py
 // (_drive_one) and atrias_pin/sim/terrain.py (height); the Python comments are not repeated.
 #include "plant_core.hpp"
+#include "py_numerics.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -10,19 +11,6 @@
 namespace atrias_core
 {
 
-  // Python's min/max on two floats (min(a, b) keeps a unless b < a; max(a, b) keeps a unless b > a)
-  static inline double pmin(double a, double b)
-  {
-    return b < a ? b : a;
-  }
-  static inline double pmax(double a, double b)
-  {
-    return b > a ? b : a;
-  }
-  static inline double npsign(double x)
-  {
-    return x > 0 ? 1.0 : (x < 0 ? -1.0 : (x == 0 ? 0.0 : x));
-  }
 
   ContactForce evaluate_contact(
     const GroundParams & params, FootContact & state, const Vec3 & p, const Vec3 & v,
@@ -77,8 +65,8 @@ namespace atrias_core
       {
         out.force[0] = ft0;
         out.force[1] = ft1;
-        out.dF_dp(0, 0) = -kt - kt * npsign(disp0) * vt0 / vt_max;
-        out.dF_dp(1, 1) = -kt - kt * npsign(disp1) * vt1 / vt_max;
+        out.dF_dp(0, 0) = -kt - kt * np_sign(disp0) * vt0 / vt_max;
+        out.dF_dp(1, 1) = -kt - kt * np_sign(disp1) * vt1 / vt_max;
         out.dF_dv(0, 0) = -kt * std::abs(disp0) / vt_max;
         out.dF_dv(1, 1) = -kt * std::abs(disp1) / vt_max;
       }
@@ -86,7 +74,7 @@ namespace atrias_core
     if (state.mode == SLIP)
     {
       const double speed = std::hypot(vt0, vt1);
-      const double reg = pmax(speed, 0.5 * params.v_limit);
+      const double reg = py_max(speed, 0.5 * params.v_limit);
       const double dir[2] = {vt0 / reg, vt1 / reg};
       const double mu = params.mu_slide;
       out.force[0] = -mu * fn * dir[0];
@@ -119,7 +107,7 @@ namespace atrias_core
     const double inf = std::numeric_limits<double>::infinity();
     const double lwc = L * wc;
     const double lam_rl = R / L;
-    const double v_open = pmin(pmax(R * i_cmd, -vbus), vbus);
+    const double v_open = py_min(py_max(R * i_cmd, -vbus), vbus);
     int regime;
     if (current_mode)
     {
@@ -159,7 +147,7 @@ namespace atrias_core
       if (regime == CLAMP)
       {
         int_i += i * t_left;
-        int_v += pmin(pmax(R * i + emf, -vbus), vbus) * t_left;
+        int_v += py_min(py_max(R * i + emf, -vbus), vbus) * t_left;
         break;
       }
       double t_exit = inf;
@@ -235,8 +223,8 @@ namespace atrias_core
       else
         t_left = 0.0;
     }
-    i = pmin(pmax(i, -imax), imax);
-    const double avg = pmin(pmax(int_i / dt, -imax), imax);
+    i = py_min(py_max(i, -imax), imax);
+    const double avg = py_min(py_max(int_i / dt, -imax), imax);
     return {i, avg, int_v / dt, dint / dt};
   }
 
@@ -250,19 +238,6 @@ namespace atrias_core
     return {-(level * th + visc * w), -(dlevel * th + level * (1.0 - th * th) / wl + visc)};
   }
 
-  // numpy's float remainder (np.mod): the sign of the divisor
-  static double np_mod(double a, double b)
-  {
-    double m = std::fmod(a, b);
-    if (m != 0.0)
-    {
-      if ((b < 0) != (m < 0))
-        m += b;
-    }
-    else
-      m = std::copysign(0.0, b);
-    return m;
-  }
 
   double Terrain::height(double x) const
   {

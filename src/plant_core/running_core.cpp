@@ -1,6 +1,7 @@
 // The running controller's whole tick (see running_core.hpp): every expression in the order of the
 // Python reference, atrias_pin/control/running.py and the blocks it calls.
 #include "running_core.hpp"
+#include "py_numerics.hpp"
 
 #include <Eigen/Dense>
 
@@ -15,23 +16,7 @@ namespace atrias_core
     constexpr double NaN = std::numeric_limits<double>::quiet_NaN();
     constexpr double PI = 3.141592653589793;
     constexpr double TAU = 6.283185307179586;
-    // Python's max(a, b) and min(a, b) (the first unless the second compares greater / less: NaN kept)
-    inline double pmax(double a, double b) { return b > a ? b : a; }
-    inline double pmin(double a, double b) { return b < a ? b : a; }
-    inline double clamp(double x, double lo, double hi) { return pmin(pmax(x, lo), hi); }
-    // numpy.mod for floats (npy_divmod's remainder)
-    inline double npmod(double a, double b)
-    {
-      double m = std::fmod(a, b);
-      if (m != 0.0)
-      {
-        if ((b < 0) != (m < 0))
-          m += b;
-      }
-      else
-        m = std::copysign(0.0, b);
-      return m;
-    }
+    inline double clamp(double x, double lo, double hi) { return py_min(py_max(x, lo), hi); }
     // numpy.polynomial.polynomial.polyval for a float (policies._horner), coefficients lowest first
     inline double horner(const std::vector<double> & c, double x)
     {
@@ -140,7 +125,7 @@ namespace atrias_core
       }
       return;
     }
-    t = pmax(t, 0.0);
+    t = py_max(t, 0.0);
     for (int k = 0; k < 2; ++k)
     {
       p[k] = ((a[k] * t + b[k]) * t + c[k]) * t + d[k];
@@ -237,13 +222,7 @@ namespace atrias_core
 
   double RunningControllerCore::filter_step(double x)
   {
-    const Biquad & f = c_.primary_filter;
-    const double y = f.b0 * x + f.b1 * fx1_ + f.b2 * fx2_ - f.a1 * fy1_ - f.a2 * fy2_;
-    fx2_ = fx1_;
-    fx1_ = x;
-    fy2_ = fy1_;
-    fy1_ = y;
-    return y;
+    return c_.primary_filter.step(x, fx1_, fx2_, fy1_, fy2_);
   }
 
   // ------------------------------------------------------------------------------ policy, stages
@@ -268,18 +247,18 @@ namespace atrias_core
       a3[1] = a3[2] = 0.0;
       return;
     }
-    const double t = pmax(t_policy, 0.0);
+    const double t = py_max(t_policy, 0.0);
     a3[0] = policy(t);
     a3[1] = policy_rate(t);
     const double h = 1e-4;
-    a3[2] = (policy_rate(t + h) - policy_rate(pmax(t - h, 0.0))) / (h + pmin(h, t));
+    a3[2] = (policy_rate(t + h) - policy_rate(py_max(t - h, 0.0))) / (h + py_min(h, t));
   }
 
   double RunningControllerCore::desired_speed(double t) const
   {
     if (stage_ == 1 || !c_.mode_run)
       return c_.hop_desired_speed;
-    return pmin(c_.running_speed, c_.acceleration * pmax(t - accelerate_from_, 0.0));
+    return py_min(c_.running_speed, c_.acceleration * py_max(t - accelerate_from_, 0.0));
   }
 
   double RunningControllerCore::stage_energy(double t) const
@@ -315,7 +294,7 @@ namespace atrias_core
   {
     const double free = 1.0 - static_cast<double>(stiffness_saturated_)
                                 / static_cast<double>(stance_ticks_ > 1 ? stance_ticks_ : 1);
-    energy_offset_ = pmin(pmax(energy_offset_ + c_.integral_gain * free * (target_energy_ - energy_),
+    energy_offset_ = py_min(py_max(energy_offset_ + c_.integral_gain * free * (target_energy_ - energy_),
                                -c_.integral_limit),
                           c_.integral_limit);
   }
@@ -340,7 +319,7 @@ namespace atrias_core
     }
     np_atan2(fx, fy, gamma, 3);
     for (int k = 0; k < 3; ++k)
-      p[k] = npmod(gamma[k] - pitch, 2.0 * PI);
+      p[k] = np_mod(gamma[k] - pitch, 2.0 * PI);
     const double dL = (L[2] - L[0]) / (2 * step), dphi = (p[2] - p[0]) / (2 * step);
     const double s2 = std::pow(step, 2.0);
     const double ddL = (L[2] - 2 * L[1] + L[0]) / s2;
@@ -372,14 +351,14 @@ namespace atrias_core
     double ap[5];
     apex_target(side, ap);
     double ta = std::isfinite(apex_time_) ? apex_time_ - t : 0.2;
-    ta = pmax(ta, c_.min_time_to_apex);
+    ta = py_max(ta, c_.min_time_to_apex);
     const double p0[2] = {lg[2], lg[3]}, v0[2] = {lg[6], lg[7]}, pe[2] = {ap[1], ap[3]}, ve[2] = {ap[2], ap[4]};
     plans_[side].make(t, ta, p0, v0, pe, ve);
   }
 
   double RunningControllerCore::prepare_length() const
   {
-    return stage_ == 3 ? c_.prepare_length : pmin(c_.prepare_length, c_.retracted_length);
+    return stage_ == 3 ? c_.prepare_length : py_min(c_.prepare_length, c_.retracted_length);
   }
 
   void RunningControllerCore::plan_prepare(int side, double t, CubicPlan & plan)
@@ -450,7 +429,7 @@ namespace atrias_core
     const double ls = c_.ls;
     const double c = Lc / (2.0 * ls);
     const double cd = Ld / (2.0 * ls), cdd = Ldd / (2.0 * ls);
-    const double s = std::sqrt(pmax(1.0 - c * c, 1e-12));
+    const double s = std::sqrt(py_max(1.0 - c * c, 1e-12));
     const double h = std::acos(c);
     const double hd = -cd / s;
     const double hdd = -(cdd + c * cd * cd / (s * s)) / s;
@@ -478,14 +457,14 @@ namespace atrias_core
     const double k0 = c_.k0;
     const double de = std::isfinite(dE) ? dE : 0.0;
     double k = k0 + c_.energy_sign * c_.energy_gain * de * lv_rate;
-    k = pmin(pmax(k, c_.k_lo * k0), c_.k_hi * k0);
-    const double magnitude = pmax(k * (c_.rest_length - lv), 0.0);
+    k = py_min(py_max(k, c_.k_lo * k0), c_.k_hi * k0);
+    const double magnitude = py_max(k * (c_.rest_length - lv), 0.0);
     const double gsx = magnitude * rx / lv, gsy = magnitude * ry / lv;
     const double thdd = c_.trunk_kp * (c_.trunk_target - sc[0]) - c_.trunk_kd * sc[1];
     double sine = c_.trunk_inertia * thdd / (lv * (std::hypot(gsx, gsy) + 1.0));
     const double lim = c_.rotation_limit;
-    sine = pmin(pmax(sine, -lim), lim);
-    const double cr = std::sqrt(pmax(0.0, 1.0 - sine * sine));
+    sine = py_min(py_max(sine, -lim), lim);
+    const double cr = std::sqrt(py_max(0.0, 1.0 - sine * sine));
     double x = cr * gsx - sine * gsy, y = sine * gsx + cr * gsy;
     const double norm = python_hypot(x, y);
     if (norm == 0.0)
@@ -496,7 +475,7 @@ namespace atrias_core
       if (ang < -0.5 * PI)
         ang += 2.0 * PI;
       const double beta = c_.friction_angle;
-      const double clipped = pmin(pmax(ang, beta), PI - beta);
+      const double clipped = py_min(py_max(ang, beta), PI - beta);
       if (clipped != ang)
       {
         x = norm * std::cos(clipped);
@@ -702,7 +681,7 @@ namespace atrias_core
       takeoff_vx_ = vx;
       takeoff_vy_ = vy;
       takeoff_height_ = y;
-      energy_apex_ = t + pmax(vy, 0.0) / c_.gravity;
+      energy_apex_ = t + py_max(vy, 0.0) / c_.gravity;
       apex_time_ = t;
       return;
     }
@@ -752,11 +731,11 @@ namespace atrias_core
       takeoff_vx_ = vx;
       takeoff_vy_ = vy;
       takeoff_height_ = y;
-      energy_apex_ = t + pmax(vy, 0.0) / c_.gravity;
+      energy_apex_ = t + py_max(vy, 0.0) / c_.gravity;
       integrate_energy_offset();
       apex_time_ = energy_apex_;
       if (has_touchdown_)
-        last_stance_duration_ = pmax(t - touchdown_time_, 0.05);
+        last_stance_duration_ = py_max(t - touchdown_time_, 0.05);
       advance_stage(t, vx);
       primary_ = prim = sec;
       sec = 1 - prim;
@@ -823,7 +802,7 @@ namespace atrias_core
       {
         // at least the stance leg's length minus the clearance (up to the maximum)
         const double * pl = leg(prim);
-        const double follow = pmin(pl[2] - c_.prepare_clearance, c_.prepare_max_length);
+        const double follow = py_min(pl[2] - c_.prepare_clearance, c_.prepare_max_length);
         if (follow > L3[0])
         {
           L3[0] = follow;
@@ -875,7 +854,7 @@ namespace atrias_core
     {
       const int ch = c_.lateral_ch[k];
       const double u = c_.lat_kp * (c_.lat_target - pos[ch]) - c_.lat_kd * vel[ch];
-      out[4 + k] = pmin(pmax(u, -c_.lat_max), c_.lat_max);
+      out[4 + k] = py_min(py_max(u, -c_.lat_max), c_.lat_max);
     }
     // signals (RunningController.step's order)
     double * g = signals_;
