@@ -70,7 +70,24 @@ class ContactEvent:
     side: str = ""
 
 
-class ContactStateMachine:
+class ContactPhaseQueries:
+    """What follows from a leg's ``phase`` (shared by :class:`ContactStateMachine` and the compiled
+    tick's read-only view of it)."""
+
+    phase: ContactPhase
+
+    @property
+    def in_stance(self) -> bool:
+        """True under stance control (touchdown, locked, rebound, unloading)."""
+        return self.phase in STANCE_PHASES
+
+    @property
+    def posture_active(self) -> bool:
+        """True where CTRL-0315 runs the trunk control (locked, rebound)."""
+        return self.phase in POSTURE_PHASES
+
+
+class ContactStateMachine(ContactPhaseQueries):
     """Fig. 8 for one leg. ``params``: :class:`~atrias_pin.control.params.ContactParams` (default:
     the ``paper`` preset); ``side``: a name carried by the events.
 
@@ -94,16 +111,6 @@ class ContactStateMachine:
         self.events: list[ContactEvent] = []
         self.last_touchdown_time = float("nan")
         self.last_takeoff_time = float("nan")
-
-    @property
-    def in_stance(self) -> bool:
-        """True under stance control (touchdown, locked, rebound, unloading)."""
-        return self.phase in STANCE_PHASES
-
-    @property
-    def posture_active(self) -> bool:
-        """True where CTRL-0315 runs the trunk control (locked, rebound)."""
-        return self.phase in POSTURE_PHASES
 
     def update(self, time: float, vertical_force: float, leg_length: float,
                leg_length_rate: float) -> ContactPhase:
@@ -152,5 +159,5 @@ class ContactStateMachine:
         return self.phase
 
 
-__all__ = ["ContactPhase", "ContactEvent", "ContactStateMachine", "STANCE_PHASES", "POSTURE_PHASES",
+__all__ = ["ContactPhase", "ContactEvent", "ContactPhaseQueries", "ContactStateMachine", "STANCE_PHASES", "POSTURE_PHASES",
            "PHASE_CODES"]

@@ -52,7 +52,7 @@ from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY
 from ._compiled import ControlInputError
-from .contact import PHASE_CODES, POSTURE_PHASES, STANCE_PHASES, ContactEvent, ContactPhase, ContactStateMachine
+from .contact import PHASE_CODES, ContactEvent, ContactPhase, ContactPhaseQueries, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
 from .filters import LowPass
 from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
@@ -138,7 +138,7 @@ def _numpy_atan2_loop() -> tuple[int, int]:
     return _ATAN2_LOOP
 
 
-class _CoreContact:
+class _CoreContact(ContactPhaseQueries):
     """A leg's :class:`~atrias_pin.control.contact.ContactStateMachine` as the compiled tick keeps it
     (read-only: phase, in_stance, posture_active, entered, events, last touchdown / take-off)."""
 
@@ -149,14 +149,6 @@ class _CoreContact:
     @property
     def phase(self) -> ContactPhase:
         return _PHASES[self._core.phase(self._index)]
-
-    @property
-    def in_stance(self) -> bool:
-        return self.phase in STANCE_PHASES
-
-    @property
-    def posture_active(self) -> bool:
-        return self.phase in POSTURE_PHASES
 
     @property
     def entered(self) -> float:
