@@ -84,6 +84,21 @@ def reduction_matrix(robot, side: str) -> np.ndarray:
     return robot.independent_matrix[:, cols]
 
 
+def _coordinate_map(J_com, ls: float, c_half: float, s_half: float, rho_dot: float, com_acc_x: float,
+                    com_acc_z: float):
+    """T = dy/dp of eq. (4)'s coordinates y = [x, y, L, gamma, theta] over the five stance
+    coordinates p, and the drift Tdot pdot, from the COM's sagittal Jacobian and acceleration and
+    the four-bar's half splay (cos, sin) and splay rate."""
+    dL = ls * s_half
+    T = np.zeros((5, 5))
+    T[0:2] = J_com
+    T[2, 3], T[2, 4] = dL, -dL
+    T[3, 2], T[3, 3], T[3, 4] = 1.0, 0.5, 0.5
+    T[4, 2] = 1.0
+    Tdot_v = np.array([com_acc_x, com_acc_z, -0.5 * ls * c_half * rho_dot**2, 0.0, 0.0])
+    return T, Tdot_v
+
+
 def stance_terms(robot, q, v, side: str) -> StanceTerms:
     """M, h, J, Jdot*v and S of eq. (4) for the ``side`` leg in stance, from the full model.
 
@@ -136,15 +151,10 @@ def stance_terms(robot, q, v, side: str) -> StanceTerms:
     dtf, dtb = pdot[3], pdot[4]
     rho, rho_dot = tb - tf, dtb - dtf
     theta = q[robot.q_index["torso_pitch"]]
-    L = 2.0 * ls * np.cos(rho / 2.0)
+    c_half = np.cos(rho / 2.0)
+    L = 2.0 * ls * c_half
     gamma = theta + 0.5 * (tf + tb)
-    dL = ls * np.sin(rho / 2.0)
-    T = np.zeros((5, 5))
-    T[0:2] = J_com
-    T[2, 3], T[2, 4] = dL, -dL
-    T[3, 2], T[3, 3], T[3, 4] = 1.0, 0.5, 0.5
-    T[4, 2] = 1.0
-    Tdot_v = np.array([com_acc[0], com_acc[1], -0.5 * ls * np.cos(rho / 2.0) * rho_dot**2, 0.0, 0.0])
+    T, Tdot_v = _coordinate_map(J_com, ls, c_half, np.sin(rho / 2.0), rho_dot, com_acc[0], com_acc[1])
     y = np.array([com_pos[0], com_pos[1], L, gamma, theta])
     ydot = T @ pdot
 
@@ -284,13 +294,9 @@ class StanceKernel:
         c_half = math.cos(rho / 2.0)
         L = 2.0 * ls * c_half
         gamma = theta + 0.5 * (tf + tb)
-        dL = ls * math.sin(rho / 2.0)
-        T = np.zeros((5, 5))
-        T[0:2] = J_com
-        T[2, 3], T[2, 4] = dL, -dL
-        T[3, 2], T[3, 3], T[3, 4] = 1.0, 0.5, 0.5
-        T[4, 2] = 1.0
-        Tdot_v = np.array([cax, caz, -0.5 * ls * c_half * rho_dot**2, 0.0, 0.0])
+        s_half = math.sin(rho / 2.0)
+        dL = ls * s_half
+        T, Tdot_v = _coordinate_map(J_com, ls, c_half, s_half, rho_dot, cax, caz)
         y = np.array([R * np.arctan2(com[0], -com[1]), com[2], L, gamma, theta])
         ydot = T @ pdot
 
