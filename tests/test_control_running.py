@@ -259,7 +259,7 @@ def _compare_ticks(got, want, atol):
 def compiled_tick_recordings(robot):
     """Measurements of four closed-loop runs with the compiled tick (the default when built) on
     the SEA plant at 300 N m: 4 s of running from the flying start, 3 s of ``hop`` dropped from
-    rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 4.6 s), and
+    rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 6.3 s), and
     running from the flying start on random tiles (+-20 % of l0, seed 3) until its fall (about
     2.5 s), each with the compiled controller's commands and per-tick records."""
     from conftest import require_compiled_core
@@ -272,7 +272,7 @@ def compiled_tick_recordings(robot):
     cases = {"running start": (dict(mode="run", start="running"), 4.0,
                                dict(initial_configuration=start.q, initial_velocity=start.v)),
              "hop from a drop": (dict(mode="hop"), 3.0, dict(initial_configuration=drop_configuration(robot))),
-             "run from rest, falls": (dict(mode="run"), 6.0,
+             "run from rest, falls": (dict(mode="run"), 8.0,
                                       dict(initial_configuration=drop_configuration(robot))),
              "tiles, falls": (dict(mode="run", start="running"), 4.0,
                               dict(initial_configuration=start.q, initial_velocity=start.v))}
@@ -484,3 +484,47 @@ def test_secondary_follows_the_stance_leg_while_running(robot, follow):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     bound = got > plan + 1e-9
     assert bound.sum() > 50 and np.isclose(got.max(), sw.prepare_max_length)
+
+
+def _role_switches_after_short_stances(log, min_time):
+    """Role switches at a take-off (the old primary's phase leaves stance at the switch) that
+    came less than ``min_time`` after that leg's last touchdown (its phase leaving flight)."""
+    t = log.time.to_numpy()
+    prim = log["ctrl.primary"].to_numpy()
+    phase = {0: log["ctrl.left.phase"].to_numpy(), 1: log["ctrl.right.phase"].to_numpy()}
+    short = []
+    for i in np.flatnonzero(prim[1:] != prim[:-1]) + 1:
+        old = int(prim[i - 1])
+        ph = phase[old]
+        if ph[i] not in (0.0, 5.0):  # not at a take-off: the secondary took over a stance
+            continue
+        down = np.flatnonzero((ph[1:i] != 0.0) & (ph[:i - 1] == 0.0))
+        if down.size and t[i] - t[down[-1] + 1] < min_time - 1.5e-3:
+            short.append(round(float(t[i]), 3))
+    return short
+
+
+@pytest.mark.parametrize("min_time", [0.12, 0.0])
+def test_short_stances_switch_no_roles(robot, tmp_path, min_time):
+    """``contact.min_stance_time`` (0.12 s in the preset): on +-4 % tiles (seed 4, 6 s, the SEA
+    robot at 300 N m) the feet bounce off the ground after some touchdowns, and no role switch
+    comes sooner than 0.12 s after the leg's touchdown (within the 1 ms tick); with 0 (Fig. 8 as
+    printed) the same run switches roles after such a bounce (measured: at 4.31 s, 0.09 s after
+    the touchdown; it then falls at 4.87 s, as with the former 0.06 s)."""
+    from atrias_pin.model import running_start
+    from atrias_pin.sim.terrain import PAPER_REST_LENGTH, random_tiles
+
+    params = load_control_params().with_(contact={"min_stance_time": min_time})
+    start = running_start(robot)
+    ctrl = RunningController(robot, params=params, mode="run", actuators="sea", torque_limit=300.0,
+                             start="running")
+    tiles = random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.04, seed=4)
+    simulate(robot, ctrl, tiles, duration=6.0, seed=4, out_dir=tmp_path / "run",
+             actuators=make_actuators(robot, "sea", "paper-300"), initial_configuration=start.q,
+             initial_velocity=start.v)
+    log = pd.read_parquet(tmp_path / "run" / "log.parquet")
+    short = _role_switches_after_short_stances(log, 0.12)
+    if min_time:
+        assert short == [], short
+    else:
+        assert len(short) >= 1, short
