@@ -110,3 +110,17 @@ def test_tolerated_on_grid_is_the_last_amplitude_before_any_fall():
     assert tolerated_on_grid(t, (0.01, 0.02, 0.03, 0.04)) == 0.02
     t.loc[0, "status"] = "error"
     assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.0
+
+
+def test_tile_experiments_report_the_smm_alone_on_their_tiles():
+    """The tile experiments' claims carry the spring-mass model with the paper's polynomial on the
+    same seeds' tiles (atrias_pin.smm.profile_run): at +-4 % of l0 it runs (2 seeds x 10 s; all 16
+    of the full experiment measured 30 s), at +-20 % every one of Fig. 10's five seeds fails
+    within 10 s (measured at 2.2-8.0 s), and the row says when."""
+    from atrias_pin.experiments.paper import _smm_on_tiles
+
+    row = _smm_on_tiles(EXPERIMENTS["terrain-4pct-300"], (0, 1), 10.0).iloc[0]
+    assert row["claim"] == "the SMM alone on the same tiles: runs without a fall"
+    assert row["ours"] == "2 of 2" and row["note"].endswith("no fall")
+    row = _smm_on_tiles(EXPERIMENTS["fig10-tiles-20pct-700"], (0, 1, 2, 3, 4), 10.0).iloc[0]
+    assert row["ours"] == "0 of 5" and "fails at" in row["note"]

@@ -13,7 +13,10 @@ from atrias_pin.smm import (
     RetractionPolicy,
     apex_error_over_ground,
     apex_sequence,
+    SMMParameterError,
+    SMMStateError,
     deadbeat_policy,
+    profile_run,
     return_map,
     stride,
     strides_to_converge,
@@ -183,3 +186,79 @@ def test_shifted_policy_adds_a_constant():
     assert s.time_window == PAPER_POLICY.time_window
     with pytest.raises(SMMPolicyError, match="offset"):
         ShiftedPolicy(PAPER_POLICY, float("nan"))
+
+
+class _Steps:
+    """A piecewise-constant ground: ``heights[i]`` from ``starts[i]`` on (0 before the first)."""
+
+    def __init__(self, starts, heights):
+        self.starts, self.heights = np.asarray(starts, float), np.asarray(heights, float)
+
+    def height(self, x):
+        i = np.searchsorted(self.starts, np.asarray(x, float), side="right") - 1
+        out = np.where(i >= 0, self.heights[np.clip(i, 0, None)], 0.0)
+        return out if np.ndim(x) else float(out)
+
+
+def test_profile_run_on_flat_ground_holds_the_fixed_point_and_the_energy():
+    """30 s on level ground from the paper's apex: every apex within 1e-6 m of the exact model's
+    fixed point (1.057147 m; the polynomial's own, not the nominal 1.057112), the energy m (g y +
+    v^2 / 2) constant to 1e-9 (the "conserved" reference), equal apex-to-apex advances (a fixed
+    point), and as many strides as 30 s holds."""
+    r = profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([0.0], [0.0]), 1.057112, 1.5, 30.0)
+    assert r.completed and r.reason == "" and not r.risers.any()
+    one = stride(PAPER_PARAMS, 1.057112, 1.5, 0.0, PAPER_POLICY)
+    assert np.all(np.abs(r.apex_heights - one.apex_height) < 1e-6)
+    m, g = PAPER_PARAMS.mass, PAPER_PARAMS.gravity
+    e = m * (g * r.apex_heights + r.apex_speeds ** 2 / 2)
+    assert np.ptp(e) / e[0] < 1e-9
+    assert np.ptp(np.diff(r.apex_x)) < 1e-6
+    assert len(r.apex_x) == math.ceil(30.0 / one.apex_time) and r.time >= 30.0
+
+
+def test_profile_run_lands_where_the_foot_is():
+    """A 2 cm step up at x = 3 m and down by 3 cm at 6 m: each stride landed on the height under its
+    touchdown point, the first stride onto the step is the exact stride onto 2 cm from the apex
+    before it (1e-12), and the apexes are those of :func:`stride` chained over the landed grounds."""
+    terrain = _Steps([3.0, 6.0], [0.02, -0.03])
+    r = profile_run(PAPER_PARAMS, PAPER_POLICY, terrain, 1.057112, 1.5, 10.0)
+    assert r.completed
+    np.testing.assert_array_equal(r.grounds, terrain.height(r.foot_x))
+    assert set(np.round(r.grounds, 6)) == {0.0, 0.02, -0.03}
+    y, v = 1.057112, 1.5
+    for k in range(len(r.grounds)):
+        s = stride(PAPER_PARAMS, y, v, float(r.grounds[k]), PAPER_POLICY)
+        assert s.apex_height == pytest.approx(r.apex_heights[k], abs=1e-12)
+        y, v = s.apex_height, s.apex_speed
+
+
+def test_profile_run_flags_a_foot_that_crosses_a_riser():
+    """The retracting foot moves backwards as it descends. A 5 cm block behind the point where the
+    first stride's foot lands on level ground (its riser 2 mm ahead of that point): the foot
+    reaches the riser below the block's top, so the stride lands on the level ground it was
+    falling to, at the same point, and is flagged; on level ground nothing is flagged."""
+    one = stride(PAPER_PARAMS, 1.057112, 1.5, 0.0, PAPER_POLICY)
+    xf = one.touchdown_state[0] + PAPER_PARAMS.rest_length * math.cos(one.touchdown_angle)
+    block = _Steps([-100.0, xf + 0.002], [0.05, 0.0])
+    r = profile_run(PAPER_PARAMS, PAPER_POLICY, block, 1.057112, 1.5, 0.5)
+    assert r.risers[0] and r.grounds[0] == 0.0
+    assert r.foot_x[0] == pytest.approx(xf, abs=1e-12)
+    flat = profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([0.0], [0.0]), 1.057112, 1.5, 0.5)
+    assert not flat.risers.any()
+
+
+def test_profile_run_reports_the_failing_stride():
+    """Onto a 25 % l0 drop the paper's polynomial fails (its tolerated single step down is far
+    smaller): the run says which outcome ended it, with a reason, and keeps the strides before."""
+    r = profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([2.0], [-0.26]), 1.057112, 1.5, 10.0)
+    assert not r.completed and r.status in ("fell", "no_flight", "no_touchdown") and r.reason
+    assert len(r.apex_x) >= 2 and r.time < 10.0
+
+
+def test_profile_run_bad_input():
+    with pytest.raises(SMMParameterError, match="duration"):
+        profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([0.0], [0.0]), 1.057112, 1.5, 0.0)
+    with pytest.raises(SMMParameterError, match="terrain = 3.*height"):
+        profile_run(PAPER_PARAMS, PAPER_POLICY, 3, 1.057112, 1.5, 1.0)
+    with pytest.raises(SMMStateError, match="apex_speed"):
+        profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([0.0], [0.0]), 1.057112, -1.0, 1.0)

@@ -22,6 +22,8 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
 * ``ideal-flat``, ``ideal-tiles-4pct``: the same controller on ideal torque sources (layer 2), flat
   and on tiles +-4 % of l0;
 * ``fig4-stiffness-clearance``: the reduced model of vertical hopping (:func:`peak_torque_map`);
+* every experiment on tiles also runs the spring-mass model alone with the paper's polynomial on
+  the same seeds' tiles (:func:`atrias_pin.smm.profile_run`), a claims row of its own;
 * ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, over a
   fixed grid of amplitudes x seeds (:data:`LAYER_AMPLITUDES`, :func:`tolerated_on_grid`), the
   ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
@@ -199,6 +201,30 @@ def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, ste
                 if claim != "runs without a fall" else fall_note)
         rows.append({"claim": claim, "paper": exp.paper[claim], "ours": value, "n": n, "note": note})
     return pd.DataFrame(rows, columns=["claim", "paper", "ours", "n", "note"])
+
+
+def _smm_on_tiles(exp: Experiment, seeds, duration: float) -> pd.DataFrame:
+    """The claims row of the spring-mass model alone on the experiment's own tiles (the same seeds):
+    the paper's polynomial from its apex, conserved energy, :func:`atrias_pin.smm.profile_run`."""
+    from ..model import load_robot
+    from ..resolve import resolve_terrain
+    from ..smm import PAPER_PARAMS, PAPER_POLICY, profile_run
+
+    robot = load_robot()
+    runs = [profile_run(PAPER_PARAMS, PAPER_POLICY,
+                        resolve_terrain("tiles", robot, amplitude=exp.base["amplitude"], seed=int(s)),
+                        1.057112, 1.5, duration) for s in seeds]
+    done = sum(r.completed for r in runs)
+    fails = sorted(r.time for r in runs if not r.completed)
+    risers = sum(int(r.risers.sum()) for r in runs)
+    strides = sum(len(r.apex_x) for r in runs)
+    note = (f"atrias_pin.smm.profile_run: the paper's polynomial and SMM from its apex (1.057 m, "
+            f"1.5 m/s), conserved energy, {duration:g} s on the same seeds' tiles ({risers} of "
+            f"{strides} strides met a riser below its top); "
+            + ("fails at " + ", ".join(f"{t:.1f}" for t in fails) + " s" if fails else "no fall"))
+    return pd.DataFrame([{"claim": "the SMM alone on the same tiles: runs without a fall",
+                          "paper": "-", "ours": f"{done} of {len(runs)}", "n": len(runs),
+                          "note": note}])
 
 
 def _stride_figure(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, path: Path) -> Path:
@@ -427,6 +453,8 @@ def run_experiment(name: str, out_dir: str | os.PathLike, *, quick: bool = False
                                      "grid": {"seed": list(seeds)}})
         table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
         claims = _claims_from_runs(exp, out / "sweep", table, steady)
+        if exp.base.get("terrain") == "tiles":
+            claims = pd.concat([claims, _smm_on_tiles(exp, seeds, duration)], ignore_index=True)
         figures = [_stride_figure(exp, out / "sweep", table, out / "strides.png")]
         first = _run_path(out / "sweep", table.sort_values("seed").iloc[0]["hash"]) if len(table) else None
         if first is not None:

@@ -16,11 +16,13 @@ See docs/smm.md.
 """
 
 from .analysis import (
+    ProfileRun,
     ReturnMap,
     TerrainRun,
     apex_error_over_ground,
     apex_sequence,
     energy_angle_shift,
+    profile_run,
     return_map,
     strides_to_converge,
     terrain_run,
@@ -99,6 +101,8 @@ __all__ = [
     "terrain_sequence",
     "terrain_run",
     "TerrainRun",
+    "profile_run",
+    "ProfileRun",
     "tolerated_amplitude",
     "tolerated_step",
     "apex_error_over_ground",

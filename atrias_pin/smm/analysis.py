@@ -20,7 +20,7 @@ import numpy as np
 
 from .._validate import finite_array, finite_number, integer
 from .batch import APEX, stride_batch
-from .dynamics import check_energy_reference
+from .dynamics import check_energy_reference, stride
 from .errors import SMMParameterError, SMMStateError
 from .params import SMMParams, check_params
 from .policies import ShiftedPolicy, as_policy
@@ -31,6 +31,8 @@ __all__ = [
     "return_map",
     "apex_sequence",
     "TerrainRun",
+    "ProfileRun",
+    "profile_run",
     "terrain_sequence",
     "terrain_run",
     "tolerated_amplitude",
@@ -242,6 +244,121 @@ def terrain_run(
     grounds = terrain_sequence(amplitude, n_strides, seed, params.rest_length, n_sequences)
     ys, vs, n_ok = _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_reference)
     return TerrainRun(float(amplitude), int(seed), grounds, ys, vs, n_ok)
+
+
+@dataclass(frozen=True)
+class ProfileRun:
+    """The model running over a terrain profile (:func:`profile_run`); arrays per stride.
+
+    ``status``: ``"completed"`` or the failing stride's outcome (:data:`~atrias_pin.smm.OUTCOMES`);
+    ``time`` [s]: the duration run (to the last apex, or to the failing stride's touchdown);
+    ``reason``: why the failing stride failed (empty when completed). Per stride that reached its
+    apex: ``apex_x``, ``apex_heights`` [m], ``apex_speeds`` [m/s] (the apex it ends at), ``grounds``
+    [m] (the ground it landed on), ``foot_x`` [m] (the touchdown point), ``risers`` (True where the
+    foot's path met the ground under it higher than where it landed: the foot crossed a riser below
+    that step's top, see :func:`profile_run`).
+    """
+
+    status: str
+    time: float
+    reason: str
+    apex_x: np.ndarray
+    apex_heights: np.ndarray
+    apex_speeds: np.ndarray
+    grounds: np.ndarray
+    foot_x: np.ndarray
+    risers: np.ndarray
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+
+def profile_run(
+    params: SMMParams,
+    policy,
+    terrain,
+    apex_height: float,
+    apex_speed: float,
+    duration: float,
+    *,
+    x0: float = 0.0,
+    energy_reference: str = "conserved",
+    resolution: float = 0.005,
+) -> ProfileRun:
+    """Run the model over a terrain profile from an apex for ``duration`` s (unobserved terrain).
+
+    ``terrain``: any object whose ``height(x)`` gives the ground height [m] at travel ``x`` [m] for an
+    array of x (e.g. :class:`atrias_pin.sim.terrain.PiecewiseTerrain`, the robot's tiles); heights in
+    the same world frame as ``apex_height``. The model starts at the apex (``apex_height`` [m],
+    ``apex_speed`` [m/s]) at travel ``x0`` [m].
+
+    Each stride lands where the plant's height lookup puts the foot: of the ground heights under the
+    stride's reach (sampled every ``resolution`` m over [x - l0 / 2, x + l0 + v]), the one whose
+    touchdown (the exact :func:`~atrias_pin.smm.stride` onto that height) comes first with the foot
+    over ground at least that high. A foot that reaches a higher tile through its riser, below the
+    tile's top, lands at the lower height it was falling to, and the stride is flagged in
+    ``risers``: the plant's height lookup would meet that tile there too, deep in it (see
+    :mod:`atrias_pin.sim.ground`), which the model cannot represent.
+
+    Returns:
+        :class:`ProfileRun`.
+
+    Raises:
+        SMMParameterError: a non-positive ``duration`` or ``resolution``, or a terrain without
+            ``height``; SMMStateError: bad apex values.
+    """
+    check_params(params)
+    policy = as_policy(policy)
+    apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
+    apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
+    duration = finite_number("duration", duration, minimum=0.0, min_inclusive=False, unit="s",
+                             error=SMMParameterError)
+    resolution = finite_number("resolution", resolution, minimum=0.0, min_inclusive=False, unit="m",
+                               error=SMMParameterError)
+    x0 = finite_number("x0", x0, unit="m", error=SMMParameterError)
+    check_energy_reference(energy_reference)
+    if not callable(getattr(terrain, "height", None)):
+        raise SMMParameterError(f"terrain = {terrain!r}: needs a height(x) method (ground height in m "
+                                "at travel x in m), e.g. atrias_pin.sim.terrain.PiecewiseTerrain")
+    l0 = params.rest_length
+    x, y, v, t = x0, apex_height, apex_speed, 0.0
+    rows: list[tuple] = []
+    status, reason = "completed", ""
+    while t < duration:
+        grid = np.arange(x - 0.5 * l0, x + l0 + v + resolution, resolution)
+        first = missed = None
+        for h in np.unique(np.asarray(terrain.height(grid), dtype=float)):
+            h = float(h)
+            try:
+                r = stride(params, y, v, h, policy, energy_reference)
+            except SMMStateError:
+                continue  # the apex is not above this ground's touchdown height
+            if r.touchdown_state is None:
+                missed = r  # no touchdown on this ground (e.g. the policy's window ends first)
+                continue
+            xf = x + r.touchdown_state[0] + l0 * math.cos(r.touchdown_angle)
+            under = float(terrain.height(xf))
+            if under >= h and (first is None or r.touchdown_time < first[0].touchdown_time):
+                first = (r, h, xf, under > h)
+        if first is None:
+            status = "no_touchdown" if missed is None else missed.outcome
+            reason = (f"no ground within reach of the apex at x = {x:.3f} m" if missed is None else
+                      f"apex at x = {x:.3f} m: {missed.reason}")
+            break
+        r, h, xf, riser = first
+        if not r.ok:
+            status, reason = r.outcome, r.reason
+            t += r.touchdown_time if math.isfinite(r.touchdown_time) else 0.0
+            break
+        ts = r.takeoff_state
+        x = x + ts.x + ts.vx * (r.apex_time - ts.time)
+        y, v = r.apex_height, r.apex_speed
+        t += r.apex_time
+        rows.append((x, y, v, h, xf, riser))
+    cols = list(zip(*rows)) if rows else [[]] * 6
+    arr = [np.asarray(c, dtype=float) for c in cols[:5]]
+    return ProfileRun(status, float(t), reason, *arr, np.asarray(cols[5], dtype=bool))
 
 
 def _check_search(bracket, tol, points_per_round):
