@@ -255,6 +255,25 @@ def test_profile_run_reports_the_failing_stride():
     assert len(r.apex_x) >= 2 and r.time < 10.0
 
 
+def test_profile_run_ground_reference_restores_the_starting_energy():
+    """In "ground" each stride restores E_sys over the ground it lands on: over a 3 cm step up at
+    2 m, the strides are the exact strides with E_sys = the starting apex's energy over ground 0
+    (1e-12), and the apexes above the step sit 3 cm higher in energy terms: m g (y - h) + m v^2 / 2
+    equals E_sys at every apex (1e-9 relative)."""
+    terrain = _Steps([2.0], [0.03])
+    r = profile_run(PAPER_PARAMS, PAPER_POLICY, terrain, 1.057112, 1.5, 6.0, energy_reference="ground")
+    e_sys = PAPER_PARAMS.apex_energy(1.057112, 1.5)
+    y, v = 1.057112, 1.5
+    for k in range(len(r.grounds)):
+        s = stride(PAPER_PARAMS, y, v, float(r.grounds[k]), PAPER_POLICY, "ground", system_energy=e_sys)
+        assert s.apex_height == pytest.approx(r.apex_heights[k], abs=1e-12)
+        y, v = s.apex_height, s.apex_speed
+    m, g = PAPER_PARAMS.mass, PAPER_PARAMS.gravity
+    e = m * g * (r.apex_heights - r.grounds) + m * r.apex_speeds ** 2 / 2
+    assert r.completed and 0.03 in r.grounds
+    np.testing.assert_allclose(e, e_sys, rtol=1e-9)
+
+
 def test_profile_run_bad_input():
     with pytest.raises(SMMParameterError, match="duration"):
         profile_run(PAPER_PARAMS, PAPER_POLICY, _Steps([0.0], [0.0]), 1.057112, 1.5, 0.0)

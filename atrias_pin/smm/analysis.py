@@ -291,7 +291,9 @@ def profile_run(
     ``terrain``: any object whose ``height(x)`` gives the ground height [m] at travel ``x`` [m] for an
     array of x (e.g. :class:`atrias_pin.sim.terrain.PiecewiseTerrain`, the robot's tiles); heights in
     the same world frame as ``apex_height``. The model starts at the apex (``apex_height`` [m],
-    ``apex_speed`` [m/s]) at travel ``x0`` [m].
+    ``apex_speed`` [m/s]) at travel ``x0`` [m]. ``energy_reference`` as for
+    :func:`~atrias_pin.smm.stride`; in ``"ground"`` the restored E_sys is the starting apex's energy
+    over the ground under it.
 
     Each stride lands where the plant's height lookup puts the foot: of the ground heights under the
     stride's reach (sampled every ``resolution`` m over [x - l0 / 2, x + l0 + v]), the one whose
@@ -323,6 +325,9 @@ def profile_run(
                                 "at travel x in m), e.g. atrias_pin.sim.terrain.PiecewiseTerrain")
     l0 = params.rest_length
     x, y, v, t = x0, apex_height, apex_speed, 0.0
+    extra = {}
+    if energy_reference == "ground":  # E_sys: the starting apex's energy over the ground under it
+        extra["system_energy"] = params.apex_energy(apex_height, apex_speed, float(terrain.height(x0)))
     rows: list[tuple] = []
     status, reason = "completed", ""
     while t < duration:
@@ -331,7 +336,7 @@ def profile_run(
         for h in np.unique(np.asarray(terrain.height(grid), dtype=float)):
             h = float(h)
             try:
-                r = stride(params, y, v, h, policy, energy_reference)
+                r = stride(params, y, v, h, policy, energy_reference, **extra)
             except SMMStateError:
                 continue  # the apex is not above this ground's touchdown height
             if r.touchdown_state is None:
