@@ -180,8 +180,12 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     Python reference ($ATRIAS_CONTROL_BACKEND = python), fed the same measurements: 2 s of running
     from the flying start on the SEA plant (touchdowns, stances, swings, saturated torques). The
     kernels agree to ~1e-14 relative and the rest is the same code, so the commands differ by
-    round-off carried through the filters and the warm-started stance QP (measured 4e-12 N m):
-    1e-9 N m asserted."""
+    round-off carried through the filters and the warm-started stance QP (measured 4e-12 N m), except
+    where one ulp reaches the swing targets' second central difference (alpha_leg_rates, step
+    1e-4 rad, round-off ~ulp / step^2 times alpha_rate^2 and the rotor's feed-forward): in this run
+    the take-off velocities' last bit moves the apex time by one ulp and the first tick after the
+    apex by 1.2e-6 N m (measured; with the same apex time, 0). 1e-5 N m asserted, far under any
+    difference of law (a gain or threshold changed by 1 % moves the commands by N m)."""
     from conftest import require_compiled_core
     from atrias_pin.model import running_start
 
@@ -202,7 +206,7 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     got = np.array([py.step(m).torques for m in rec.measurements[1:]])
     want = np.array(rec.commands)
     assert np.abs(want[:, :4]).max() > 250.0  # stances were run, near or at the limit
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
 
 
 class _SignalRecorder(_Recorder):
@@ -315,7 +319,7 @@ def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_r
         kinds = {e[0] for t in ticks for e in t[1]}
         assert {"touchdown", "locked", "rebound", "takeoff", "flight"} <= kinds, (name, kinds)
         if name == "run from rest, falls":
-            assert r.status != "completed" and {t[3] for t in ticks} == {"hop", "accelerate"}
+            assert r.status != "completed" and {"hop", "accelerate"} <= {t[3] for t in ticks}
         if name == "tiles, falls":
             assert r.status != "completed" and {t[3] for t in ticks} == {"run"}
         if name == "running start":
@@ -504,27 +508,66 @@ def _role_switches_after_short_stances(log, min_time):
     return short
 
 
-@pytest.mark.parametrize("min_time", [0.12, 0.0])
-def test_short_stances_switch_no_roles(robot, tmp_path, min_time):
-    """``contact.min_stance_time`` (0.12 s in the preset): on +-4 % tiles (seed 4, 6 s, the SEA
-    robot at 300 N m) the feet bounce off the ground after some touchdowns, and no role switch
-    comes sooner than 0.12 s after the leg's touchdown (within the 1 ms tick); with 0 (Fig. 8 as
-    printed) the same run switches roles after such a bounce (measured: at 4.31 s, 0.09 s after
-    the touchdown; it then falls at 4.87 s, as with the former 0.06 s)."""
+@pytest.mark.parametrize("min_time, impact", [(0.12, 0.0), (0.0, 0.0), (0.0, None)])
+def test_short_stances_switch_no_roles(robot, tmp_path, min_time, impact):
+    """``contact.min_stance_time`` (0.12 s in the preset), with eq. (1)'s rest length as printed
+    (``stance.impact_rest_length`` 0): on +-4 % tiles (seed 4, 6 s, the SEA robot at 300 N m) the
+    feet bounce off the ground after some touchdowns, and no role switch comes sooner than 0.12 s
+    after the leg's touchdown (within the 1 ms tick); with 0 (Fig. 8 as printed) the same run
+    switches roles after such a bounce (measured: at 4.31 s, 0.09 s after the touchdown; it then
+    falls at 4.87 s). With the preset's impact rest length (0.02 m) the springs keep the load of the
+    touchdown and the same run has no bounce to switch on, even with 0."""
     from atrias_pin.model import running_start
     from atrias_pin.sim.terrain import PAPER_REST_LENGTH, random_tiles
 
-    params = load_control_params().with_(contact={"min_stance_time": min_time})
+    changes = {"contact": {"min_stance_time": min_time}}
+    if impact is not None:
+        changes["stance"] = {"impact_rest_length": impact}
+    params = load_control_params().with_(**changes)
     start = running_start(robot)
     ctrl = RunningController(robot, params=params, mode="run", actuators="sea", torque_limit=300.0,
                              start="running")
     tiles = random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.04, seed=4)
-    simulate(robot, ctrl, tiles, duration=6.0, seed=4, out_dir=tmp_path / "run",
-             actuators=make_actuators(robot, "sea", "paper-300"), initial_configuration=start.q,
-             initial_velocity=start.v)
+    r = simulate(robot, ctrl, tiles, duration=6.0, seed=4, out_dir=tmp_path / "run",
+                 actuators=make_actuators(robot, "sea", "paper-300"), initial_configuration=start.q,
+                 initial_velocity=start.v)
     log = pd.read_parquet(tmp_path / "run" / "log.parquet")
     short = _role_switches_after_short_stances(log, 0.12)
-    if min_time:
-        assert short == [], short
+    if min_time == 0.0 and impact == 0.0:
+        assert len(short) >= 1 and r.status == "fell", (short, r.status)
     else:
-        assert len(short) >= 1, short
+        assert short == [] and r.status == "completed", (short, r.status)
+
+
+def test_impact_rest_length_rule():
+    """``RunningController._impact_rest_length`` against the rule written out: from the touchdown
+    to the rebound l0' = min(max(l0', l_v + |F_est| / k0), l0 + cap), held in rebound and flight,
+    l0 itself when the leg force is below the virtual spring's, and l0 throughout with cap 0."""
+    from types import SimpleNamespace
+
+    from atrias_pin.control.contact import ContactPhase
+    from atrias_pin.model import load_robot
+
+    robot = load_robot()
+    for cap in (0.02, 0.0):
+        c = RunningController(robot, params=load_control_params().with_(stance={"impact_rest_length": cap}),
+                              mode="run", compiled_tick=False)
+        sp = c.params.stance
+        l0, k0 = sp.rest_length, sp.stiffness
+        c.rest_length = l0
+        want = l0
+        for phase, lv, force in [("touchdown", 1.03, 20.0), ("locked", 1.02, 300.0),
+                                 ("locked", 0.99, 400.0), ("locked", 0.96, 1000.0),
+                                 ("rebound", 0.93, 2000.0), ("flight", 1.0, 0.0)]:
+            c.contacts["left"].phase = ContactPhase(phase)
+            leg = SimpleNamespace(foot_contact=np.array([0.3, 0.0]),
+                                  grf_filtered=np.array([0.6 * force, 0.8 * force]))
+            e = SimpleNamespace(com=np.array([0.3 - 0.6 * lv, 0.8 * lv]), legs={"left": leg})
+            if cap and phase in ("touchdown", "locked"):
+                want = min(max(want, lv + force / k0), l0 + cap)
+            got = c._impact_rest_length(e, "left")
+            assert got == pytest.approx(want, abs=1e-12), (cap, phase)
+        if cap:
+            assert want == l0 + cap  # the cap was reached (0.96 m + 1000 N / k0 > l0 + 2 cm)
+        else:
+            assert got == l0

@@ -330,7 +330,8 @@ class RunningController:
             rest_length=sp.rest_length, trunk_kp=sp.trunk_kp, trunk_target=sp.trunk_target,
             trunk_kd=sp.trunk_kd, trunk_inertia=sp.trunk_inertia,
             rotation_limit=self.stance._rotation_limit, friction_angle=sp.friction_angle,
-            boom_compensation=bool(sp.boom_compensation), hip_weight=p.distribution.hip_weight,
+            boom_compensation=bool(sp.boom_compensation), impact_rest_length=sp.impact_rest_length,
+            hip_weight=p.distribution.hip_weight,
             leg_force_weight=p.distribution.leg_force_weight, torque_limit=self.torque_limit,
             feedforward_desired=p.sea.stance_feedforward == "desired",
             L_lo=sw.leg_length_limits[0], L_hi=sw.leg_length_limits[1], phi_lo=alo, phi_hi=ahi,
@@ -428,6 +429,7 @@ class RunningController:
         self.energy_offset = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
         self._rebounds = 0
+        self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
         self.last_stance_duration = 0.2
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None
@@ -467,6 +469,7 @@ class RunningController:
                 self._touchdown_time = t
                 self._stance_ticks = self._stiffness_saturated = 0
                 self._rebounds = 0
+                self.rest_length = self.params.stance.rest_length
             if ev.kind == "rebound":
                 # a second rebound without a take-off: the leg bobs on the ground, short of the
                 # energy to leave it; keep integrating the energy offset (no take-off will)
@@ -512,7 +515,7 @@ class RunningController:
         # --- primary leg
         prim_stance = self.contacts[prim].in_stance
         if prim_stance:
-            out = self.stance.step(e, prim, dE)
+            out = self.stance.step(e, prim, dE, self._impact_rest_length(e, prim))
             self.last_stance = out
             sp = self.params.stance
             lo, hi = sp.stiffness_bounds
@@ -612,6 +615,20 @@ class RunningController:
         return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers
+    def _impact_rest_length(self, e, prim: str) -> float:
+        """Eq. (1)'s rest length this tick (``control.stance.impact_rest_length``): raised from the
+        touchdown to the rebound so that the virtual spring asks at least the estimated leg force,
+        l_v + |F_est| / k0, at most l0 + impact_rest_length; held to the next touchdown."""
+        sp = self.params.stance
+        cap = sp.impact_rest_length
+        if cap > 0.0 and self.contacts[prim].phase in (ContactPhase.TOUCHDOWN, ContactPhase.LOCKED):
+            leg = e.legs[prim]
+            com, foot = e.com.tolist(), leg.foot_contact.tolist()
+            gx, gy = leg.grf_filtered.tolist()
+            want = math.hypot(com[0] - foot[0], com[1] - foot[1]) + math.hypot(gx, gy) / sp.stiffness
+            self.rest_length = min(max(self.rest_length, want), sp.rest_length + cap)
+        return self.rest_length
+
     def _sea_command(self, desired, e, mask, load_acceleration=None) -> np.ndarray:
         if self.actuators == "ideal":
             return np.clip(desired, -self.torque_limit, self.torque_limit)

@@ -286,13 +286,15 @@ class StanceController:
             achieved, ydd = sol[5:], sol[:5]
         return tau_star, tau, achieved, saturated, ydd
 
-    def step(self, estimate, side: str, energy_error: float) -> StanceOutput:
+    def step(self, estimate, side: str, energy_error: float,
+             rest_length: float | None = None) -> StanceOutput:
         """Stance control of the ``side`` leg from an :class:`~atrias_pin.control.estimation.Estimate`
-        and the energy error dE = E_sys - E (J)."""
+        and the energy error dE = E_sys - E (J); ``rest_length``: eq. (1)'s l0 for this tick (m;
+        None: ``control.stance.rest_length``)."""
         leg = estimate.legs[side]
         gx, gy, gsx, gsy, k, thdd, rot, lv, lvd = self._target_grf(
             estimate.com, leg.foot_contact, estimate.com_velocity, leg.foot_velocity, estimate.torso_pitch,
-            estimate.torso_pitch_rate, energy_error)
+            estimate.torso_pitch_rate, energy_error, rest_length)
         if self.params.stance.boom_compensation:
             # the foot's lever on the boom: a GRF at the foot moves the COM lever times as much as
             # it would at the COM, so ask for GRF* / lever to give the COM the SMM's force
@@ -306,7 +308,7 @@ class StanceController:
                             np.asarray(tau), np.asarray(achieved), sat, acc)
 
     def _target_grf(self, com, foot, com_velocity, foot_velocity, pitch: float, pitch_rate: float,
-                    energy_error: float):
+                    energy_error: float, rest_length: float | None = None):
         """:meth:`target_grf` (steps 1-4, the same arithmetic) in floats: (GRF*_x, GRF*_y, spring
         GRF x, y, k, thetadd*, theta_rot, l_v, l_v_dot)."""
         sp = self.params.stance
@@ -325,7 +327,8 @@ class StanceController:
         lo, hi = sp.stiffness_bounds
         k = min(max(k, lo * k0), hi * k0)
         # eq. (1)
-        magnitude = max(k * (sp.rest_length - lv), 0.0)
+        l0 = sp.rest_length if rest_length is None else rest_length
+        magnitude = max(k * (l0 - lv), 0.0)
         gsx, gsy = magnitude * rx / lv, magnitude * ry / lv
         # eq. (3)
         thdd = sp.trunk_kp * (sp.trunk_target - pitch) - sp.trunk_kd * pitch_rate

@@ -73,7 +73,7 @@ namespace
     NUM(hop_apex_height); NUM(hop_desired_speed); NUM(placement_gain);
     NUM(k0); NUM(k_lo); NUM(k_hi); NUM(energy_gain); NUM(energy_sign); NUM(rest_length); NUM(trunk_kp);
     NUM(trunk_target); NUM(trunk_kd); NUM(trunk_inertia); NUM(rotation_limit); NUM(friction_angle);
-    BOOL(boom_compensation); NUM(hip_weight); NUM(leg_force_weight); NUM(torque_limit);
+    BOOL(boom_compensation); NUM(impact_rest_length); NUM(hip_weight); NUM(leg_force_weight); NUM(torque_limit);
     BOOL(feedforward_desired);
     NUM(L_lo); NUM(L_hi); NUM(phi_lo); NUM(phi_hi); NUM(f_lo); NUM(f_hi); NUM(b_lo); NUM(b_hi);
     INT(mirror); BOOL(retraction_paper); NUM(retracted_length); NUM(retraction_lo); NUM(retraction_hi);

@@ -458,7 +458,7 @@ namespace atrias_core
     const double de = std::isfinite(dE) ? dE : 0.0;
     double k = k0 + c_.energy_sign * c_.energy_gain * de * lv_rate;
     k = py_min(py_max(k, c_.k_lo * k0), c_.k_hi * k0);
-    const double magnitude = py_max(k * (c_.rest_length - lv), 0.0);
+    const double magnitude = py_max(k * (rest_length_ - lv), 0.0);
     const double gsx = magnitude * rx / lv, gsy = magnitude * ry / lv;
     const double thdd = c_.trunk_kp * (c_.trunk_target - sc[0]) - c_.trunk_kd * sc[1];
     double sine = c_.trunk_inertia * thdd / (lv * (std::hypot(gsx, gsy) + 1.0));
@@ -664,6 +664,7 @@ namespace atrias_core
     energy_offset_ = 0.0;
     stance_ticks_ = stiffness_saturated_ = 0;
     rebounds_ = 0;
+    rest_length_ = c_.rest_length;
     last_stance_duration_ = 0.2;
     plans_[0].valid = plans_[1].valid = prepare_.valid = false;
     filter_reset(leg(primary_)[3]);
@@ -712,6 +713,7 @@ namespace atrias_core
       has_touchdown_ = true;
       stance_ticks_ = stiffness_saturated_ = 0;
       rebounds_ = 0;
+      rest_length_ = c_.rest_length;
     }
     if (ev == 3)
     {
@@ -768,6 +770,16 @@ namespace atrias_core
     if (prim_stance)
     {
       double t2[2], acc2[2];
+      // RunningController._impact_rest_length
+      const int ph = contacts_[prim].phase;
+      if (c_.impact_rest_length > 0.0 && (ph == 1 || ph == 2))
+      {
+        const double * sc0 = scal();
+        const double * lg0 = leg(prim);
+        const double want = python_hypot(sc0[2] - lg0[23], sc0[3] - lg0[24]) +
+                            python_hypot(lg0[15], lg0[16]) / c_.k0;
+        rest_length_ = py_min(py_max(rest_length_, want), c_.rest_length + c_.impact_rest_length);
+      }
       stance_step(prim, dE, t2, acc2);
       const double k = stance_out_[2], k0 = c_.k0;
       stance_ticks_ += 1;

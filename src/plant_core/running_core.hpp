@@ -54,6 +54,7 @@ namespace atrias_core
     double k0, k_lo, k_hi, energy_gain, energy_sign, rest_length, trunk_kp, trunk_target, trunk_kd,
       trunk_inertia, rotation_limit, friction_angle;
     bool boom_compensation;
+    double impact_rest_length;
     double hip_weight, leg_force_weight, torque_limit;
     bool feedforward_desired;
     // swing
@@ -144,6 +145,7 @@ namespace atrias_core
     double last_stance_duration_ = 0.2;
     bool has_touchdown_ = false;
     double touchdown_time_ = 0.0;
+    double rest_length_ = 0.0; // eq. (1)'s l0 this stance (RunningController._impact_rest_length)
     // TakeoffEnergy
     double energy_ = 0.0, takeoff_time_ = 0.0, energy_apex_ = 0.0, takeoff_vx_ = 0.0, takeoff_vy_ = 0.0,
            takeoff_height_ = 0.0;
