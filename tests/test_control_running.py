@@ -542,7 +542,8 @@ def test_short_stances_switch_no_roles(robot, tmp_path, min_time, impact):
 def test_impact_rest_length_rule():
     """``RunningController._impact_rest_length`` against the rule written out: from the touchdown
     to the rebound l0' = min(max(l0', l_v + |F_est| / k0), l0 + cap), held in rebound and flight,
-    l0 itself when the leg force is below the virtual spring's, and l0 throughout with cap 0."""
+    l0 itself when the leg force is below the virtual spring's, l0 throughout with cap 0, and l0
+    in the hop (stage ``hop``)."""
     from types import SimpleNamespace
 
     from atrias_pin.control.contact import ContactPhase
@@ -551,7 +552,8 @@ def test_impact_rest_length_rule():
     robot = load_robot()
     for cap in (0.02, 0.0):
         c = RunningController(robot, params=load_control_params().with_(stance={"impact_rest_length": cap}),
-                              mode="run", compiled_tick=False)
+                              mode="run", compiled_tick=False, start="running")
+        c.stage = "run"  # what reset() sets for a flying start
         sp = c.params.stance
         l0, k0 = sp.rest_length, sp.stiffness
         c.rest_length = l0
@@ -569,5 +571,8 @@ def test_impact_rest_length_rule():
             assert got == pytest.approx(want, abs=1e-12), (cap, phase)
         if cap:
             assert want == l0 + cap  # the cap was reached (0.96 m + 1000 N / k0 > l0 + 2 cm)
+            c.stage, c.rest_length = "hop", l0
+            c.contacts["left"].phase = ContactPhase("locked")
+            assert c._impact_rest_length(e, "left") == l0
         else:
             assert got == l0

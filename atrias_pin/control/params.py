@@ -278,8 +278,8 @@ class StanceParams(_Table):
     model, ``[control.lumped]``). ``boom_compensation``: scale each leg's GRF* by 1 / its lever on the
     boom and its swing placement by the lever (see :class:`~atrias_pin.control.estimation.LegEstimate`;
     not in the paper, whose planar model has both legs at the COM's distance from the post).
-    ``impact_rest_length`` (m, ours; 0: eq. (1) as printed): from the primary's touchdown to its
-    rebound, eq. (1)'s rest length rises to l_v + |F_est| / k0 when the estimated leg force exceeds
+    ``impact_rest_length`` (m, ours; 0: eq. (1) as printed): while running (stage ``run``), from the
+    primary's touchdown to its rebound, eq. (1)'s rest length rises to l_v + |F_est| / k0 when the estimated leg force exceeds
     the virtual spring's, by at most this much over l0, and stays there to the next touchdown (the
     spring asks for what the touchdown's impact loaded the leaf springs with instead of the SEA
     loops unloading them; docs/control.md).

@@ -616,12 +616,14 @@ class RunningController:
 
     # ------------------------------------------------------------------------------ helpers
     def _impact_rest_length(self, e, prim: str) -> float:
-        """Eq. (1)'s rest length this tick (``control.stance.impact_rest_length``): raised from the
-        touchdown to the rebound so that the virtual spring asks at least the estimated leg force,
-        l_v + |F_est| / k0, at most l0 + impact_rest_length; held to the next touchdown."""
+        """Eq. (1)'s rest length this tick (``control.stance.impact_rest_length``): while running
+        (stage ``run``; the hop keeps eq. (1) as printed), raised from the touchdown to the rebound
+        so that the virtual spring asks at least the estimated leg force, l_v + |F_est| / k0, at
+        most l0 + impact_rest_length; held to the next touchdown."""
         sp = self.params.stance
         cap = sp.impact_rest_length
-        if cap > 0.0 and self.contacts[prim].phase in (ContactPhase.TOUCHDOWN, ContactPhase.LOCKED):
+        if cap > 0.0 and self.stage == "run" and self.contacts[prim].phase in (ContactPhase.TOUCHDOWN,
+                                                                              ContactPhase.LOCKED):
             leg = e.legs[prim]
             com, foot = e.com.tolist(), leg.foot_contact.tolist()
             gx, gy = leg.grf_filtered.tolist()

@@ -772,7 +772,7 @@ namespace atrias_core
       double t2[2], acc2[2];
       // RunningController._impact_rest_length
       const int ph = contacts_[prim].phase;
-      if (c_.impact_rest_length > 0.0 && (ph == 1 || ph == 2))
+      if (c_.impact_rest_length > 0.0 && stage_ == 3 && (ph == 1 || ph == 2))
       {
         const double * sc0 = scal();
         const double * lg0 = leg(prim);
