@@ -223,12 +223,13 @@ class StanceController:
         self._rhs = np.zeros(7)
 
     def target_grf(self, com, foot, com_velocity, foot_velocity, pitch: float, pitch_rate: float,
-                   energy_error: float):
-        """Steps 1-4: (GRF*, spring GRF, k, thetadd*, theta_rot, l_v, l_v_dot)."""
+                   energy_error: float, rest_length: float | None = None):
+        """Steps 1-4: (GRF*, spring GRF, k, thetadd*, theta_rot, l_v, l_v_dot); ``rest_length`` as
+        for :meth:`step`."""
         sp = self.params.stance
         lv_rate = virtual_leg_rate(com, foot, com_velocity, foot_velocity)
         k = modulated_stiffness(energy_error, lv_rate, sp)
-        grf_s, lv = virtual_spring_grf(com, foot, k, sp.rest_length)
+        grf_s, lv = virtual_spring_grf(com, foot, k, sp.rest_length if rest_length is None else rest_length)
         thdd = trunk_acceleration(pitch, pitch_rate, sp)
         sine = rotation_sine(thdd, lv, float(np.hypot(*grf_s)), sp)
         grf = friction_cone(rotate(grf_s, sine), sp.friction_angle)
