@@ -69,9 +69,12 @@ def model_command(preset: str) -> None:
 @click.option("--duration", default=10.0, show_default=True, type=float, help="Simulated time (s).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Noise and terrain seed (>= 0).")
 @click.option("--terrain", "terrain_spec", default="flat", show_default=True,
-              help="flat, tiles (random tiles, --amplitude of l0) or a CSV file with x_start,height.")
+              help="flat, tiles (the paper's tiles: 12 a lap, heights in [0, A x 0.96 m]), "
+                   "symmetric-tiles (ours before: heights in [-A, +A] x l0) or a CSV file with x_start,height.")
 @click.option("--amplitude", default=None, type=float,
-              help="Tile height amplitude as a fraction of the leg rest length (tiles only; default 0.2).")
+              help="Tile amplitude A as a fraction of the leg length: of the robot's maximum leg length "
+                   "0.96 m for tiles (0.2 = the paper's +-20 %), of l0 = 1.037 m for symmetric-tiles "
+                   "(tiles only; default 0.2).")
 @click.option("--controller", default=None,
               help="run (the paper's running controller, default), hop (its hopping stage) or stand.")
 @click.option("--policy", default=None,

@@ -3,9 +3,12 @@
 ``atrias run``, :func:`atrias_pin.sim.simulate` and the sweeps (:mod:`atrias_pin.experiments`) all
 go through this module, so a name means the same thing everywhere:
 
-* **terrain**: ``"flat"``; ``"tiles"`` (random tiles, ``amplitude`` a fraction of the leg rest length
-  l0, default 0.2, and ``seed``: ``random_tiles(robot.travel_radius, PAPER_REST_LENGTH, ...)``); a
-  path to a ``.csv`` file (``x_start,height``); or a :class:`~atrias_pin.sim.Terrain`, passed through.
+* **terrain**: ``"flat"``; ``"tiles"`` (the paper's random tiles, SIM-2015's definition: heights in
+  [0, A * 0.96 m] with the highest exactly A * 0.96 m, ``amplitude`` A a fraction of the robot's maximum
+  leg length 0.96 m, default 0.2, and ``seed``: ``random_tiles(robot.travel_radius, amplitude=A,
+  seed=seed)``); ``"symmetric-tiles"`` (this project's earlier tiles, heights uniform in [-A, +A] l0
+  with l0 = 1.037112 m: ``symmetric_tiles(robot.travel_radius, PAPER_REST_LENGTH, ...)``); a path to a
+  ``.csv`` file (``x_start,height``); or a :class:`~atrias_pin.sim.Terrain`, passed through.
 * **actuators**: ``"sea"`` (with a ``torque_limit`` preset name, default ``paper-300``) or
   ``"ideal"``; or an actuator object, passed through.
 * **torque limit**: a preset name of the preset's ``[actuators.torque_limits.*]`` tables
@@ -267,10 +270,11 @@ def check_duration(duration: Any, parameter: str = "duration") -> float:
 
 
 def check_amplitude(amplitude: Any, parameter: str = "amplitude") -> float:
-    """Tile amplitude as a fraction of the leg rest length l0: finite, in [0, 1)."""
+    """Tile amplitude as a fraction of the leg length (0.96 m for "tiles", l0 for "symmetric-tiles"):
+    finite, in [0, 1)."""
     a = _number(parameter, amplitude)
     if not (math.isfinite(a) and 0 <= a < 1):
-        raise ResolveError(f"{parameter} = {amplitude!r}: must be a fraction of the leg rest length "
+        raise ResolveError(f"{parameter} = {amplitude!r}: must be a fraction of the leg length "
                            "in [0, 1) (0.2 is the paper's +-20 %)")
     return a
 
@@ -278,12 +282,15 @@ def check_amplitude(amplitude: Any, parameter: str = "amplitude") -> float:
 # --------------------------------------------------------------------------- terrain
 
 #: Terrain names (besides a path to a .csv file).
-TERRAIN_NAMES = ("flat", "tiles")
-_TERRAIN_ALLOWED = "'flat', 'tiles', a path to a .csv file (x_start,height) or a Terrain object"
+TERRAIN_NAMES = ("flat", "tiles", "symmetric-tiles")
+#: The terrain names that take ``amplitude`` and ``seed``.
+TILE_TERRAINS = ("tiles", "symmetric-tiles")
+_TERRAIN_ALLOWED = ("'flat', 'tiles', 'symmetric-tiles', a path to a .csv file (x_start,height) or a "
+                    "Terrain object")
 
 
 def terrain_kind(terrain: Any) -> str:
-    """``"flat"``, ``"tiles"``, ``"csv"`` (a path ending in .csv) or ``"object"`` (a Terrain);
+    """``"flat"``, ``"tiles"``, ``"symmetric-tiles"``, ``"csv"`` (a path ending in .csv) or ``"object"`` (a Terrain);
     an unknown name or type raises."""
     from .sim.terrain import Terrain
 
@@ -305,10 +312,10 @@ def resolve_terrain(terrain: Any = "flat", robot=None, *, amplitude: float | Non
     and ``seed`` are for ``"tiles"``, which needs ``robot`` (its travel radius); ``amplitude`` with
     any other terrain is a :class:`NotApplicableError`. A relative CSV path is taken relative to
     ``base_dir`` (default: the working directory)."""
-    from .sim.terrain import PAPER_REST_LENGTH, FlatTerrain, random_tiles
+    from .sim.terrain import PAPER_REST_LENGTH, FlatTerrain, random_tiles, symmetric_tiles
 
     kind = terrain_kind(terrain)
-    if kind != "tiles" and amplitude is not None:
+    if kind not in TILE_TERRAINS and amplitude is not None:
         if kind == "object":
             what = "a Terrain object"
         elif kind == "csv":
@@ -329,9 +336,11 @@ def resolve_terrain(terrain: Any = "flat", robot=None, *, amplitude: float | Non
     seed = check_seed(seed)
     amplitude = check_amplitude(0.2 if amplitude is None else amplitude)
     if robot is None or not hasattr(robot, "travel_radius"):
-        raise ResolveTypeError(f"robot = {robot!r}: terrain 'tiles' needs the robot (its travel "
+        raise ResolveTypeError(f"robot = {robot!r}: terrain {kind!r} needs the robot (its travel "
                                "radius); pass robot=load_robot(...)")
-    return random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=amplitude, seed=seed)
+    if kind == "symmetric-tiles":
+        return symmetric_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=amplitude, seed=seed)
+    return random_tiles(robot.travel_radius, amplitude=amplitude, seed=seed)
 
 
 def _mtime_key(path: Path) -> tuple[int, int]:
@@ -610,7 +619,7 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
     if kind == "csv":
         out["terrain"] = absolute(out["terrain"])
         _csv_terrain(out["terrain"], *_mtime_key(Path(out["terrain"])))  # parse: a bad file fails now
-    if kind == "tiles":
+    if kind in TILE_TERRAINS:
         out["amplitude"] = check_amplitude(out["amplitude"])
     elif "amplitude" in given:
         not_applicable("amplitude", f"amplitude = {given['amplitude']!r} does not apply to terrain "

@@ -25,16 +25,19 @@ def registry():
 
 
 def test_terrain_names_build_the_documented_terrains(robot, tmp_path):
-    from atrias_pin.sim import FlatTerrain, PiecewiseTerrain, random_tiles, terrain_from_csv
-    from atrias_pin.sim.terrain import PAPER_REST_LENGTH
+    from atrias_pin.sim import FlatTerrain, PiecewiseTerrain, random_tiles, symmetric_tiles, terrain_from_csv
+    from atrias_pin.sim.terrain import PAPER_REST_LENGTH, PAPER_TILE_LEG_LENGTH
 
     assert resolve_terrain("flat", robot) == FlatTerrain()
     tiles = resolve_terrain("tiles", robot, amplitude=0.15, seed=4)
-    ref = random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.15, seed=4)
+    ref = random_tiles(robot.travel_radius, amplitude=0.15, seed=4)
     assert tiles.x_starts == ref.x_starts and tiles.heights == ref.heights and tiles.period == ref.period
-    default = resolve_terrain("tiles", robot, seed=4)  # amplitude 0.2 of l0 by default
-    assert max(abs(h) for h in default.heights) <= 0.2 * PAPER_REST_LENGTH
+    default = resolve_terrain("tiles", robot, seed=4)  # amplitude 0.2 of the 0.96 m leg by default
+    assert max(default.heights) == 0.2 * PAPER_TILE_LEG_LENGTH and min(default.heights) >= 0.0
     assert default.heights != tiles.heights
+    old = resolve_terrain("symmetric-tiles", robot, amplitude=0.15, seed=4)
+    ref = symmetric_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.15, seed=4)
+    assert old.x_starts == ref.x_starts and old.heights == ref.heights and old.period == ref.period
     csv = tmp_path / "t.csv"
     csv.write_text("x_start,height\n0,0\n1.5,0.1\n")
     assert resolve_terrain(str(csv)).heights == terrain_from_csv(csv).heights
@@ -81,7 +84,7 @@ def test_options_that_do_not_apply_are_errors(robot, tmp_path):
     ({"seed": -1}, r"seed = -1: must be a whole number >= 0"),
     ({"seed": 1.5}, r"seed = 1\.5: must be a whole number >= 0"),
     ({"duration": -1}, r"duration = -1: must be a finite number of seconds > 0"),
-    ({"amplitude": 1.5, "terrain": "tiles"}, r"amplitude = 1\.5: must be a fraction of the leg rest length in \[0, 1\)"),
+    ({"amplitude": 1.5, "terrain": "tiles"}, r"amplitude = 1\.5: must be a fraction of the leg length in \[0, 1\)"),
     ({"dt": 3e-4}, r"sim\.dt = 0\.0003: must divide sim\.control_dt"),
     ({"wind": 3}, r"unknown run option\(s\) \['wind'\]; allowed: \['controller'"),
     ({"terrain": "missing.csv"}, r"missing\.csv'?: no such file"),
@@ -148,13 +151,12 @@ def test_registering_a_controller_and_a_policy(robot, registry):
 def test_simulate_takes_names_and_gives_the_same_run_as_objects(robot, tmp_path):
     from atrias_pin.control import StandingController
     from atrias_pin.sim import load_sim_params, make_actuators, random_tiles, simulate
-    from atrias_pin.sim.terrain import PAPER_REST_LENGTH
 
     params = load_sim_params("paper").with_step(dt=1e-3)
     by_name = simulate(robot, "stand", "tiles", duration=0.1, seed=2, out_dir=tmp_path / "names",
                        params=params, actuators="sea", amplitude=0.1, torque_limit="upgrade-700")
     by_object = simulate(robot, StandingController(control_dt=params.step.control_dt),
-                         random_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.1, seed=2),
+                         random_tiles(robot.travel_radius, amplitude=0.1, seed=2),
                          duration=0.1, seed=2, out_dir=tmp_path / "objects", params=params,
                          actuators=make_actuators(robot, "sea", torque_limit="upgrade-700"))
     a = pd.read_parquet(by_name.path / "log.parquet")

@@ -16,7 +16,7 @@ from .actuators import (ACTUATOR_MODES, ActuatorModeError, IdealSources, SeaActu
 from .runner import RunResult, simulate
 from .simulator import (CONTACT_MODE_CODES, STEP_STATUSES, SimulationFinishedError, SimulationInputError,
                         SimulationTypeError, Simulator, SimulatorStateError, StepResult)
-from .terrain import (FlatTerrain, PiecewiseTerrain, Terrain, TerrainError, random_tiles,
+from .terrain import (FlatTerrain, PiecewiseTerrain, Terrain, TerrainError, random_tiles, symmetric_tiles,
                       terrain_from_csv)
 
 __all__ = [n for n in dir() if not n.startswith("_")]

@@ -110,12 +110,68 @@ class PiecewiseTerrain(Terrain):
                 "source": self.source}
 
 
-def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2, seed: int = 0,
+#: The robot's maximum leg length (m) the authors' tile heights are a fraction of (SIM-2015,
+#: ``max_floor_tile_height = 0.96 * 0.20``).
+PAPER_TILE_LEG_LENGTH = 0.96
+
+
+def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH, amplitude: float = 0.2,
+                 seed: int = 0, tile_angle_deg: float = 30.0, flat_start: float = 2.0,
+                 laps: int = 24) -> PiecewiseTerrain:
+    """The paper's rough terrain: the authors' random floor tiles (SimMechanics file SIM-2015).
+
+    The authors draw 12 tile scales uniform in [0, 1] and rescale them so that the highest is exactly
+    ``amplitude * leg_length``: heights in [0, A * 0.96 m], every tile at or above the floor, so the
+    step between neighbouring tiles lies within +-A * 0.96 m; that is the paper's "ground changes
+    +-20 % of leg length" at A = 0.2, the *leg length* being the robot's maximum leg length 0.96 m
+    (``leg_length``, default :data:`PAPER_TILE_LEG_LENGTH`). One tile spans ``tile_angle_deg`` of boom
+    yaw (30 deg: 12 tiles a lap) at ``travel_radius`` (m), and the same tiles come back every lap.
+    The draw uses ``numpy.random.default_rng(seed)`` (the authors' MATLAB ``rng(156)`` stream is not
+    reproducible in numpy, so the tiles are ours, with their definition).
+
+    Ours: the first ``flat_start`` metres are level (height 0) so a run starts on the floor; then the
+    12 tiles repeat for ``laps`` laps, after which the whole profile (level start included) repeats.
+    The heights are non-negative, so the tiles are never below the level start.
+    """
+    travel_radius = finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False,
+                                  unit="m", error=TerrainError)
+    leg_length = finite_number("leg_length", leg_length, minimum=0.0, min_inclusive=False, unit="m",
+                               error=TerrainError)
+    tile_angle_deg = finite_number("tile_angle_deg", tile_angle_deg, minimum=0.0, min_inclusive=False,
+                                   maximum=360.0, unit="deg", error=TerrainError)
+    amplitude = finite_number("amplitude", amplitude, minimum=0.0, maximum=1.0, max_inclusive=False,
+                              unit="fraction of the leg length", error=TerrainError)
+    flat_start = finite_number("flat_start", flat_start, minimum=0.0, unit="m", error=TerrainError)
+    laps = integer("laps", laps, minimum=1, error=TerrainError)
+    seed = integer("seed", seed, minimum=0, error=TerrainError)
+    n_tiles = int(round(360.0 / tile_angle_deg))
+    if not math.isclose(n_tiles * tile_angle_deg, 360.0, rel_tol=1e-9):
+        raise TerrainError(f"tile_angle_deg = {tile_angle_deg}: the paper's tiles must divide the lap "
+                           "(360 deg) into whole tiles, e.g. 30 (12 tiles)")
+    scale = np.random.default_rng(seed).uniform(0.0, 1.0, size=n_tiles)
+    tiles = amplitude * leg_length * scale / np.max(np.abs(scale))  # the highest exactly A * leg_length
+    tile = travel_radius * math.radians(tile_angle_deg)
+    starts = flat_start + tile * np.arange(laps * n_tiles)
+    heights = np.tile(tiles, laps)
+    if flat_start > 0.0:
+        starts, heights = np.concatenate([[0.0], starts]), np.concatenate([[0.0], heights])
+    lap = 2 * math.pi * travel_radius
+    return PiecewiseTerrain(tuple(map(float, starts)), tuple(map(float, heights)),
+                            period=flat_start + laps * lap, kind="tiles",
+                            source=f"random_tiles(amplitude={amplitude}, seed={seed}, leg_length={leg_length}, "
+                                   f"tile_angle_deg={tile_angle_deg}; SIM-2015 definition)")
+
+
+def symmetric_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2, seed: int = 0,
                  tile_angle_deg: float = 30.0, flat_start: float = 2.0, laps: int = 1) -> PiecewiseTerrain:
-    """Random tiles along the boom circle (the authors' rough terrain, sheet section 5).
+    """Symmetric random tiles along the boom circle (this project's tiles before the paper's).
+
+    Not the authors' definition (:func:`random_tiles` is): heights uniform in [-amplitude,
+    +amplitude] * ``leg_length``, so the range is 2 A l0 and neighbouring tiles differ by up to
+    2 A l0, about twice the paper's "ground changes +-A". Kept so that results on these tiles stay
+    reproducible (``--terrain symmetric-tiles``).
 
     ``tile_angle_deg`` of boom yaw per tile (30 deg: 12 tiles a lap) at ``travel_radius`` (m);
-    heights uniform in [-amplitude, +amplitude] * ``leg_length`` (amplitude as a fraction of l0);
     the first ``flat_start`` metres and the last metre before the lap closes are level (height 0),
     so a run can start on flat ground with its feet on either side of x = 0. The profile repeats
     every lap (``laps`` laps of independent tiles).
@@ -142,8 +198,8 @@ def random_tiles(travel_radius: float, leg_length: float, amplitude: float = 0.2
         starts, heights = starts[1:], heights[1:]
     starts.append(end)
     heights.append(0.0)
-    terr = PiecewiseTerrain(tuple(starts), tuple(heights), period=laps * lap, kind="tiles",
-                            source=f"random_tiles(amplitude={amplitude}, seed={seed}, "
+    terr = PiecewiseTerrain(tuple(starts), tuple(heights), period=laps * lap, kind="symmetric-tiles",
+                            source=f"symmetric_tiles(amplitude={amplitude}, seed={seed}, "
                                    f"tile_angle_deg={tile_angle_deg})")
     return terr
 

@@ -10,7 +10,8 @@ Depends on numpy and scipy only (no Pinocchio), so it can be used on its own::
 Modules: :mod:`.params` (parameters, presets), :mod:`.policies` (alpha(t) protocol and built-ins),
 :mod:`.flight` (closed-form flight, certified touchdown search), :mod:`.dynamics` (the exact stride and
 the definitions of outcomes and energy references), :mod:`.batch` (vectorised strides),
-:mod:`.synthesis` (deadbeat policies), :mod:`.analysis` (return maps, terrain robustness, comparisons),
+:mod:`.synthesis` (deadbeat policies), :mod:`.family` (deadbeat policy families: deadbeat for ground
+changes and stable), :mod:`.gaits` (named gaits: target + policy, ``gait("fig10")``), :mod:`.analysis` (return maps, terrain robustness, comparisons),
 :mod:`.errors`.  Units are SI, angles in radians, alpha measured from the ground ahead (eq. (1)).
 See docs/smm.md.
 """
@@ -28,6 +29,7 @@ from .analysis import (
     terrain_run,
     terrain_sequence,
     tolerated_amplitude,
+    tolerated_profile_amplitude,
     tolerated_step,
 )
 from .batch import APEX, FELL, NO_FLIGHT, NO_TOUCHDOWN, BatchStrideResult, stride_batch
@@ -60,10 +62,23 @@ from .policies import (
     SplinePolicy,
     SwingLegPolicy,
     as_policy,
+    is_family,
+    policy_for_apex,
 )
 from .synthesis import DeadbeatPolicy, apex_deadbeat_policy, deadbeat_angles, deadbeat_policy
+from .family import DeadbeatFamily, deadbeat_family
+from .gaits import GAITS, Gait, GaitError, gait
 
 __all__ = [
+    "DeadbeatFamily",
+    "tolerated_profile_amplitude",
+    "deadbeat_family",
+    "GAITS",
+    "Gait",
+    "GaitError",
+    "gait",
+    "is_family",
+    "policy_for_apex",
     "StanceResult",
     "STANCE_OUTCOMES",
     "stance_from_touchdown",

@@ -23,7 +23,7 @@ from .batch import APEX, stride_batch
 from .dynamics import check_energy_reference, stride
 from .errors import SMMParameterError, SMMStateError
 from .params import SMMParams, check_params
-from .policies import ShiftedPolicy, as_policy
+from .policies import ShiftedPolicy, as_policy, is_family, policy_for_apex
 
 __all__ = [
     "energy_angle_shift",
@@ -36,6 +36,7 @@ __all__ = [
     "terrain_sequence",
     "terrain_run",
     "tolerated_amplitude",
+    "tolerated_profile_amplitude",
     "tolerated_step",
     "apex_error_over_ground",
     "strides_to_converge",
@@ -103,7 +104,8 @@ def return_map(
         if energy_reference == "ground" and system_energy is not None:
             kw["system_energy"] = system_energy
         r = stride_batch(
-            params, Y[valid], V[valid], H[valid], as_policy(policy), energy_reference=energy_reference, **kw
+            params, Y[valid], V[valid], H[valid], policy if is_family(policy) else as_policy(policy),
+            energy_reference=energy_reference, **kw
         )
         out_h[valid], out_v[valid], code[valid] = r.apex_height, r.apex_speed, r.outcome
     return ReturnMap(ys, hs, V, out_h, out_v, code)
@@ -151,7 +153,7 @@ def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_refe
     check_energy_reference(energy_reference)
     apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
     apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
-    policy = as_policy(policy)
+    policy = policy if is_family(policy) else as_policy(policy)  # a family picks its member per stride
     grounds = np.asarray(grounds, dtype=float)
     M, n = grounds.shape
     ys = np.full((M, n + 1), np.nan)
@@ -311,7 +313,8 @@ def profile_run(
             ``height``; SMMStateError: bad apex values.
     """
     check_params(params)
-    policy = as_policy(policy)
+    family = policy if is_family(policy) else None
+    policy = family if family is not None else as_policy(policy)
     apex_height = finite_number("apex_height", apex_height, unit="m", error=SMMStateError)
     apex_speed = finite_number("apex_speed", apex_speed, minimum=0.0, unit="m/s", error=SMMStateError)
     duration = finite_number("duration", duration, minimum=0.0, min_inclusive=False, unit="s",
@@ -330,13 +333,16 @@ def profile_run(
         extra["system_energy"] = params.apex_energy(apex_height, apex_speed, float(terrain.height(x0)))
     rows: list[tuple] = []
     status, reason = "completed", ""
+    takeoff_ground = float(terrain.height(x0))
     while t < duration:
         grid = np.arange(x - 0.5 * l0, x + l0 + v + resolution, resolution)
         first = missed = None
+        # a family: the member of this apex's height above the ground it took off from
+        stride_policy = as_policy(policy_for_apex(policy, y - takeoff_ground, v))
         for h in np.unique(np.asarray(terrain.height(grid), dtype=float)):
             h = float(h)
             try:
-                r = stride(params, y, v, h, policy, energy_reference, **extra)
+                r = stride(params, y, v, h, stride_policy, energy_reference, **extra)
             except SMMStateError:
                 continue  # the apex is not above this ground's touchdown height
             if r.touchdown_state is None:
@@ -360,6 +366,7 @@ def profile_run(
         x = x + ts.x + ts.vx * (r.apex_time - ts.time)
         y, v = r.apex_height, r.apex_speed
         t += r.apex_time
+        takeoff_ground = h
         rows.append((x, y, v, h, xf, riser))
     cols = list(zip(*rows)) if rows else [[]] * 6
     arr = [np.asarray(c, dtype=float) for c in cols[:5]]
@@ -442,6 +449,51 @@ def tolerated_amplitude(
 
     lo, hi = _ksection(survives, lo0, hi0, tol, points_per_round)
     return (float(lo), float(hi)) if return_bracket else float(lo)
+
+
+def tolerated_profile_amplitude(
+    params: SMMParams,
+    policy,
+    apex_height: float,
+    apex_speed: float,
+    terrain_for,
+    amplitudes,
+    seeds,
+    *,
+    duration: float = 30.0,
+    energy_reference: str = "conserved",
+) -> tuple[float, dict]:
+    """Largest terrain amplitude that every seeded profile survives for ``duration`` s (:func:`profile_run`).
+
+    The robustness figure of the paper's terrain: ``terrain_for(amplitude, seed)`` builds the profile
+    (an object with ``height(x)``, e.g. ``lambda a, s: random_tiles(radius, amplitude=a, seed=s)``, the
+    authors' tiles; the amplitude's unit is the factory's), and the model runs each from its apex.
+    Read conservatively over the whole grid, like the robot's layers: the result is the largest
+    ``amplitudes`` entry a such that every seed completes at every grid amplitude <= a (0.0 if one
+    fails at the smallest), because survival need not be monotonic in the amplitude.
+
+    Returns:
+        (tolerated amplitude, {amplitude: number of seeds completed}).
+    """
+    amps = np.sort(np.atleast_1d(np.asarray(finite_array("amplitudes", amplitudes, error=SMMParameterError),
+                                            dtype=float)))
+    seeds = [integer("seed", s, minimum=0, error=SMMParameterError) for s in seeds]
+    if not seeds or amps.size == 0:
+        raise SMMParameterError("amplitudes and seeds must each hold at least one value")
+    if not callable(terrain_for):
+        raise SMMParameterError(f"terrain_for = {terrain_for!r}: must be a callable (amplitude, seed) -> terrain")
+    completed: dict[float, int] = {}
+    best = 0.0
+    failed = False
+    for a in amps:
+        n = sum(profile_run(params, policy, terrain_for(float(a), s), apex_height, apex_speed, duration,
+                            energy_reference=energy_reference).completed for s in seeds)
+        completed[float(a)] = int(n)
+        if not failed and n == len(seeds):
+            best = float(a)
+        else:
+            failed = True
+    return best, completed
 
 
 def tolerated_step(

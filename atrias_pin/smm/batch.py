@@ -27,7 +27,7 @@ from .dynamics import OUTCOMES, check_energy_reference
 from .errors import SMMParameterError, SMMPolicyError, SMMStateError
 from .flight import TD_NO_TOUCHDOWN, TD_PAST_VERTICAL, TD_TRIPPED, touchdown_search
 from .params import SMMParams, check_params
-from .policies import as_policy
+from .policies import as_policy, is_family
 
 __all__ = [
     "APEX",
@@ -221,6 +221,10 @@ def stride_batch(
         raise SMMStateError(f"the inputs do not broadcast to one shape ({shapes}); give numbers or "
                             "arrays of one common length") from None
     y0, v0, h = arrays[0], arrays[1], arrays[2]
+    if policy is not None and is_family(policy):
+        # a policy family (atrias_pin.smm.family): each stride uses the member of its own apex
+        return _stride_batch_family(params, y0, v0, h, policy, energy_reference,
+                                    arrays[-1] if system_energy is not None else None, steps_per_half_period)
     if np.any(v0 < 0):
         raise SMMStateError(f"apex_speed={float(v0.min())!r} m/s is not allowed; it must be >= 0 m/s")
     n = y0.size
@@ -366,3 +370,23 @@ def stride_batch(
         max_compression=max_comp if energy_reference == "ground" else nan,
         energy_change=d_energy,
     )
+
+
+def _stride_batch_family(params, y0, v0, h, family, energy_reference, system_energy, steps):
+    """:func:`stride_batch` for a policy family: one batch per distinct starting apex height."""
+    results = []
+    index = []
+    for y in np.unique(y0):
+        rows = np.flatnonzero(y0 == y)
+        kw = {} if system_energy is None else {"system_energy": system_energy[rows]}
+        results.append(stride_batch(params, y0[rows], v0[rows], h[rows], family.for_apex(float(y)),
+                                    energy_reference=energy_reference, steps_per_half_period=steps, **kw))
+        index.append(rows)
+    rows = np.concatenate(index)
+    fields = {}
+    for name in BatchStrideResult.__dataclass_fields__:
+        first = getattr(results[0], name)
+        out = np.empty(rows.size, dtype=first.dtype)
+        out[rows] = np.concatenate([getattr(r, name) for r in results])
+        fields[name] = out
+    return BatchStrideResult(**fields)

@@ -61,7 +61,7 @@ from scipy.integrate import solve_ivp
 from .errors import SMMParameterError, SMMStateError
 from .flight import TD_NO_TOUCHDOWN, TD_OK, TD_PAST_VERTICAL, TD_TRIPPED, _eval_policy, touchdown_search
 from .params import SMMParams, check_params
-from .policies import as_policy
+from .policies import as_policy, policy_for_apex
 
 __all__ = [
     "OUTCOMES",
@@ -306,9 +306,9 @@ def stride(
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
         raise SMMParameterError(f"samples={samples!r} is not allowed; it must be a whole number >= 2 "
                                 "(trajectory samples per phase)")
-    policy = as_policy(policy)
     m, k0, l0, g = params.mass, params.stiffness, params.rest_length, params.gravity
     y0 = _finite("apex_height", apex_height, "m")
+    policy = as_policy(policy_for_apex(policy, y0))  # a family: the member of this apex
     v0 = _finite("apex_speed", apex_speed, "m/s")
     h = _finite("ground_height", ground_height, "m")
     t_start = policy.time_window[0]

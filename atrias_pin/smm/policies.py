@@ -47,6 +47,8 @@ __all__ = [
     "PAPER_POLICY_SWITCH_TIME",
     "PAPER_POLICY_FINAL_ANGLE",
     "as_policy",
+    "is_family",
+    "policy_for_apex",
 ]
 
 
@@ -415,6 +417,20 @@ def as_policy(policy, time_window: tuple[float, float] | None = None, max_rate: 
         wrapped.rate_bound = policy.rate_bound  # type: ignore[method-assign]
         return wrapped
     return CallablePolicy(policy, time_window, max_rate=max_rate, breakpoints=getattr(policy, "breakpoints", ()))
+
+
+def is_family(policy) -> bool:
+    """True for a policy family (an object with ``for_apex``) rather than one alpha(t)."""
+    return callable(getattr(policy, "for_apex", None))
+
+
+def policy_for_apex(policy, apex_height, apex_speed=None):
+    """The alpha(t) to use from an apex ``apex_height`` [m] above the take-off ground.
+
+    A family gives its member for that apex; any other policy is returned as it is.
+    """
+    return policy.for_apex(apex_height, apex_speed) if is_family(policy) else policy
+
 
 
 PAPER_POLICY_COEFFICIENTS = (12.835, -2.9736, 1.9343, 1.1389)
