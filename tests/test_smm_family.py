@@ -82,11 +82,12 @@ def test_single_ground_deadbeat_policy_is_unstable_whatever_its_range():
 def test_family_is_deadbeat_for_ground_changes_and_apex_errors(fig10):
     """From the target apex onto grounds between nodes, and from off-target apexes (between members)
     onto a ground change, the exact stride returns to the target apex above the landing ground:
-    within 1e-6 m at the target member (spline interpolation between ground nodes), within 5e-4 m
-    between members (linear interpolation across 2 cm)."""
+    within 1e-5 m at the target member up to 2.5 cm below its highest covered ground, 0.155 m (spline
+    interpolation between ground nodes 6.5 mm apart; measured 2.1e-6 at 0.13 m, 1e-10 below 0.04 m),
+    within 5e-4 m between members (linear interpolation across 2 cm; measured 1.2e-4 at most)."""
     p, fam, e = fig10.params, fig10.policy, fig10.system_energy
-    for h in (-0.213, -0.071, 0.033, 0.118):
-        assert abs(_exact_next_apex(p, fam, fig10.apex_height, e, h) - fig10.apex_height) < 1e-6
+    for h in (-0.213, -0.071, 0.033, 0.118, 0.13):
+        assert abs(_exact_next_apex(p, fam, fig10.apex_height, e, h) - fig10.apex_height) < 1e-5
     for y, h in ((1.05, 0.05), (1.23, -0.12), (1.171, 0.1)):
         assert abs(_exact_next_apex(p, fam, y, e, h) - fig10.apex_height) < 5e-4
 
@@ -95,7 +96,7 @@ def test_shipped_family_equals_a_fresh_synthesis(fig10):
     """The cached fig10 family (``fig10_family.npz``) is what the synthesis gives today (1e-9 rad: the
     same deterministic numpy code; a stale cache would differ by far more)."""
     fresh = deadbeat_family(fig10.params, fig10.apex_height, fig10.apex_speed, (-0.30, 0.22), (0.95, 1.39),
-                            apex_step=0.02, clearance=0.202)
+                            apex_step=0.02, clearance=0.202, n_ground=81)
     cached = fig10.policy
     assert np.allclose(fresh.member_apex, cached.member_apex)
     t = np.linspace(0.0, 0.3, 61)
@@ -123,12 +124,15 @@ def test_fig10_runs_30_s_on_the_papers_tiles_at_20_percent(fig10, robot):
     r = profile_run(fig10.params, fig10.policy, random_tiles(robot.travel_radius, amplitude=0.2, seed=3),
                     fig10.apex_height, fig10.apex_speed, 30.0, energy_reference="ground")
     assert r.completed, r.reason
-    assert np.allclose(r.apex_heights - r.grounds, fig10.apex_height, atol=0.05)
+    # most strides land on a ground change the family returns deadbeat; the others (steps up past the
+    # covered range, strides that met a riser) land off target and the next stride corrects them
+    error = np.abs(r.apex_heights - r.grounds - fig10.apex_height)
+    assert np.median(error) < 1e-3 and np.mean(error < 1e-3) > 0.6
 
 
 def test_tolerated_profile_amplitude_reads_the_grid_conservatively():
     """A made-up terrain: a single step of the amplitude's height at x = 3 m. The paper's gait runs
-    over a 1 cm step and falls at a 0.9 m one; the grid reading stops at the first failure."""
+    over 1 and 2 cm steps and falls at a 0.9 m one; the grid reading stops at the first failure."""
 
     class Step:
         def __init__(self, h):
@@ -139,7 +143,7 @@ def test_tolerated_profile_amplitude_reads_the_grid_conservatively():
 
     best, done = tolerated_profile_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, lambda a, s: Step(a),
                                              [0.0, 0.01, 0.9, 0.02], [0, 1], duration=4.0)
-    assert best == 0.01 and done == {0.0: 2, 0.01: 2, 0.02: 2, 0.9: 0}
+    assert best == 0.02 and done == {0.0: 2, 0.01: 2, 0.02: 2, 0.9: 0}
 
 
 def test_gaits_load_with_their_numbers(fig10):

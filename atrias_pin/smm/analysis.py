@@ -164,6 +164,8 @@ def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_refe
     n_ok = np.zeros(M, dtype=int)
     current = np.zeros(M)  # ground the model stands on / took off from
     e_sys = params.apex_energy(apex_height, apex_speed, 0.0)
+    if is_family(policy):
+        return _terrain_rows_exact(params, policy, grounds, ys, vs, energy_reference, e_sys)
     for i in range(n):
         rows = np.flatnonzero(alive)
         if rows.size == 0:
@@ -185,6 +187,29 @@ def _terrain_batch(params, policy, apex_height, apex_speed, grounds, energy_refe
         n_ok[good] += 1
         current[good] = grounds[good, i]
         alive[rows[~ok]] = False
+    return ys, vs, n_ok
+
+
+def _terrain_rows_exact(params, family, grounds, ys, vs, energy_reference, e_sys):
+    """:func:`_terrain_batch` for a policy family: each row stride by stride with the exact
+    :func:`stride` and the member of each apex (one stride at a time is faster exact than batched)."""
+    M, n = grounds.shape
+    n_ok = np.zeros(M, dtype=int)
+    kw = {"system_energy": e_sys} if energy_reference == "ground" else {}
+    for row in range(M):
+        current = 0.0
+        for i in range(n):
+            try:
+                r = stride(params, ys[row, i] - current, vs[row, i], grounds[row, i] - current, family,
+                           energy_reference, **kw)
+            except SMMStateError:  # the apex is below the leg's touchdown height: it trips
+                break
+            if not r.ok:
+                break
+            ys[row, i + 1] = r.apex_height + current
+            vs[row, i + 1] = r.apex_speed
+            n_ok[row] += 1
+            current = grounds[row, i]
     return ys, vs, n_ok
 
 

@@ -23,8 +23,8 @@ interpolation's residual slope (:meth:`DeadbeatFamily.multiplier`).
 
 Clearance.  Where no deadbeat angle exists (steps up beyond the covered range, whose limit depends on
 the apex height), the members can be extended (``clearance``): from the apex, where the foot is at
-``clearance`` above the take-off ground, the leg steepens linearly in time to the first deadbeat node
-(the highest covered ground).  A step up to ``clearance`` then lands on the tile's top, off target,
+``clearance`` above the take-off ground, the leg steepens (a quadratic in time that meets the first
+deadbeat node, the highest covered ground, with its slope) while the body falls.  A step up to ``clearance`` then lands on the tile's top, off target,
 and the next stride corrects it.  Without it the policy holds its first angle there, with the foot
 lower at the apex.
 """
@@ -70,7 +70,8 @@ class DeadbeatFamily:
 
     def __init__(self, params: SMMParams, apex_height: float, apex_speed: float, member_apex,
                  member_times, member_angles, *, ground_range=(math.nan, math.nan),
-                 member_ground_covered=None, clearance: float | None = None, source: str = ""):
+                 member_ground_covered=None, clearance: float | None = None, source: str = "",
+                 design: dict | None = None):
         self.params = check_params(params)
         self.apex_height = float(apex_height)
         self.apex_speed = float(apex_speed)
@@ -87,6 +88,8 @@ class DeadbeatFamily:
                                       else np.asarray(member_ground_covered, dtype=float))
         self.clearance = None if clearance is None else float(clearance)
         self.source = source
+        #: the synthesis inputs (apex_range, apex_step, n_ground, ...), for checking a stored family
+        self.design = dict(design or {})
         if not ys[0] <= self.apex_height <= ys[-1]:
             raise SMMParameterError(f"the target apex {self.apex_height} m lies outside the members' apex heights "
                                     f"[{ys[0]}, {ys[-1]}] m")
@@ -112,8 +115,12 @@ class DeadbeatFamily:
             return self.members[-1]
         j = int(np.searchsorted(ys, y, side="right") - 1)
         w = (y - ys[j]) / (ys[j + 1] - ys[j])
-        if w <= 1e-12:
+        # within 1e-6 of a member's apex (relative to the spacing) that member is used as it is: the
+        # interpolated angles would differ from it by 1e-6 of the members' difference (~1e-9 rad)
+        if w <= 1e-6:
             return self.members[j]
+        if w >= 1.0 - 1e-6:
+            return self.members[j + 1]
         a, b = self.members[j], self.members[j + 1]
         t0 = max(a.time_window[0], b.time_window[0])
         t1 = min(a.time_window[1], b.time_window[1])
@@ -170,20 +177,29 @@ class DeadbeatFamily:
             "ground_range": np.array(self.ground_range),
             "member_ground_covered": self.member_ground_covered,
             "clearance": np.array([np.nan if self.clearance is None else self.clearance]),
+            "design": np.array(self.source),
+            "design_numbers": np.array([self.design.get("apex_step", np.nan), self.design.get("n_ground", np.nan),
+                                        *self.design.get("apex_range", (np.nan, np.nan))], dtype=float),
         }
 
     @classmethod
-    def from_arrays(cls, arrays, source: str = "") -> "DeadbeatFamily":
-        """Rebuild a family written by :meth:`to_arrays`."""
+    def from_arrays(cls, arrays, source: str | None = None) -> "DeadbeatFamily":
+        """Rebuild a family written by :meth:`to_arrays` (``source``: default, its design string)."""
         m, k, l0, g = (float(v) for v in arrays["params"])
         y, v = (float(x) for x in arrays["target"])
         cuts = np.cumsum(arrays["lengths"])[:-1]
         clearance = float(arrays["clearance"][0])
+        design = {}
+        if "design_numbers" in arrays:
+            step, n_ground, lo, hi = (float(v) for v in arrays["design_numbers"])
+            design = {"apex_step": step, "n_ground": int(n_ground), "apex_range": (lo, hi)}
         return cls(SMMParams(m, k, l0, g), y, v, arrays["member_apex"],
                    np.split(np.asarray(arrays["times"]), cuts), np.split(np.asarray(arrays["angles"]), cuts),
                    ground_range=tuple(arrays["ground_range"]),
                    member_ground_covered=arrays["member_ground_covered"],
-                   clearance=None if math.isnan(clearance) else clearance, source=source)
+                   clearance=None if math.isnan(clearance) else clearance,
+                   source=str(arrays["design"]) if source is None and "design" in arrays else (source or ""),
+                   design=design)
 
     def __repr__(self) -> str:
         ys = self.member_apex
@@ -272,8 +288,15 @@ def deadbeat_family(
             t_last, a_last = float(t_n[i_last]), float(a_n[i_last])
             a_top = math.asin(min(1.0, (y - clearance) / l0))
             if a_top < a_last and t_last > 0.0:
+                # alpha(t) = a_top + b t + c t^2 meets the first deadbeat node with its slope s (so the
+                # spline through all nodes does not ring at the join); alpha' falls from b to s >= 0
+                nxt = np.argsort(t_n)[:2]
+                s_join = max(float(np.diff(a_n[nxt])[0] / np.diff(t_n[nxt])[0]), 0.0)
+                span = a_last - a_top
+                c = (s_join * t_last - span) / t_last**2
+                b = 2.0 * span / t_last - s_join
                 t_e = np.linspace(0.0, t_last, 9)[:-1]
-                a_e = a_top + (a_last - a_top) * t_e / t_last
+                a_e = a_top + b * t_e + c * t_e**2
                 t_n, a_n = np.concatenate([t_n, t_e]), np.concatenate([a_n, a_e])
         order = np.argsort(t_n)
         t_n, a_n = t_n[order], a_n[order]
@@ -303,4 +326,5 @@ def deadbeat_family(
     return DeadbeatFamily(params, y_des, v_des, keep_y[s], times[s], angles[s], ground_range=(g_lo, g_hi),
                           member_ground_covered=np.array(covered[s]), clearance=clearance,
                           source=f"deadbeat_family(apex_range={apex_range}, apex_step={apex_step}, "
-                                 f"n_ground={n_ground}, clearance={clearance})")
+                                 f"n_ground={n_ground}, clearance={clearance})",
+                          design={"apex_range": (a_lo, a_hi), "apex_step": apex_step, "n_ground": n_ground})

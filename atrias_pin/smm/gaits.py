@@ -22,6 +22,7 @@ is a TOML file of the same schema::
     ground_range = [-0.30, 0.22] # m (deadbeat, deadbeat_family)
     apex_range = [0.95, 1.39]    # m (apex_deadbeat, deadbeat_family)
     apex_step = 0.02             # m (deadbeat_family)
+    n_ground = 81                # ground heights per member (deadbeat_family, default 41)
     clearance = 0.202            # m (deadbeat_family, optional)
     cache = "fig10_family.npz"   # optional: the synthesis stored beside the file
 
@@ -151,12 +152,13 @@ def _policy(spec: dict, params: SMMParams, y: float, v: float, reference: str, w
     design = dict(ground_range=_get(spec, "ground_range", where, "pair"),
                   apex_range=_get(spec, "apex_range", where, "pair"),
                   apex_step=float(spec.get("apex_step", 0.02)),
+                  n_ground=int(spec.get("n_ground", 41)),
                   clearance=None if spec.get("clearance") is None else float(spec["clearance"]))
     cache = spec.get("cache")
     if cache is not None:
         path = base / str(cache)
         if path.is_file():
-            family = DeadbeatFamily.from_arrays(dict(np.load(path)), source=str(path))
+            family = DeadbeatFamily.from_arrays(dict(np.load(path)))
             if _matches(family, params, y, v, design):
                 return family
     return deadbeat_family(params, y, v, **design)
@@ -169,7 +171,10 @@ def _matches(family: DeadbeatFamily, params: SMMParams, y: float, v: float, desi
                         [params.mass, params.stiffness, params.rest_length, params.gravity], rtol=0, atol=1e-12)
             and math.isclose(family.apex_height, y, abs_tol=1e-12)
             and math.isclose(family.apex_speed, v, abs_tol=1e-12)
-            and np.allclose(family.ground_range, design["ground_range"], rtol=0, atol=1e-12))
+            and np.allclose(family.ground_range, design["ground_range"], rtol=0, atol=1e-12)
+            and family.design.get("n_ground") == design["n_ground"]
+            and math.isclose(family.design.get("apex_step", math.nan), design["apex_step"])
+            and np.allclose(family.design.get("apex_range", (math.nan, math.nan)), design["apex_range"]))
     c = design["clearance"]
     return bool(same and ((c is None and family.clearance is None)
                           or (c is not None and family.clearance is not None and math.isclose(c, family.clearance))))
