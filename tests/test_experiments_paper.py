@@ -113,14 +113,18 @@ def test_tolerated_on_grid_is_the_last_amplitude_before_any_fall():
 
 
 def test_tile_experiments_report_the_smm_alone_on_their_tiles():
-    """The tile experiments' claims carry the spring-mass model with the paper's polynomial on the
-    same seeds' tiles (atrias_pin.smm.profile_run): at +-4 % of l0 it runs (2 seeds x 10 s; all 16
-    of the full experiment measured 30 s), at +-20 % every one of Fig. 10's five seeds fails
-    within 10 s (measured at 2.2-8.0 s), and the row says when."""
+    """The tile experiments' claims carry the spring-mass model with the experiment's gait on the
+    same seeds' tiles (atrias_pin.smm.profile_run): the paper's polynomial (fig9) at 4 % of the paper's
+    tiles runs (2 seeds x 10 s); on our earlier symmetric tiles at +-20 % of l0 with the fig10 gait
+    the deadbeat family runs too; the paper's polynomial there failed every seed within 10 s
+    (measured at 2.2-8.0 s, docs/results.md), the row says when a run fails."""
+    from dataclasses import replace
+
     from atrias_pin.experiments.paper import _smm_on_tiles
 
     row = _smm_on_tiles(EXPERIMENTS["terrain-4pct-300"], (0, 1), 10.0).iloc[0]
     assert row["claim"] == "the SMM alone on the same tiles: runs without a fall"
-    assert row["ours"] == "2 of 2" and row["note"].endswith("no fall")
-    row = _smm_on_tiles(EXPERIMENTS["fig10-tiles-20pct-700"], (0, 1, 2, 3, 4), 10.0).iloc[0]
-    assert row["ours"] == "0 of 5" and "fails at" in row["note"]
+    assert row["ours"] == "2 of 2" and row["note"].endswith("no fall") and "gait 'fig9'" in row["note"]
+    old = replace(EXPERIMENTS["fig10-tiles-20pct-700-symmetric"], gait="fig9")
+    row = _smm_on_tiles(old, (0, 1, 2), 10.0).iloc[0]
+    assert row["ours"] == "0 of 3" and "fails at" in row["note"]

@@ -14,16 +14,21 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
 
 * ``fig9-flat-300``: running on flat ground, SEA at ``paper-300``; apex height and forward speed
   over the steady part (strides after ``steady_after`` s), pooled over seeds;
-* ``terrain-4pct-300``: random tiles +-4 % of l0 at ``paper-300``: the fraction of runs without a
+* ``terrain-4pct-300``: the paper's tiles (:func:`atrias_pin.sim.random_tiles`, SIM-2015's
+  definition: heights in [0, A x 0.96 m]) at A = 0.04, ``paper-300``: the fraction of runs without a
   fall;
-* ``fig10-tiles-20pct-700``: tiles +-20 % of l0 at ``upgrade-700``: speed, apex height above the
-  ground, fall rate;
+* ``fig10-tiles-20pct-700``: the paper's tiles at A = 0.20, ``upgrade-700``: speed, apex height above
+  the ground, fall rate;
+* ``terrain-4pct-300-symmetric``, ``fig10-tiles-20pct-700-symmetric``: the same on this project's
+  earlier tiles (``symmetric-tiles``: heights in [-A, +A] x l0), kept so their rows stay reproducible;
 * ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start);
 * ``ideal-flat``, ``ideal-tiles-4pct``: the same controller on ideal torque sources (layer 2), flat
   and on tiles +-4 % of l0;
 * ``fig4-stiffness-clearance``: the reduced model of vertical hopping (:func:`peak_torque_map`);
-* every experiment on tiles also runs the spring-mass model alone with the paper's polynomial on
-  the same seeds' tiles (:func:`atrias_pin.smm.profile_run`), a claims row of its own;
+* every experiment on tiles also runs the spring-mass model alone with the experiment's gait
+  (:func:`atrias_pin.smm.gait`: ``fig9``, the paper's polynomial, or ``fig10``, our reconstruction
+  of the Fig. 10 gait with its deadbeat family) on the same seeds' tiles
+  (:func:`atrias_pin.smm.profile_run`), a claims row of its own;
 * ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, over a
   fixed grid of amplitudes x seeds (:data:`LAYER_AMPLITUDES`, :func:`tolerated_on_grid`), the
   ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
@@ -68,6 +73,7 @@ class Experiment:
     quick_steady_after: float = 2.0
     paper: dict = field(default_factory=dict)
     kind: str = "runs"  # "runs", "fig4" or "layers"
+    gait: str = "fig9"  # the gait of the experiment's spring-mass-model row (atrias_pin.smm.gait)
 
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
@@ -76,19 +82,34 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=10.0,
                paper={"apex height (m)": "1.061 +- 0.005", "forward speed (m/s)": "2.091 +- 0.017",
                       "runs without a fall": "(one 30 s run shown)"}),
-    Experiment("terrain-4pct-300", "random tiles +-4 % of l0, SEA, paper-300 (the terrain claim at 300 N m)",
+    Experiment("terrain-4pct-300", "the paper's tiles at 4 % (heights in [0, 0.04 x 0.96 m]), SEA, paper-300 "
+               "(the terrain claim at 300 N m)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
                seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
                paper={"runs without a fall": "robust to +-4 % (all runs)",
                       "apex height (m)": "-", "forward speed (m/s)": "-"}),
-    Experiment("fig10-tiles-20pct-700", "random tiles +-20 % of l0, SEA, upgrade-700 (Fig. 10)",
+    Experiment("fig10-tiles-20pct-700", "the paper's tiles at 20 % (heights in [0, 0.192 m]), SEA, "
+               "upgrade-700 (Fig. 10)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.2, "actuators": "sea",
                 "torque_limit": "upgrade-700"},
-               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0,
+               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "2.467 +- 0.145",
                       "apex height above ground (m)": "1.146 +- 0.102",
                       "runs without a fall": "(one run shown, no fall)"}),
+    Experiment("terrain-4pct-300-symmetric", "symmetric tiles +-4 % of l0 (ours before the paper's "
+               "definition), SEA, paper-300",
+               {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.04, "actuators": "sea",
+                "torque_limit": "paper-300"},
+               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
+    Experiment("fig10-tiles-20pct-700-symmetric", "symmetric tiles +-20 % of l0 (ours before the paper's "
+               "definition), SEA, upgrade-700",
+               {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.2, "actuators": "sea",
+                "torque_limit": "upgrade-700"},
+               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0, gait="fig10",
+               paper={"forward speed (m/s)": "-", "apex height above ground (m)": "-",
+                      "runs without a fall": "-"}),
     Experiment("fig11-hopping", "the hopping stage on flat ground, SEA, paper-300 (Fig. 11)",
                {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
                 "start": "drop"},
@@ -101,7 +122,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                {"controller": "run", "terrain": "flat", "actuators": "ideal"},
                seeds=tuple(range(10)), duration=30.0, steady_after=10.0,
                paper={"apex height (m)": "-", "forward speed (m/s)": "-", "runs without a fall": "-"}),
-    Experiment("ideal-tiles-4pct", "random tiles +-4 % of l0 on ideal torque sources (layer 2 on the terrain claim)",
+    Experiment("ideal-tiles-4pct", "the paper's tiles at 4 % on ideal torque sources (layer 2 on the terrain claim)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "ideal"},
                seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
                paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
@@ -205,21 +226,23 @@ def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, ste
 
 def _smm_on_tiles(exp: Experiment, seeds, duration: float) -> pd.DataFrame:
     """The claims row of the spring-mass model alone on the experiment's own tiles (the same seeds):
-    the paper's polynomial from its apex, conserved energy, :func:`atrias_pin.smm.profile_run`."""
+    the experiment's gait (:func:`atrias_pin.smm.gait`) from its apex, :func:`atrias_pin.smm.profile_run`."""
     from ..model import load_robot
     from ..resolve import resolve_terrain
-    from ..smm import PAPER_PARAMS, PAPER_POLICY, profile_run
+    from ..smm import gait, profile_run
 
     robot = load_robot()
-    runs = [profile_run(PAPER_PARAMS, PAPER_POLICY,
-                        resolve_terrain("tiles", robot, amplitude=exp.base["amplitude"], seed=int(s)),
-                        1.057112, 1.5, duration) for s in seeds]
+    g = gait(exp.gait)
+    runs = [profile_run(g.params, g.policy,
+                        resolve_terrain(exp.base["terrain"], robot, amplitude=exp.base["amplitude"], seed=int(s)),
+                        g.apex_height, g.apex_speed, duration, energy_reference=g.energy_reference)
+            for s in seeds]
     done = sum(r.completed for r in runs)
     fails = sorted(r.time for r in runs if not r.completed)
     risers = sum(int(r.risers.sum()) for r in runs)
     strides = sum(len(r.apex_x) for r in runs)
-    note = (f"atrias_pin.smm.profile_run: the paper's polynomial and SMM from its apex (1.057 m, "
-            f"1.5 m/s), conserved energy, {duration:g} s on the same seeds' tiles ({risers} of "
+    note = (f"atrias_pin.smm.profile_run: gait {g.name!r} from its apex ({g.apex_height:g} m, "
+            f"{g.apex_speed:g} m/s), energy reference {g.energy_reference!r}, {duration:g} s on the same seeds' tiles ({risers} of "
             f"{strides} strides met a riser below its top); "
             + ("fails at " + ", ".join(f"{t:.1f}" for t in fails) + " s" if fails else "no fall"))
     return pd.DataFrame([{"claim": "the SMM alone on the same tiles: runs without a fall",
@@ -453,7 +476,7 @@ def run_experiment(name: str, out_dir: str | os.PathLike, *, quick: bool = False
                                      "grid": {"seed": list(seeds)}})
         table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
         claims = _claims_from_runs(exp, out / "sweep", table, steady)
-        if exp.base.get("terrain") == "tiles":
+        if exp.base.get("terrain") in ("tiles", "symmetric-tiles"):
             claims = pd.concat([claims, _smm_on_tiles(exp, seeds, duration)], ignore_index=True)
         figures = [_stride_figure(exp, out / "sweep", table, out / "strides.png")]
         first = _run_path(out / "sweep", table.sort_values("seed").iloc[0]["hash"]) if len(table) else None
