@@ -194,15 +194,17 @@ DEADBEAT_GROUND_RANGE = (-0.062, 0.062)
 
 @functools.lru_cache(maxsize=None)
 def _deadbeat(ground_range: tuple[float, float]):
-    from .smm import PAPER_PARAMS, deadbeat_policy
+    from .smm import PAPER_PARAMS, deadbeat_family
 
-    return deadbeat_policy(PAPER_PARAMS, 1.057112, 1.5, ground_range)
+    return deadbeat_family(PAPER_PARAMS, 1.057112, 1.5, ground_range, (0.99, 1.15), apex_step=0.01)
 
 
 def _deadbeat_policy(robot=None, sim_params=None):
-    """The deadbeat alpha*(t) of the paper's SMM (60.412 kg, 8820 N/m, l0 1.037112 m, g_red 5.900428
-    m/s^2; apex 1.057112 m at 1.5 m/s, so the same E_sys = 444.78 J as the paper's polynomial) for
-    unobserved ground changes of +-6 % of l0 ("conserved" energy reference; atrias_pin.smm)."""
+    """The deadbeat family of the paper's SMM (60.412 kg, 8820 N/m, l0 1.037112 m, g_red 5.900428
+    m/s^2; target apex 1.057112 m at 1.5 m/s, so the same E_sys = 444.78 J as the paper's polynomial)
+    for unobserved ground changes of +-6 % of l0 ("ground" energy reference; members for apexes
+    0.99-1.15 m every 1 cm; :func:`atrias_pin.smm.deadbeat_family`): deadbeat for ground changes and
+    stable (flat-ground multiplier +0.005). The controller uses the member of each predicted apex."""
     return _deadbeat(DEADBEAT_GROUND_RANGE)
 
 

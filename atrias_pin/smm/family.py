@@ -136,6 +136,9 @@ class DeadbeatFamily:
     def rate(self, t):
         return self._target.rate(t)
 
+    def acceleration(self, t):
+        return self._target.acceleration(t)
+
     # ---------------------------------------------------------------- analysis
     def next_apex(self, apex_heights, ground_heights=0.0):
         """Next apex [m above the landing ground] from apexes ``apex_heights`` [m above the take-off

@@ -307,6 +307,7 @@ class SplinePolicy(_BasePolicy):
         self.node_angles = a
         self._spline = CubicSpline(t, a, bc_type="not-a-knot")
         self._dspline = self._spline.derivative()
+        self._ddspline = self._spline.derivative(2)
         self.time_window = (float(t[0]), float(t[-1]))
         # exact max |alpha'| per piece: alpha' is quadratic on each piece
         c = self._spline.c  # shape (4, n-1), alpha = sum c[k] (t - t_i)^(3-k)
@@ -328,6 +329,13 @@ class SplinePolicy(_BasePolicy):
         arr = np.asarray(t, dtype=float)
         inside = (arr >= self.time_window[0]) & (arr <= self.time_window[1])
         out = np.where(inside, self._dspline(np.clip(arr, *self.time_window)), 0.0)
+        return float(out) if arr.ndim == 0 else out
+
+    def acceleration(self, t):
+        """alpha'' [rad/s^2] of the spline inside its window (0 outside, where the angle is held)."""
+        arr = np.asarray(t, dtype=float)
+        inside = (arr >= self.time_window[0]) & (arr <= self.time_window[1])
+        out = np.where(inside, self._ddspline(np.clip(arr, *self.time_window)), 0.0)
         return float(out) if arr.ndim == 0 else out
 
     def rate_bound(self, t0, t1):
