@@ -203,7 +203,7 @@ def test_papers_tiles_follow_the_sim2015_definition():
         assert h.max() == 0.2 * PAPER_TILE_LEG_LENGTH and h.min() >= 0.0     # highest exactly 0.192 m
         assert np.unique(h).size == 12                                       # 12 tiles a lap
         assert np.array_equal(t.height(x + lap), h) and np.array_equal(t.height(x + 2 * lap), h)
-        assert np.all(t.height(np.linspace(0.0, 1.99, 50)) == 0.0)           # level start
+        assert np.all(t.height(np.linspace(-1.0, 1.99, 50)) == 0.0)          # level start, 1 m behind too
         steps = np.diff(t.height(2.0 + tile * (np.arange(36) + 0.5)))
         assert np.max(np.abs(steps)) <= 0.2 * PAPER_TILE_LEG_LENGTH          # ground changes within +-A
     # the draws are those of default_rng(seed), scaled

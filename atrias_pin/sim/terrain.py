@@ -129,9 +129,10 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
     The draw uses ``numpy.random.default_rng(seed)`` (the authors' MATLAB ``rng(156)`` stream is not
     reproducible in numpy, so the tiles are ours, with their definition).
 
-    Ours: the first ``flat_start`` metres are level (height 0) so a run starts on the floor; then the
-    12 tiles repeat for ``laps`` laps, after which the whole profile (level start included) repeats.
-    The heights are non-negative, so the tiles are never below the level start.
+    Ours: the floor is level (height 0) from 1 m behind x = 0 to ``flat_start`` metres ahead, so a
+    run starts on the floor with its feet on either side of x = 0; then the 12 tiles repeat for
+    ``laps`` laps, after which the whole profile (level start included) repeats. The heights are
+    non-negative, so the tiles are never below the level start.
     """
     travel_radius = finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False,
                                   unit="m", error=TerrainError)
@@ -151,13 +152,12 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
     scale = np.random.default_rng(seed).uniform(0.0, 1.0, size=n_tiles)
     tiles = amplitude * leg_length * scale / np.max(np.abs(scale))  # the highest exactly A * leg_length
     tile = travel_radius * math.radians(tile_angle_deg)
-    starts = flat_start + tile * np.arange(laps * n_tiles)
-    heights = np.tile(tiles, laps)
-    if flat_start > 0.0:
-        starts, heights = np.concatenate([[0.0], starts]), np.concatenate([[0.0], heights])
+    behind = 1.0  # level floor behind x = 0 (m), where a standing or starting robot's rear foot is
+    starts = np.concatenate([[-behind], flat_start + tile * np.arange(laps * n_tiles)])
+    heights = np.concatenate([[0.0], np.tile(tiles, laps)])
     lap = 2 * math.pi * travel_radius
     return PiecewiseTerrain(tuple(map(float, starts)), tuple(map(float, heights)),
-                            period=flat_start + laps * lap, kind="tiles",
+                            period=behind + flat_start + laps * lap, kind="tiles",
                             source=f"random_tiles(amplitude={amplitude}, seed={seed}, leg_length={leg_length}, "
                                    f"tile_angle_deg={tile_angle_deg}; SIM-2015 definition)")
 
