@@ -206,8 +206,8 @@ def test_papers_tiles_follow_the_sim2015_definition():
         assert np.all(t.height(np.linspace(-1.0, 1.99, 50)) == 0.0)          # level start, 1 m behind too
         steps = np.diff(t.height(2.0 + tile * (np.arange(36) + 0.5)))
         assert np.max(np.abs(steps)) <= 0.2 * PAPER_TILE_LEG_LENGTH          # ground changes within +-A
-    # the draws are those of default_rng(seed), scaled
-    u = np.random.default_rng(7).uniform(0.0, 1.0, 12)
+    # the draws are those of default_rng((seed, 1)), scaled: a stream apart from the noise's default_rng(seed)
+    u = np.random.default_rng((7, 1)).uniform(0.0, 1.0, 12)
     t = random_tiles(R, amplitude=0.1, seed=7)
     assert np.allclose(t.height(2.0 + tile * (np.arange(12) + 0.5)), 0.096 * u / u.max(), rtol=0, atol=1e-15)
 

@@ -110,6 +110,11 @@ class PiecewiseTerrain(Terrain):
                 "source": self.source}
 
 
+#: The second entropy word of the paper's tiles' random stream, ``default_rng((seed, TERRAIN_STREAM))``:
+#: the tiles of a seed are independent of the sensor noise of the same seed (``default_rng(seed)``).
+TERRAIN_STREAM = 1
+
+
 #: The robot's maximum leg length (m) the authors' tile heights are a fraction of (SIM-2015,
 #: ``max_floor_tile_height = 0.96 * 0.20``).
 PAPER_TILE_LEG_LENGTH = 0.96
@@ -126,8 +131,10 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
     +-20 % of leg length" at A = 0.2, the *leg length* being the robot's maximum leg length 0.96 m
     (``leg_length``, default :data:`PAPER_TILE_LEG_LENGTH`). One tile spans ``tile_angle_deg`` of boom
     yaw (30 deg: 12 tiles a lap) at ``travel_radius`` (m), and the same tiles come back every lap.
-    The draw uses ``numpy.random.default_rng(seed)`` (the authors' MATLAB ``rng(156)`` stream is not
-    reproducible in numpy, so the tiles are ours, with their definition).
+    The draw uses ``numpy.random.default_rng((seed, TERRAIN_STREAM))``, a stream of its own, so that
+    a run's ``seed`` draws its tiles and its sensor noise (``default_rng(seed)``) independently (the
+    authors' MATLAB ``rng(156)`` stream is not reproducible in numpy, so the tiles are ours, with
+    their definition).
 
     Ours: the floor is level (height 0) from 1 m behind x = 0 to ``flat_start`` metres ahead, so a
     run starts on the floor with its feet on either side of x = 0; then the 12 tiles repeat for
@@ -149,7 +156,7 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
     if not math.isclose(n_tiles * tile_angle_deg, 360.0, rel_tol=1e-9):
         raise TerrainError(f"tile_angle_deg = {tile_angle_deg}: the paper's tiles must divide the lap "
                            "(360 deg) into whole tiles, e.g. 30 (12 tiles)")
-    scale = np.random.default_rng(seed).uniform(0.0, 1.0, size=n_tiles)
+    scale = np.random.default_rng((seed, TERRAIN_STREAM)).uniform(0.0, 1.0, size=n_tiles)
     tiles = amplitude * leg_length * scale / np.max(np.abs(scale))  # the highest exactly A * leg_length
     tile = travel_radius * math.radians(tile_angle_deg)
     behind = 1.0  # level floor behind x = 0 (m), where a standing or starting robot's rear foot is
