@@ -1,4 +1,5 @@
-# The compiled plant core (atrias_pin.sim._plant_core), built by scikit-build-core at pip install.
+# The compiled core (atrias_pin._plant_core: the plant, the stance terms, the controller's kernels and
+# tick), built by scikit-build-core at pip install; loaded by atrias_pin/compiled_core.py.
 #
 # Pinocchio, Eigen and Boost come from the wheels of the build environment (pyproject.toml's
 # [build-system] requires: libpinocchio, cmeel-eigen): cmeel installs them with their CMake package
@@ -10,7 +11,7 @@
 cmake_minimum_required(VERSION 3.18...3.31)
 project(atrias_pin_core LANGUAGES NONE)
 
-option(ATRIAS_BUILD_CORE "Build the compiled plant core (atrias_pin.sim._plant_core)" ON)
+option(ATRIAS_BUILD_CORE "Build the compiled core (atrias_pin._plant_core)" ON)
 if(NOT ATRIAS_BUILD_CORE)
   message(STATUS "atrias-pin: ATRIAS_BUILD_CORE=OFF: the compiled plant core is not built")
   return()
@@ -91,8 +92,8 @@ target_link_libraries(_plant_core PRIVATE atrias_plant_physics)
 target_compile_definitions(_plant_core PRIVATE ATRIAS_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 
 # At run time libpinocchio_default.so and Boost's libraries are those of the same wheels, installed
-# beside atrias_pin: <site-packages>/atrias_pin/sim/ -> <site-packages>/cmeel.prefix/lib.
-# (atrias_pin/sim/compiled.py also imports pinocchio first, which loads them.)
-set_target_properties(_plant_core PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib")
+# beside atrias_pin: <site-packages>/atrias_pin/ -> <site-packages>/cmeel.prefix/lib.
+# (atrias_pin/compiled_core.py also imports pinocchio first, which loads them.)
+set_target_properties(_plant_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
 
-install(TARGETS _plant_core LIBRARY DESTINATION atrias_pin/sim)
+install(TARGETS _plant_core LIBRARY DESTINATION atrias_pin)

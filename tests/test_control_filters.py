@@ -123,8 +123,7 @@ def test_moving_average_bad_window():
 @pytest.mark.parametrize("n", [None, 2, 16, 17])
 def test_lowpass_steps_as_scipy_lfilter(rng, n):
     """LowPass stepped sample by sample equals scipy.signal.lfilter with its coefficients and the
-    steady-state start, in each of its state forms: a float (n None), a short vector kept as lists
-    of floats (n <= 16, through __call__ and step_list) and a numpy array (n = 17): 1e-12."""
+    steady-state start, on a float (n None) and on arrays (n = 2, 16, 17): 1e-12."""
     lp = LowPass(95.0, DT)
     shape = (400,) if n is None else (400, n)
     x = rng.normal(size=shape) + 3.0
@@ -134,25 +133,8 @@ def test_lowpass_steps_as_scipy_lfilter(rng, n):
     if n is None:
         got = np.array([[lp(float(v))] for v in x])
     else:
-        got = np.array([lp(v) if k % 2 else lp.step_list(v.tolist()) for k, v in enumerate(x)])
+        got = np.array([lp(v) for v in x])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
-
-
-def test_lowpass_changes_form_when_the_input_does(rng):
-    """A filter started on a short array and then fed another type (Python lists) keeps the same
-    filtering (it continues in numpy, state carried over): the same output as a filter kept in
-    numpy throughout."""
-    a, b = LowPass(60.0, DT), LowPass(60.0, DT)
-    x = rng.normal(size=(50, 3))
-    a(x[0])
-    b.reset(x[0])
-    b._to_array_form()
-    for v in x[1:25]:
-        np.testing.assert_allclose(a(v), b(v), rtol=0, atol=1e-14)
-    assert a._form == "list"
-    for v in x[25:]:
-        np.testing.assert_allclose(a(v.tolist()), b(v), rtol=0, atol=1e-14)
-    assert a._form == "array"
 
 
 def test_moving_average_pair_equals_numpy_convolve(rng):

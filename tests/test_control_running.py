@@ -472,7 +472,7 @@ def test_secondary_follows_the_stance_leg_while_running(robot, follow):
     def spy(targets, mask, side, L, phi):
         if side != ctrl.primary and ctrl.contacts[ctrl.primary].in_stance and ctrl.prepare_plan is not None:
             e = ctrl.estimator.estimate
-            plan_L = ctrl.prepare_plan.floats(e.time)[0][0]
+            plan_L = float(ctrl.prepare_plan(e.time)[0][0])
             seen.append((L[0], plan_L, e.legs[ctrl.primary].leg_length))
         return set_targets(targets, mask, side, L, phi)
 

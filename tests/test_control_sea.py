@@ -201,17 +201,19 @@ def _sea_inputs(rng, n=4000):
     return rows
 
 
-@pytest.mark.parametrize("sea", [{}, {"schedule": "table"}, {"schedule_on": "desired"},
+@pytest.mark.parametrize("sea", [{}, {"schedule": "table"}, {"schedule_on": "measured"},
                                  {"notch_when_unloaded": False, "kd_min": 0.0},
-                                 {"schedule": "table", "schedule_on": "desired", "torque_threshold": 65.0}])
+                                 {"schedule": "table", "schedule_on": "measured", "torque_threshold": 65.0}])
 def test_compiled_sea_loop_equals_the_python_reference(monkeypatch, rng, sea):
     """The SEA loop's compiled kernel (SeaLoopCore) against the Python reference
     ($ATRIAS_CONTROL_BACKEND = python) over 4 s of random inputs (_sea_inputs: loaded and unloaded,
     so that the notch switch and both halves of the schedule act; with and without the load
     acceleration and a given desired rate; saturated), each schedule and switch, with a reset in
     the middle: the commands and every signal of ``last`` agree to 1e-10 (relative to 1 N m).
-    Both run the same operations in the same order in double precision (the same coefficient
-    doubles, libm's exp and tanh), so only round-off could differ (measured: bit for bit)."""
+    The reference works on numpy arrays, the kernel per SEA on doubles (the same coefficient
+    doubles, exp and tanh from numpy and libm): only round-off differs, a few ulps of the ~1e3 N m
+    terms carried through the rate filters' poles (|p| < 1: not amplified), so 1e-10 holds with
+    three orders of margin."""
     from conftest import require_compiled_core
 
     require_compiled_core()

@@ -257,32 +257,3 @@ def test_stance_step_signals(robot, single_stance):
     assert np.linalg.norm(out.grf_target) == pytest.approx(np.linalg.norm(out.grf_spring), rel=1e-12)
     assert out.virtual_length < SP.rest_length and out.grf_target[1] > 0
     assert out.tau[0] > 0 > out.tau[1]
-
-
-def test_float_target_grf_is_target_grf(robot, rng):
-    """The controller's per-tick steps 1-4 in floats (``StanceController._target_grf``, the path
-    ``step`` takes) against their composition from the module's functions (``target_grf``): the same
-    arithmetic, so 1e-12 N; random states reach every branch (stiffness bounds, rotation clip,
-    friction cone, the spring off beyond l0)."""
-    params = load_control_params()
-    ctrl = StanceController(robot, params)
-    seen = {"bound": 0, "clip": 0, "cone": 0, "off": 0}
-    sp = params.stance
-    for _ in range(400):
-        foot = rng.normal(scale=0.1, size=2)
-        com = foot + np.array([rng.normal(scale=0.25), rng.uniform(0.6, 1.1)])
-        cv, fv = rng.normal(scale=1.0, size=2), rng.normal(scale=0.3, size=2)
-        pitch, rate, de = rng.normal(scale=0.2), rng.normal(scale=2.0), rng.normal(scale=40.0)
-        grf, grf_s, k, thdd, rot, lv, lvd = ctrl.target_grf(com, foot, cv, fv, pitch, rate, de)
-        got = ctrl._target_grf(com, foot, cv, fv, pitch, rate, de)
-        np.testing.assert_allclose(got[:2], grf, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got[2:4], grf_s, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got[4:], [k, thdd, rot, lv, lvd], rtol=1e-13, atol=1e-12)
-        lo, hi = sp.stiffness_bounds
-        seen["bound"] += k in (lo * sp.stiffness, hi * sp.stiffness)
-        seen["clip"] += abs(math.sin(rot)) >= ctrl._rotation_limit * (1 - 1e-12)
-        seen["off"] += lv >= sp.rest_length
-        ang = math.atan2(grf[1], grf[0])
-        seen["cone"] += bool(np.hypot(*grf) > 0 and min(abs(ang - sp.friction_angle),
-                                                         abs(ang - (math.pi - sp.friction_angle))) < 1e-12)
-    assert all(n > 0 for n in seen.values()), seen

@@ -241,8 +241,11 @@ def test_stance_kernel_python_is_stance_terms(robot, rng, side):
 
 @pytest.mark.parametrize("side", SIDES)
 def test_stance_kernel_compiled_matches_python(robot, rng, side):
-    """The compiled port of the kernel (atrias_pin.sim._plant_core.StanceCore) against its Python
-    reference: every term to 1e-10 relative (max(|x|, 1))."""
+    """The compiled port of the kernel (atrias_pin._plant_core.StanceCore) against its Python
+    reference, stance_terms itself: every term to 1e-10 relative (max(|x|, 1)). The two take the same
+    Pinocchio algorithms; they differ in the inverse of the change of coordinates T (the core's in
+    closed form, the reference's np.linalg.inv) and the order of a few sums: cond(T) ~ 1e2 on these
+    configurations, so a few 1e-14 are expected."""
     from conftest import require_compiled_core
     from atrias_pin.model.stance import StanceKernel
 
@@ -253,7 +256,7 @@ def test_stance_kernel_compiled_matches_python(robot, rng, side):
     for _ in range(50):
         q = random_configuration(robot, rng)
         v = full_velocity(robot, rng.normal(scale=0.5, size=13))
-        assert _max_rel(cc.terms(q, v), py.terms_python(q, v)) < 1e-10
+        assert _max_rel(cc.terms(q, v), py.terms(q, v)) < 1e-10
 
 
 def test_stance_kernel_backend_checked(robot):

@@ -3,7 +3,7 @@
 Each block with a compiled kernel (the stance terms, the estimator, the SEA loop, the swing PD)
 keeps its Python implementation as the executable reference and asks here for the core's class:
 ``$ATRIAS_CONTROL_BACKEND`` = ``auto`` (default: the compiled kernel when the core is built and has
-it, else Python), ``compiled`` (raise :class:`~atrias_pin.sim.compiled.CompiledCoreUnavailable`
+it, else Python), ``compiled`` (raise :class:`~atrias_pin.compiled_core.CompiledCoreUnavailable`
 without it) or ``python`` (the reference).
 """
 
@@ -26,14 +26,14 @@ def compiled_control_class(name: str):
     requested = control_backend(None)
     if requested == "python":
         return None
-    from ..sim import compiled
+    from .. import compiled_core
 
-    module = compiled._load()
+    module = compiled_core.load()
     if module is None or not hasattr(module, name):
         if requested == "compiled":
-            raise compiled.CompiledCoreUnavailable(
+            raise compiled_core.CompiledCoreUnavailable(
                 f"$ATRIAS_CONTROL_BACKEND = 'compiled': the compiled core has no {name} "
-                f"({compiled.unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
+                f"({compiled_core.unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
         return None
     return getattr(module, name)
 

@@ -200,9 +200,6 @@ class StanceQP:
         self.A = np.zeros((7, 9))
         self.b = np.zeros(7)
         self.g = np.zeros(9)
-        self._K = np.zeros((7, 7))
-        self._BF = np.zeros(7)
-        self._e_lists = (e1.tolist(), e2.tolist())
         self._bounds = None  # (limit, lower, upper) of the inequalities
 
     def solve(self, terms, force_target, limit: float) -> QPSolution:
@@ -211,8 +208,8 @@ class StanceQP:
         ``limit`` s (N m)."""
         F = np.asarray(force_target, dtype=float).reshape(2)
         s = float(limit)
-        K, rhs0, B = self._kkt(terms, F)
-        z = solve(K, rhs0 + B)
+        K, rhs0, B = stance_kkt(terms)
+        z = solve(K, rhs0 + B @ F)
         tau_t = z[5:]
         x1t, x2t = float(self._e1 @ tau_t), float(self._e2 @ tau_t)
         A, b, g = self.A, self.b, self.g
@@ -222,11 +219,7 @@ class StanceQP:
         A[5:, :5] = terms.J
         b[:5] = terms.h
         b[5:] = -terms.Jdot_v
-        # g[5:7] = -2 (lambda1 x1* e1 + lambda2 x2* e2), in floats (the same operations)
-        c1, c2 = self.hip_weight * x1t, self.leg_force_weight * x2t
-        (e10, e11), (e20, e21) = self._e_lists
-        g[5] = -2.0 * (c1 * e10 + c2 * e20)
-        g[6] = -2.0 * (c1 * e11 + c2 * e21)
+        g[5:7] = -2.0 * (self.hip_weight * x1t * self._e1 + self.leg_force_weight * x2t * self._e2)
         if self._bounds is None or self._bounds[0] != s:
             self._bounds = (s, np.array([-s, -s]), np.array([s, s]))
         _, lo, up = self._bounds
@@ -248,15 +241,6 @@ class StanceQP:
         out.__dict__.update(ydd=x[:5], tau=x[5:7], force=x[7:9], tau_target=tau_t.copy(), force_target=F.copy(),
                             status=info.status.name, iterations=int(info.iter), residual=res)
         return out
-
-    def _kkt(self, terms, F):
-        """(K, rhs0, J^T F on the first five rows) of stance_kkt, K built in place."""
-        K, B = self._K, self._BF
-        K[:5, :5] = terms.M
-        K[:5, 5:] = -terms.S
-        K[5:, :5] = terms.J
-        B[:5] = terms.J.T @ F
-        return K, np.concatenate([terms.h, -terms.Jdot_v]), B
 
 
 __all__ = ["Distribution", "distribute_torques", "distribute_segment_torques", "QPSolution", "StanceQP",

@@ -302,33 +302,19 @@ class StateEstimator:
         return None if t is None else np.ascontiguousarray(t, dtype=float)
 
     def _finish(self, time: float, pos: np.ndarray, out: np.ndarray) -> Estimate:
-        """The step core's second part and the :class:`Estimate` filled from its ``out`` (a new
-        array each tick: the estimate's arrays are views of it, new every tick as the
-        reference's). The three boom angles and norms come from numpy.arctan2 and math.hypot, as
-        in :meth:`_compute` (libm's differ in the last bit now and then)."""
-        np.arctan2(out[-9:-6], out[-6:-3], out=out[-3:])
-        cx, lx, rx, cy, ly, ry = out[-9:-3].tolist()
-        self._step_core.finish(out, math.hypot(cx, cy), math.hypot(lx, ly), math.hypot(rx, ry))
+        """The step core's second part and the :class:`Estimate` filled from its ``out`` by the
+        names of the core's layout (a new array each tick: the estimate's arrays are views of it,
+        new every tick as the reference's)."""
+        self._step_core.finish(out)
         e = self.estimate
         e.time = float(time)
         e.positions = pos
-        nq = self._step_nq
-        b = 13 + 2 * nq
-        e.velocities, e.q, e.v = out[:13], out[13:13 + nq], out[13 + nq:b]
-        e.spring_torques = out[b:b + 4]
-        e.com, e.com_velocity, e.com_velocity_average = out[b + 6:b + 8], out[b + 8:b + 10], out[b + 10:b + 12]
-        rest = out[b + 4:].tolist()
-        e.torso_pitch, e.torso_pitch_rate = rest[0], rest[1]
-        for n, side in enumerate(SIDES):
-            leg = e.legs[side]
-            k = 8 + 27 * n
-            (leg.theta_front, leg.theta_back, leg.leg_length, leg.leg_angle, leg.leg_angle_global, leg.splay,
-             leg.leg_length_rate, leg.leg_angle_rate, leg.spring_torque_front, leg.spring_torque_back,
-             leg.leg_force, leg.hip_torque, leg.lever) = rest[k:k + 13]
-            o = b + 4 + k + 13
-            leg.grf, leg.grf_filtered, leg.grf_statics = out[o:o + 2], out[o + 2:o + 4], out[o + 4:o + 6]
-            leg.foot, leg.foot_velocity, leg.foot_contact = out[o + 6:o + 8], out[o + 8:o + 10], out[o + 10:o + 12]
-            leg.com_offset = out[o + 12:o + 14]
+        values = out.tolist()
+        for target, name, offset, size in self._step_fields:
+            if size == 1:
+                setattr(target, name, values[offset])
+            else:
+                setattr(target, name, out[offset:offset + size])
         return e
 
     def _compute(self, time: float, pos: np.ndarray, vel: np.ndarray, observe: bool = False) -> Estimate:
@@ -443,14 +429,14 @@ def _compiled_estimator_core(robot, root: int, foot_ids: dict):
     requested = control_backend(None)
     if requested == "python":
         return None
-    from ..sim import compiled
+    from .. import compiled_core
 
-    module = compiled._load()
+    module = compiled_core.load()
     if module is None or not hasattr(module, "EstimatorCore"):
         if requested == "compiled":
-            raise compiled.CompiledCoreUnavailable(
+            raise compiled_core.CompiledCoreUnavailable(
                 "$ATRIAS_CONTROL_BACKEND = 'compiled': the compiled core has no EstimatorCore "
-                f"({compiled.unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
+                f"({compiled_core.unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
         return None
     return module.EstimatorCore(robot.model.saveToString(), int(root), int(foot_ids[SIDES[0]]),
                                 int(foot_ids[SIDES[1]]))
@@ -473,6 +459,12 @@ def _compiled_step_core(est: "StateEstimator"):
                foot_radius=est.foot_radius, dt=est.dt, velocity=est.velocity.filter._coef,
                grf=est.grf_filter[SIDES[0]]._coef, samples=est.com_average.samples)
     est._step_nq, est._step_size = core.nq, core.out_size
+    # (object, attribute, offset, size) for each named field of the core's output
+    fields = []
+    for name, offset, size in core.layout:
+        side, _, attr = name.rpartition(".")
+        fields.append((est.estimate.legs[side] if side else est.estimate, attr, int(offset), int(size)))
+    est._step_fields = tuple(fields)
     return core
 
 

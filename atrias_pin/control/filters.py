@@ -24,70 +24,23 @@ class LowPass:
         self.a = np.array([1.0, (2 * w * w - 2 * k * k) / a0, (k * k - 2 * zeta * w * k + w * w) / a0])
         self._coef = (*self.b.tolist(), *self.a[1:].tolist())  # b0, b1, b2, a1, a2 as floats
         self.x1 = self.x2 = self.y1 = self.y2 = None
-        # the state's form: "array" (numpy), "scalar" (floats) or "list" (a short vector as lists of
-        # floats: the same arithmetic per entry without numpy's per-call overhead)
-        self._form = "array"
-        self._n = 0
 
     def reset(self, value) -> None:
-        """Start at steady state ``value``."""
+        """Start at steady state ``value`` (a number or an array of any fixed shape)."""
         v = np.array(value, dtype=float)
-        if v.ndim == 0:
-            self._form = "scalar"
-            self.x1 = self.x2 = self.y1 = self.y2 = float(v)
-            return
-        if v.ndim == 1 and v.size <= _SHORT:
-            self._form, self._n = "list", v.size
-            lv = v.tolist()
-            self.x1, self.x2, self.y1, self.y2 = lv, lv, lv, lv
-            return
-        self._form = "array"
         self.x1, self.x2, self.y1, self.y2 = v.copy(), v.copy(), v.copy(), v.copy()
 
-    def step_list(self, x: list) -> list:
-        """:meth:`__call__` on a list of floats (a filter started on a short vector of that length),
-        returning a list: the same arithmetic without numpy."""
-        if self._form != "list" or len(x) != self._n:
-            return np.asarray(self(np.array(x, dtype=float)), dtype=float).tolist()
-        b0, b1, b2, a1, a2 = self._coef
-        y = [b0 * u + b1 * u1 + b2 * u2 - a1 * w1 - a2 * w2
-             for u, u1, u2, w1, w2 in zip(x, self.x1, self.x2, self.y1, self.y2)]
-        self.x2, self.x1 = self.x1, list(x)
-        self.y2, self.y1 = self.y1, y
-        return list(y)
-
-    def _to_array_form(self) -> None:
-        self._form = "array"
-        self.x1, self.x2, self.y1, self.y2 = (np.array(z, dtype=float) for z in (self.x1, self.x2, self.y1, self.y2))
-
     def __call__(self, x):
+        """One sample ``x`` (the shape of the start's); returns the filtered value (a numpy scalar or
+        array)."""
         if self.x1 is None:
             self.reset(x)
         b0, b1, b2, a1, a2 = self._coef
-        form = self._form
-        if form == "scalar" and isinstance(x, float):
-            y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
-            self.x2, self.x1 = self.x1, x
-            self.y2, self.y1 = self.y1, y
-            return np.float64(y)
-        if form == "list" and isinstance(x, np.ndarray) and x.shape == (self._n,):
-            xl = x.astype(float, copy=False).tolist()
-            y = [b0 * u + b1 * u1 + b2 * u2 - a1 * w1 - a2 * w2
-                 for u, u1, u2, w1, w2 in zip(xl, self.x1, self.x2, self.y1, self.y2)]
-            self.x2, self.x1 = self.x1, xl
-            self.y2, self.y1 = self.y1, y
-            return np.array(y)
-        if form != "array":  # another shape or type than the start's: numpy from here on
-            self._to_array_form()
         x = np.array(x, dtype=float)  # a copy: the filter's state
         y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
         self.x2, self.x1 = self.x1, x
         self.y2, self.y1 = self.y1, y
-        return y.copy()
-
-
-#: Vectors up to this length keep a :class:`LowPass`'s state in lists of floats.
-_SHORT = 16
+        return y.copy() if y.ndim else y[()]
 
 
 class VelocityEstimator:

@@ -20,9 +20,15 @@ from typing import Any, Mapping
 
 from ..interface import ACTUATORS
 from ..model.params import ParameterError, load_preset_dict
+from ..errors import AtriasValueError
 
 #: The four series-elastic (sagittal) actuators, in ACTUATORS order.
 SEA_ACTUATOR_NAMES: tuple[str, ...] = ACTUATORS[:4]
+
+
+class ControllerConfigError(AtriasValueError):
+    """A controller's configuration changed after construction (it is fixed there: its blocks and
+    the compiled tick copied it), or set to a value it does not take."""
 
 
 class ControlParameterError(ParameterError):
@@ -408,7 +414,9 @@ class SwingParams(_Table):
     I_r (kg m^2); ``feedback``: the measured angle of the PD, ``"segment"`` (the joint targets of
     eq. 6 on the segment encoders) or ``"motor"`` (the motor encoders). Limits: ``leg_length_limits``
     (m), ``front_deg`` / ``back_deg`` (segment command limits, deg), ``leg_angle_deg`` (deg).
-    ``com_hip_distance`` d (m) of eqs. (7)-(8). Secondary leg: ``retraction`` ``"paper"`` (constant
+    ``com_hip_distance`` d (m) of eqs. (7)-(8) as printed: read only by the swing functions' paper
+    form (``com_offset=None``); the running controller puts the foot from the estimator's COM
+    offset instead. Secondary leg: ``retraction`` ``"paper"`` (constant
     ``retracted_length``, 0.7 m) or ``"code"`` (L_p - ``retraction_delta`` clamped to
     ``retraction_limits``); ``mirror``: ``"trunk"`` (paper: phi_s = 2 pi - phi_p, a mirror about the
     trunk centreline), ``"vertical"`` (gamma_s = 2 pi - gamma_p, a mirror about the vertical) or
@@ -455,14 +463,14 @@ class SwingParams(_Table):
 class LateralParams(_Table):
     """Abduction (frontal-plane) control (sheet section 4, CTRL-0315 "Lateral Control"): PD with
     ``kp`` (N m/rad), ``kd`` (N m s/rad) to +-``flight_angle_deg`` (right +, left -), targets clamped
-    to ``target_limits_deg``, gravity compensation ``gravity_torque`` (N m; m_leg_motor g
-    lateral_offset), output clamped to +-``max_torque`` (N m)."""
+    to ``target_limits_deg``, output clamped to +-``max_torque`` (N m). CTRL-0315's gravity
+    compensation (m_leg_motor g lateral_offset = 35.3 N m) is left out: its sign convention could not
+    be mapped to ours (docs/control.md)."""
 
     kp: float = _nonneg()
     kd: float = _nonneg()
     flight_angle_deg: float = _in(-30.0, 30.0)
     target_limits_deg: tuple[float, float] = _interval(-90.0, 90.0)
-    gravity_torque: float = _nonneg()
     max_torque: float = _pos()
     _table = "control.lateral"
 
@@ -596,7 +604,7 @@ def load_control_params(preset: str | Path = "paper", torque_limit: float | None
     return params
 
 
-__all__ = ["ControlParameterError", "ControlParams", "TimingParams", "FilterParams", "ContactParams",
+__all__ = ["ControlParameterError", "ControllerConfigError", "ControlParams", "TimingParams", "FilterParams", "ContactParams",
            "EnergyParams", "StanceParams", "LumpedModelParams", "DistributionParams",
            "SeaControlParams", "SwingParams", "LateralParams", "HopParams", "control_params_from_dict",
            "load_control_params", "SEA_ACTUATOR_NAMES"]

@@ -1,7 +1,8 @@
-"""The paper's running controller (sections II-III) composed from the blocks of
-:mod:`atrias_pin.control`: estimation, the contact state machine per leg, leg roles, stance control
+"""The paper's running controller (sections II-III): the Python tick, composed from the blocks of
+:mod:`atrias_pin.control` (estimation, the contact state machine per leg, leg roles, stance control
 (eqs. 1-4 and the torque distribution), swing control (eqs. 6-8, cubics, mirroring), the SEA torque
-loop (eq. 5) and the abduction PD.
+loop (eq. 5) and the abduction PD). This tick is the reference; the compiled tick
+(:mod:`~atrias_pin.control.compiled_tick`) ports it and is tested equal to it.
 
 Roles (Fig. 1): the *primary* leg tracks the spring-mass model, the *secondary* leg is only in
 swing. The roles switch when the primary leaves stance (its take-off event). At that event the
@@ -10,12 +11,13 @@ from its state to the apex configuration alpha*(0), arriving at the predicted ap
 it follows alpha*(t - t_apex). The secondary mirrors the primary (retracted) while both are in
 swing, and moves to the apex configuration's leg angle (at ``prepare_length``, and while running at
 least the stance leg's length minus ``prepare_clearance``, up to ``prepare_max_length``) while the
-primary is in stance. A secondary that is loaded while the primary is in swing (it landed first) becomes the
-primary: the paper does not say; this keeps the roles consistent with the contacts.
+primary is in stance. A secondary that is loaded while the primary is in swing (it landed first)
+becomes the primary: the paper does not say; this keeps the roles consistent with the contacts.
 
 Modes: ``"run"`` (the paper's policy, E_sys target), ``"hop"`` (virtual-spring hopping, paper IV-B:
 energy target m g y_hop at zero speed, Raibert placement, ``[control.hop]``), ``"stand"`` (the
-:class:`~atrias_pin.control.StandingController`'s torques through the SEA loop).
+:class:`~atrias_pin.control.StandingController`'s torques through the SEA loop). The stages of
+``run`` from rest (hop, accelerate, run) and alpha*(t): :mod:`~atrias_pin.control.stages`.
 
 Before the first take-off there is no take-off energy: E is the instantaneous estimate, so that the
 energy regulation of eq. (2) can pump the robot from standing into its first flight.
@@ -24,16 +26,10 @@ Lateral (abduction) control: a PD to ``flight_angle_deg`` with CTRL-0315's gains
 ``max_torque`` (its gravity compensation and stance feed-forward, whose sign convention we could not
 map to ours, are left out).
 
-Compiled tick: with the compiled core built, the whole of :meth:`RunningController.step` (and
-:meth:`~RunningController.reset`) runs in its ``RunningControllerCore`` (a line-by-line port on the
-other compiled kernels) for the supported configuration (modes ``run`` and ``hop``, SEA actuators,
-the ``kkt`` distribution, the full model's eq. (4), a :class:`~atrias_pin.smm.PolynomialPolicy`);
-:attr:`RunningController.backend` is then ``"compiled"``. The attributes read after a tick
-(``primary``, ``stage``, ``apex_time``, ``energy``, ``energy_offset``, ``target_energy``,
-``events``, ``last_stance``, ``contacts[side].phase`` / ``in_stance``) then read the core; the
-estimator's :class:`~atrias_pin.control.estimation.Estimate` object is not updated. The Python tick
-stays the reference (``compiled_tick=False``; tests/test_control_running.py holds the two to 1e-9 N
-m on recorded closed-loop runs).
+Which tick runs (:attr:`RunningController.backend`): ``"compiled"`` when the configuration is
+supported and the core built (then the state is read-only, see
+:mod:`~atrias_pin.control.compiled_tick`); else the Python tick, with its compiled kernels
+(``"kernels"``) or without them (``"python"``, ``$ATRIAS_CONTROL_BACKEND = python``).
 
 Actuators: with ``actuators="sea"`` (default) stance torques go through the SEA loop and swing
 targets through the position PD, both as motor torques; with ``"ideal"`` the stance torques are the
@@ -51,125 +47,43 @@ from ..model.robot import SEA_ACTUATORS
 from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY
-from ._compiled import ControlInputError
-from .contact import PHASE_CODES, ContactEvent, ContactPhase, ContactPhaseQueries, ContactStateMachine
+from . import compiled_tick as _ct
+from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
 from .filters import LowPass
-from .params import SEA_ACTUATOR_NAMES, ControlParams, load_control_params
+from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
-from .stance import StanceController, StanceOutput
+from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, policy_angle,
+                     polynomial_coefficients, stage_energy)
+from .stance import StanceController
 from .standing import StandingController
-from .swing import (CubicTrajectory, SwingPD, alpha_joint_targets, alpha_leg_rates, apply_leg_limits,
-                    mirror_leg_angle, secondary_leg_length, segment_trajectory)
+from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, mirror_leg_angle,
+                    secondary_leg_length, segment_trajectory)
 
 MODES = ("stand", "hop", "run")
 _CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
 _SEA = {"left": (0, 1), "right": (2, 3)}  # (front, back) indices in ACTUATORS
-
-
-_STAGES = ("stand", "hop", "accelerate", "run")
-_EVENT_KINDS = tuple(p.value for p in ContactPhase) + ("scuff",)
-_PHASES = tuple(ContactPhase)
-#: The compiled tick's signals, in the order of its output (and of RunningController.step's dict).
-_SIGNAL_NAMES = (("time", "energy", "energy_error", "energy_offset", "target_energy", "stage", "apex_time",
-                  "alpha_star", "alpha", "primary", "stiffness", "pitch_acceleration_target", "rotation",
-                  "saturated", "grf_target.x", "grf_target.y")
-                 + tuple(f"{s}.{k}" for s in SIDES for k in ("phase", "role", "grf_est.x", "grf_est.y",
-                                                             "leg_length"))
-                 + tuple(f"{a}.{k}" for a in ACTUATORS[:4] for k in ("tau_star", "tau_meas")))
-_CORE_OUT = 6 + len(_SIGNAL_NAMES)
-#: RunningController attributes the compiled tick keeps in its core, and their index in its state().
-_STATE_INDEX = {"apex_time": 2, "energy_offset": 3, "target_energy": 4, "start_time": 11,
-                "accelerate_from": 12, "last_stance_duration": 14}
-_CORE_ATTRIBUTES = frozenset({"primary", "stage", "energy", "events", "last_stance", "strides_at_speed",
-                              *_STATE_INDEX})
-
-
-def _positions(measurement: Measurement) -> np.ndarray:
-    """The measurement's 13 encoder positions as a contiguous float64 array (or a named error)."""
-    pos = measurement.positions
-    if type(pos) is np.ndarray and pos.dtype == np.float64 and pos.shape == (len(ENCODER_CHANNELS),) \
-            and pos.flags.c_contiguous:
-        return pos
-    pos = np.ascontiguousarray(pos, dtype=float)
-    if pos.shape != (len(ENCODER_CHANNELS),):
-        raise ControlInputError(f"positions {pos.shape}: expected {len(ENCODER_CHANNELS)} "
-                                "(ENCODER_CHANNELS order)")
-    return pos
-
-
-_ATAN2_LOOP = None
-
-
-def _numpy_atan2_loop() -> tuple[int, int]:
-    """(address, data) of numpy's float64 arctan2 inner loop (the ufunc's ``dd->d`` entry, read from
-    its PyUFuncObject: PyObject_HEAD, four ints, then the ``functions`` and ``data`` arrays), or
-    (0, 0) (the core then uses libm's atan2) when the layout is not the one expected or the loop
-    called here does not give numpy.arctan2's results on a sample."""
-    global _ATAN2_LOOP
-    if _ATAN2_LOOP is not None:
-        return _ATAN2_LOOP
-    import ctypes
-
-    _ATAN2_LOOP = (0, 0)
-    try:
-        uf = np.arctan2
-        i = uf.types.index("dd->d")
-        base = id(uf) + 2 * ctypes.sizeof(ctypes.c_void_p)  # after PyObject_HEAD
-        nin, nout, nargs = (ctypes.c_int * 3).from_address(base)
-        off = base + 4 * ctypes.sizeof(ctypes.c_int)
-        functions, data = (ctypes.c_void_p * 2).from_address(off)
-        ntypes = ctypes.c_int.from_address(off + 2 * ctypes.sizeof(ctypes.c_void_p)).value
-        if (nin, nout, nargs, ntypes) != (2, 1, 3, uf.ntypes) or not functions:
-            return _ATAN2_LOOP
-        fn = ctypes.c_void_p.from_address(functions + i * ctypes.sizeof(ctypes.c_void_p)).value
-        dat = ctypes.c_void_p.from_address(data + i * ctypes.sizeof(ctypes.c_void_p)).value if data else None
-        loop = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)(fn)
-        rng = np.random.default_rng(1)
-        x, y = rng.uniform(-3.0, 3.0, 4096), rng.uniform(-3.0, 3.0, 4096)
-        out = np.empty_like(x)
-        args = (ctypes.c_void_p * 3)(x.ctypes.data, y.ctypes.data, out.ctypes.data)
-        dims, steps = (ctypes.c_ssize_t * 1)(x.size), (ctypes.c_ssize_t * 3)(8, 8, 8)
-        loop(args, dims, steps, dat)
-        if np.array_equal(out, np.arctan2(x, y)):
-            _ATAN2_LOOP = (int(fn), int(dat or 0))
-    except (AttributeError, ValueError, TypeError, OSError):
-        pass
-    return _ATAN2_LOOP
-
-
-class _CoreContact(ContactPhaseQueries):
-    """A leg's :class:`~atrias_pin.control.contact.ContactStateMachine` as the compiled tick keeps it
-    (read-only: phase, in_stance, posture_active, entered, events, last touchdown / take-off)."""
-
-    def __init__(self, core, index: int, params, side: str):
-        self._core, self._index, self.params, self.side = core, index, params, side
-        self.f_touchdown, self.f_loaded = params.touchdown_force, params.loaded_force
-
-    @property
-    def phase(self) -> ContactPhase:
-        return _PHASES[self._core.phase(self._index)]
-
-    @property
-    def entered(self) -> float:
-        return self._core.contact(self._index)[1]
-
-    @property
-    def events(self) -> list:
-        _, entered, code, _, _ = self._core.contact(self._index)
-        return [] if code < 0 else [ContactEvent(_EVENT_KINDS[code], entered, self.side)]
-
-    @property
-    def last_touchdown_time(self) -> float:
-        return self._core.contact(self._index)[3]
-
-    @property
-    def last_takeoff_time(self) -> float:
-        return self._core.contact(self._index)[4]
+#: The configuration a RunningController fixes at construction (its blocks copy it).
+_FIXED = ("robot", "params", "mode", "actuators", "start", "first_primary", "torque_limit")
 
 
 def _other(side: str) -> str:
     return "right" if side == "left" else "left"
+
+
+def _fixed(name: str) -> property:
+    def get(self):
+        return self.__dict__["_" + name]
+
+    def set_(self, value):
+        if "_" + name in self.__dict__:
+            raise ControllerConfigError(
+                f"{name} = {value!r}: fixed at construction (the estimator, stance, SEA and swing "
+                f"blocks and the compiled tick copied it); build a new RunningController(..., "
+                f"{name}=...)")
+        self.__dict__["_" + name] = value
+
+    return property(get, set_, doc=f"``{name}`` (fixed at construction).")
 
 
 class RunningController:
@@ -177,18 +91,20 @@ class RunningController:
 
     ``robot``: the model; ``params``: :class:`ControlParams` (default: the ``paper`` preset);
     ``mode``: ``"run"``, ``"hop"`` or ``"stand"``; ``policy``: alpha*(t) (default the paper's
-    polynomial, :data:`atrias_pin.smm.PAPER_POLICY`; callable with a ``rate`` method or not);
-    ``torque_limit`` (N m): the run's sagittal limit; ``actuators``: ``"sea"`` or ``"ideal"``;
-    ``primary``: the side that starts as primary; ``start``: ``"rest"`` (standing or dropped: in
-    mode ``run`` it hops, speeds up and then follows the policy, ``[control.start]``) or
-    ``"running"`` (already running at the policy's apex: the policy from the first flight);
-    ``compiled_tick``: run the whole tick in the compiled core's ``RunningControllerCore`` when the
-    core has it, the backend allows it (``$ATRIAS_CONTROL_BACKEND``) and the configuration is
-    supported (see :meth:`compiled_tick_support`); False keeps the tick in Python (its compiled
-    kernels still used), the executable reference.
+    polynomial, :data:`atrias_pin.smm.PAPER_POLICY`; a callable, with ``rate`` and
+    ``acceleration`` methods or not; it may be replaced between ticks); ``torque_limit`` (N m): the
+    run's sagittal limit; ``actuators``: ``"sea"`` or ``"ideal"``; ``primary``: the side that starts
+    as primary; ``start``: ``"rest"`` (standing or dropped: in mode ``run`` it hops, speeds up and
+    then follows the policy, ``[control.start]``) or ``"running"`` (already running at the policy's
+    apex: the policy from the first flight); ``compiled_tick``: run the whole tick in the compiled
+    core when the core has it, the backend allows it (``$ATRIAS_CONTROL_BACKEND``) and the
+    configuration is supported (else one :class:`~atrias_pin.control.compiled_tick.CompiledTickWarning`
+    says what is not); False runs the Python tick (its compiled kernels still used), the
+    executable reference. The configuration other than ``policy`` is fixed at construction.
     """
 
     name = "running"
+    robot, params, mode, actuators, start, first_primary, torque_limit = (_fixed(n) for n in _FIXED)
 
     def __init__(self, robot, params: ControlParams | None = None, mode: str = "run", policy=None,
                  torque_limit: float | None = None, actuators: str = "sea", primary: str = "left",
@@ -224,7 +140,6 @@ class RunningController:
         else:
             mass, gravity = p.energy.mass, p.energy.gravity
         self.energy = TakeoffEnergy(mass, gravity)
-        self._energy_mass, self._energy_gravity = mass, gravity
         self.hop_energy = mass * gravity * p.hop.apex_height
         self.target_energy = p.energy.target_energy if mode == "run" else self.hop_energy
         self.stance = StanceController(robot, p, self.torque_limit)
@@ -237,28 +152,63 @@ class RunningController:
         self._signals: dict[str, float] = {}
         self.events: list = []
         self.last_stance = None
-        # per-tick constants: the signals' names, the abduction PD's target and channels
-        self._side_keys = tuple((s, f"{s}.phase", f"{s}.role", f"{s}.grf_est.x", f"{s}.grf_est.y",
-                                 f"{s}.leg_length") for s in SIDES)
-        self._actuator_keys = tuple((f"{a}.tau_star", f"{a}.tau_meas") for a in ACTUATORS[:4])
         lat = p.lateral
         lo, hi = (math.radians(x) for x in lat.target_limits_deg)
         self._lateral_target = min(max(math.radians(lat.flight_angle_deg), lo), hi)
         self._lateral_ch = tuple((k, _CH[f"{s}_hip_abduction"]) for k, s in ((4, "left"), (5, "right")))
-        # the whole tick in the compiled core (None: the tick in Python)
-        self._core = self._compiled_tick() if compiled_tick else None
-        self._core_out = None  # the core's last output (commands, signals)
+        self._tick = None
+        if compiled_tick:
+            self._start_compiled_tick()
+
+    def _start_compiled_tick(self) -> None:
+        """Hand the tick to the compiled core when it can run this configuration (else warn once
+        and keep the Python tick; silent when the kernels were asked to run in Python)."""
+        if self.kernels_backend() == "python":
+            return  # $ATRIAS_CONTROL_BACKEND = python: the Python tick was asked for
+        reason = _ct.unsupported_reason(self) or _ct.kernels_missing(self)
+        if reason is not None:
+            _ct.warn_unsupported(reason)
+            return
+        tick = _ct.CompiledTick(self)
+        for name in _ct.CORE_ATTRIBUTES:  # read from the core from here on
+            self.__dict__.pop(name, None)
+        self.__dict__["_tick"] = tick
+        self.__class__ = _CompiledRunningController
 
     # ------------------------------------------------------------------------------ protocol
+    @property
+    def policy(self):
+        """alpha*(t): replaceable between ticks (the compiled tick takes a PolynomialPolicy's
+        coefficients; any other policy raises there)."""
+        return self._policy
+
+    @policy.setter
+    def policy(self, policy) -> None:
+        if not callable(policy):
+            raise ControllerConfigError(f"policy = {policy!r}: must be callable (alpha*(t), rad)")
+        tick = self.__dict__.get("_tick")
+        if tick is not None:
+            if polynomial_coefficients(policy) is None:
+                raise _ct.CompiledTickStateError(
+                    f"policy = {type(policy).__name__}: the compiled tick runs a PolynomialPolicy; build "
+                    "RunningController(..., policy=..., compiled_tick=False) for this one")
+            tick.set_policy(policy)
+        self._policy = policy
+        self._policy_coefficients = polynomial_coefficients(policy)
+
     @property
     def backend(self) -> str:
         """Where the controller runs (recorded in a run's metadata): ``"compiled"`` when the whole
         tick runs in the compiled core (``RunningControllerCore``); else the backend of its
-        compiled kernels (eq. (4)'s stance terms, the estimator, the SEA torque loop, the swing PD):
-        ``"kernels"`` when all of them run in the compiled core (the rest of the tick in Python),
-        ``"python"`` when all run from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``)."""
-        if self._core is not None:
+        compiled kernels (:meth:`kernels_backend`)."""
+        if self.__dict__.get("_tick") is not None:
             return "compiled"
+        return self.kernels_backend()
+
+    def kernels_backend(self) -> str:
+        """The backend of the controller's kernels (eq. (4)'s stance terms, the estimator, the SEA
+        torque loop, the swing PD): ``"kernels"`` when all of them run in the compiled core,
+        ``"python"`` when all run from Python, else ``"mixed"`` (``$ATRIAS_CONTROL_BACKEND``)."""
         kinds = {self.estimator.backend, self.sea.backend, self.swing_pd.backend}
         if self.stance._kernels is not None:
             kinds |= {k.backend for k in self.stance._kernels.values()}
@@ -266,141 +216,12 @@ class RunningController:
         return "kernels" if kind == "compiled" else kind
 
     def compiled_tick_support(self) -> str | None:
-        """Why this configuration cannot run its whole tick in the compiled core (None: it can):
-        the core supports modes ``run`` and ``hop``, SEA actuators, the ``kkt`` distribution, eq. (4)
-        from the full model and a :class:`~atrias_pin.smm.PolynomialPolicy`, with every compiled
-        kernel in use and numpy's arctan2 loop found (see :func:`_numpy_atan2_loop`)."""
-        from ..smm.policies import PolynomialPolicy
+        """Why this configuration cannot run its whole tick in the compiled core (None: it can);
+        see :mod:`~atrias_pin.control.compiled_tick`."""
+        return _ct.unsupported_reason(self) or _ct.kernels_missing(self)
 
-        p = self.params
-        if self.mode not in ("run", "hop"):
-            return f"mode {self.mode!r}"
-        if self.actuators != "sea":
-            return f"actuators {self.actuators!r}"
-        if p.distribution.solver != "kkt":
-            return f"distribution solver {p.distribution.solver!r}"
-        if p.stance.dynamics != "full" or self.stance._kernels is None:
-            return f"stance dynamics {p.stance.dynamics!r}"
-        if type(self.policy) is not PolynomialPolicy or self.policy._scalar_coefficients() is None:
-            return f"policy {type(self.policy).__name__}"
-        if any(k._core is None for k in self.stance._kernels.values()):
-            return "stance kernels in Python"
-        if self.estimator._step_core is None or self.estimator.load_observer is not None:
-            return "estimator tick in Python"
-        if self.sea._core is None or self.swing_pd._core is None:
-            return "SEA loop or swing PD in Python"
-        if _numpy_atan2_loop() == (0, 0):
-            # libm's atan2 would part from the reference by round-off amplified to ~1e-4 N m
-            return "numpy's arctan2 loop not found (the core would not match the Python tick)"
-        return None
-
-    def _compiled_tick(self):
-        """The compiled core's RunningControllerCore for this controller, or None."""
-        from ._compiled import compiled_control_class
-
-        if self.compiled_tick_support() is not None:
-            return None
-        cls = compiled_control_class("RunningControllerCore")
-        if cls is None:
-            return None
-        p, robot = self.params, self.robot
-        st, sp, sw, en, hop, lat = p.start, p.stance, p.swing, p.energy, p.hop, p.lateral
-        alo, ahi, flo, fhi, blo, bhi = (math.radians(x) for x in (*sw.leg_angle_deg, *sw.front_deg,
-                                                                   *sw.back_deg))
-        pc, dpc = self.policy._scalar_coefficients()
-        est = self.estimator
-        config = dict(
-            mode_run=self.mode == "run", start_running=self.start == "running",
-            first_primary=SIDES.index(self.first_primary),
-            running_velocity_boom=st.running_speed / robot.travel_radius, boom_yaw_ch=_CH["boom_yaw"],
-            motor_ch=[int(i) for i in est.motor_ch], segment_ch=[int(i) for i in est.segment_ch],
-            f_touchdown=self.contacts["left"].f_touchdown, f_loaded=self.contacts["left"].f_loaded,
-            max_leg_length=p.contact.max_leg_length, escape_time=p.contact.escape_time,
-            min_stance_time=p.contact.min_stance_time,
-            mass=self.energy.mass, gravity=self.energy.gravity, target_energy=en.target_energy,
-            hop_energy=self.hop_energy, integral_gain=en.integral_gain, integral_limit=en.integral_limit,
-            height_takeoff_foot=en.height_reference == "takeoff_foot",
-            running_speed=st.running_speed, acceleration=st.acceleration, hop_time=st.hop_time,
-            speed_tolerance=st.speed_tolerance, running_apex_height=st.running_apex_height,
-            switch_strides=int(st.switch_strides), start_energy_system=st.energy == "system",
-            hop_apex_height=hop.apex_height, hop_desired_speed=hop.desired_speed,
-            placement_gain=hop.placement_gain,
-            k0=sp.stiffness, k_lo=sp.stiffness_bounds[0], k_hi=sp.stiffness_bounds[1],
-            energy_gain=sp.energy_gain, energy_sign=1.0 if sp.energy_sign == "adds" else -1.0,
-            rest_length=sp.rest_length, trunk_kp=sp.trunk_kp, trunk_target=sp.trunk_target,
-            trunk_kd=sp.trunk_kd, trunk_inertia=sp.trunk_inertia,
-            rotation_limit=self.stance._rotation_limit, friction_angle=sp.friction_angle,
-            boom_compensation=bool(sp.boom_compensation), impact_rest_length=sp.impact_rest_length,
-            hip_weight=p.distribution.hip_weight,
-            leg_force_weight=p.distribution.leg_force_weight, torque_limit=self.torque_limit,
-            feedforward_desired=p.sea.stance_feedforward == "desired",
-            L_lo=sw.leg_length_limits[0], L_hi=sw.leg_length_limits[1], phi_lo=alo, phi_hi=ahi,
-            f_lo=flo, f_hi=fhi, b_lo=blo, b_hi=bhi, mirror=("trunk", "vertical", "code").index(sw.mirror),
-            retraction_paper=sw.retraction == "paper", retracted_length=sw.retracted_length,
-            retraction_lo=sw.retraction_limits[0], retraction_hi=sw.retraction_limits[1],
-            retraction_delta=sw.retraction_delta, prepare_length=sw.prepare_length,
-            prepare_time=sw.prepare_time, min_time_to_apex=sw.min_time_to_apex,
-            prepare_follow=sw.prepare_follow == "stance_leg", prepare_clearance=sw.prepare_clearance,
-            prepare_max_length=sw.prepare_max_length,
-            feedback_segment=sw.feedback == "segment", primary_filter=self.primary_filter._coef,
-            lat_kp=lat.kp, lat_kd=lat.kd, lat_max=lat.max_torque, lat_target=self._lateral_target,
-            lateral_ch=[ch for _, ch in self._lateral_ch], ls=self.ls, foot_radius=self.foot_radius,
-            policy_p=list(pc), policy_dp=list(dpc), switch_time=self.policy.switch_time,
-            final_angle=self.policy.final_angle)
-        config["atan2_loop"], config["atan2_data"] = _numpy_atan2_loop()
-        k = self.stance._kernels
-        return cls(config, est._step_core, k["left"]._core, k["right"]._core, self.sea._core,
-                   self.swing_pd._core)
-
-    # ------------------------------------------------------------------------------ compiled tick
-    def _reset_compiled(self, measurement: Measurement) -> None:
-        core = self._core
-        core.reset(float(measurement.time), _positions(measurement))
-        for name in _CORE_ATTRIBUTES:  # read from the core from here on (__getattr__)
-            self.__dict__.pop(name, None)
-        self.contacts = {s: _CoreContact(core, n, self.params.contact, s) for n, s in enumerate(SIDES)}
-
-    def _step_compiled(self, measurement: Measurement) -> Command:
-        out = np.empty(_CORE_OUT)
-        self._core.step(float(measurement.time), _positions(measurement), out)
-        self._core_out = out
-        return Command(out[:6])
-
-    def __getattr__(self, name: str):
-        # the attributes the compiled tick keeps in its core (only reached when not in __dict__)
-        core = self.__dict__.get("_core")
-        if core is None or name not in _CORE_ATTRIBUTES or not core.started:
-            raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
-        if name == "events":
-            codes = core.events()
-            if codes == (-1, -1):
-                return []
-            t = float(self._core_out[6]) if self._core_out is not None else float("nan")
-            return [ContactEvent(_EVENT_KINDS[c], t, s) for c, s in zip(codes, SIDES) if c >= 0]
-        if name == "last_stance":
-            v = core.last_stance()
-            if v is None:
-                return None
-            a = np.array(v)
-            return StanceOutput(a[0:2], v[2], a[3:5], v[5], v[6], v[7], v[8], a[9:11], a[11:13], a[13:15],
-                                bool(v[15]), a[16:18])
-        if name == "primary":
-            return SIDES[core.primary]
-        st = core.state()
-        if name == "energy":
-            e = TakeoffEnergy(self.__dict__["_energy_mass"], self.__dict__["_energy_gravity"])
-            e.energy, e.takeoff_time, e.apex_time = st[5], st[6], st[7]
-            e.takeoff_velocity, e.takeoff_height = (st[8], st[9]), st[10]
-            return e
-        if name == "stage":
-            return _STAGES[int(st[1])]
-        if name in ("strides_at_speed",):
-            return int(st[13])
-        return st[_STATE_INDEX[name]]
-
+    # ------------------------------------------------------------------------------ the Python tick
     def reset(self, measurement: Measurement) -> None:
-        if self._core is not None:
-            return self._reset_compiled(measurement)
         t = measurement.time
         if self.start == "running":
             # told: at the policy's apex, moving at its speed (the boom turning, the rest still)
@@ -448,8 +269,6 @@ class RunningController:
                 self._plan_to_apex(s, e, t)
 
     def step(self, measurement: Measurement) -> Command:
-        if self._core is not None:
-            return self._step_compiled(measurement)
         e = self.estimator.update(measurement)
         t = measurement.time
         sig = self._signals
@@ -535,7 +354,7 @@ class RunningController:
             self._set_targets(swing_targets, swing_mask, prim, L, phi)
         # --- secondary leg
         if prim_stance and self.prepare_plan is not None:
-            (L, phi), (Ld, phid), (Ldd, phidd) = self.prepare_plan.floats(t)
+            (L, phi), (Ld, phid), (Ldd, phidd) = (x.tolist() for x in self.prepare_plan(t))
             sw = self.params.swing
             if sw.prepare_follow == "stance_leg" and self.stage == "run":
                 # at least the stance leg's length minus the clearance (up to the maximum)
@@ -579,7 +398,7 @@ class RunningController:
         sig["energy_error"] = dE
         sig["energy_offset"] = self.energy_offset
         sig["target_energy"] = self.target_energy
-        sig["stage"] = float(("stand", "hop", "accelerate", "run").index(self.stage))
+        sig["stage"] = float(STAGES.index(self.stage))
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
         pl = e.legs[prim]
@@ -596,22 +415,19 @@ class RunningController:
             sig["stiffness"] = sig["pitch_acceleration_target"] = sig["rotation"] = float("nan")
             sig["saturated"] = 0.0
             sig["grf_target.x"] = sig["grf_target.y"] = 0.0
-        for s, k_phase, k_role, k_gx, k_gy, k_len in self._side_keys:
+        for s in SIDES:
             leg = e.legs[s]
-            sig[k_phase] = float(PHASE_CODES[self.contacts[s].phase])
-            sig[k_role] = 1.0 if s == prim else 0.0
-            sig[k_gx], sig[k_gy] = leg.grf_filtered.tolist()
-            sig[k_len] = leg.leg_length
+            sig[f"{s}.phase"] = float(PHASE_CODES[self.contacts[s].phase])
+            sig[f"{s}.role"] = 1.0 if s == prim else 0.0
+            sig[f"{s}.grf_est.x"], sig[f"{s}.grf_est.y"] = leg.grf_filtered.tolist()
+            sig[f"{s}.leg_length"] = leg.leg_length
         meas = e.spring_torques.tolist()
-        for n, (k_star, k_meas) in enumerate(self._actuator_keys):
-            sig[k_star] = tau[n] if stance_mask[n] else float("nan")
-            sig[k_meas] = meas[n]
+        for n, a in enumerate(ACTUATORS[:4]):
+            sig[f"{a}.tau_star"] = tau[n] if stance_mask[n] else float("nan")
+            sig[f"{a}.tau_meas"] = meas[n]
         return Command(cmd)
 
     def signals(self) -> dict[str, float]:
-        if self._core is not None:
-            out = self._core_out
-            return {} if out is None else dict(zip(_SIGNAL_NAMES, out[6:].tolist()))
         return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers
@@ -656,26 +472,14 @@ class RunningController:
         mask[i] = mask[j] = True
 
     def _alpha(self, t_policy: float):
-        """alpha*, its rate and acceleration at ``t_policy`` s after apex (hop: Raibert placement)."""
+        """alpha*, its rate and acceleration at ``t_policy`` s after apex (stages.policy_angle; while
+        hopping Raibert's placement, stages.hop_placement_angle)."""
         if self.stage != "run":
             e = self.estimator.estimate
-            hop = self.params.hop
             v = float(e.com_velocity_average[0])
-            x_foot = v * self.last_stance_duration / 2.0 + hop.placement_gain * (v - self._desired_speed(
-                float(e.time)))
-            l0 = self.params.stance.rest_length
-            return math.acos(min(max(x_foot / l0, -0.9), 0.9)), 0.0, 0.0
-        t = max(t_policy, 0.0)
-        a = float(self.policy(t))
-        rate = getattr(self.policy, "rate", None)
-        if rate is None:
-            h = 1e-4
-            ad = (float(self.policy(t + h)) - float(self.policy(max(t - h, 0.0)))) / (h + min(h, t))
-            return a, ad, 0.0
-        ad = float(rate(t))
-        h = 1e-4
-        add = (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
-        return a, ad, add
+            return hop_placement_angle(v, self.last_stance_duration, self._desired_speed(float(e.time)),
+                                       self.params), 0.0, 0.0
+        return policy_angle(self.policy, t_policy, self._policy_coefficients)
 
     def _integrate_energy_offset(self) -> None:
         """E_ff += gain x (E_sys - E) with the last take-off energy E, weighted by the share of the
@@ -688,38 +492,16 @@ class RunningController:
 
     # ------------------------------------------------------------------------------ stages of "run"
     def _desired_speed(self, t: float) -> float:
-        """The hopping's desired forward speed (m/s): 0 while hopping in place, then a ramp."""
-        if self.stage == "hop" or self.mode == "hop":
-            return self.params.hop.desired_speed
-        st = self.params.start
-        return min(st.running_speed, st.acceleration * max(t - self.accelerate_from, 0.0))
+        return desired_speed(self.stage, self.mode, self.params, t, self.accelerate_from)
 
     def _stage_energy(self, t: float) -> float:
-        """The energy target (J) while starting: m (g y + v^2/2) from the hop's apex at rest to the
-        policy's apex and speed, then E_sys."""
-        if self.stage == "run" or self.params.start.energy == "system":
-            return self.params.energy.target_energy
-        st, m, g = self.params.start, self.energy.mass, self.energy.gravity
-        v = self._desired_speed(t)
-        share = v / st.running_speed if st.running_speed > 0 else 1.0
-        y = self.params.hop.apex_height + share * (st.running_apex_height - self.params.hop.apex_height)
-        return m * (g * y + 0.5 * v * v)
+        return stage_energy(self.stage, self.mode, self.params, self.energy.mass, self.energy.gravity, t,
+                            self.accelerate_from)
 
     def _advance_stage(self, t: float, speed: float) -> None:
-        """At the primary's take-off: hop -> accelerate after ``hop_time``; accelerate -> run after
-        ``switch_strides`` strides near the running speed (the mean of two take-off speeds)."""
-        st = self.params.start
-        if self.stage == "hop" and self.mode == "run" and t - self.start_time >= st.hop_time:
-            self.stage, self.accelerate_from = "accelerate", t
-        elif self.stage == "accelerate":
-            # the two legs push differently on the boom (their levers): judge the mean of the last
-            # two strides' take-off speeds
-            mean = 0.5 * (speed + self._last_takeoff_speed)
-            at_speed = (self._desired_speed(t) >= st.running_speed
-                        and abs(mean - st.running_speed) <= st.speed_tolerance)
-            self.strides_at_speed = self.strides_at_speed + 1 if at_speed else 0
-            if self.strides_at_speed >= st.switch_strides:
-                self.stage = "run"
+        self.stage, self.accelerate_from, self.strides_at_speed = advance_stage(
+            self.stage, self.mode, self.params, t, self.start_time, self.accelerate_from,
+            self.strides_at_speed, speed, self._last_takeoff_speed)
         self._last_takeoff_speed = speed
 
     def _leg_rates(self, side, e, a, ad, add):
@@ -761,12 +543,39 @@ class RunningController:
         plan = self.plans.get(side)
         before_apex = (not math.isfinite(self.apex_time)) or t < self.apex_time
         if before_apex and plan is not None and t < plan.start + plan.duration:
-            (L, phi), (Ld, phid), (Ldd, phidd) = plan.floats(t)
+            (L, phi), (Ld, phid), (Ldd, phidd) = (x.tolist() for x in plan(t))
             return (L, Ld, Ldd), (phi, phid, phidd), self._alpha(0.0)[0]
         tp = t - self.apex_time if math.isfinite(self.apex_time) else 0.0
         a, ad, add = self._alpha(tp)
         (L, Ld, Ldd), (phi, phid, phidd) = self._leg_rates(side, e, a, ad, add)
         return (L, Ld, Ldd), (phi, phid, phidd), a
+
+
+class _CompiledRunningController(RunningController):
+    """A RunningController whose tick runs in the compiled core (the class a RunningController
+    takes when its configuration is supported): its state is read from the core and read-only."""
+
+    def __getattr__(self, name: str):
+        # the attributes the compiled tick keeps in its core (only reached when not in __dict__)
+        if name in _ct.CORE_ATTRIBUTES:
+            tick = self.__dict__["_tick"]
+            if name == "contacts" or tick.core.started:
+                return tick.read(name)
+        raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _ct.CORE_ATTRIBUTES:
+            raise _ct.CompiledTickStateError(_ct._how_to_change(name))
+        super().__setattr__(name, value)
+
+    def reset(self, measurement: Measurement) -> None:
+        self._tick.reset(measurement)
+
+    def step(self, measurement: Measurement) -> Command:
+        return self._tick.step(measurement)
+
+    def signals(self) -> dict[str, float]:
+        return self._tick.signals()
 
 
 __all__ = ["RunningController", "MODES"]

@@ -3,15 +3,17 @@
 Per SEA (the four sagittal actuators, ACTUATORS order), with the measured spring torque
 tau_m = k_sea (theta_motor - theta_segment) from the encoders:
 
-    u = tau* + kp(|tau_m|) (tau* - tau_m) + kd(|tau_m|) (dtau* - dtau_m)
+    u = tau* + kp(|tau|) (tau* - tau_m) + kd(|tau|) (dtau* - dtau_m)
         + K_ff I_m thetadd_load + a tanh(k thetadot_motor)
 
-* gains scheduled on the measured torque, eq. (5): kp = kp_max / (1 + exp(tau_th - |tau_m|)), kd the
-  same with kd_max (``schedule = "logistic"``, tau_th = 80 N m); or COMMON-0315's linear lookup over
-  |tau_m| (``"table"``: nodes [0, 65, 350, 700] N m, kp [0.3, 0.3, 6, 6], kd [0.0025, 0.0025, 0.1,
-  0.1] s);
-* dtau_m: backward difference of tau_m, low-passed at ``torque_rate_cutoff_hz`` (20 Hz); dtau*: the
-  caller's, or the same filtered difference of tau*;
+* gains scheduled on |tau|, the desired torque tau* (``schedule_on = "desired"``, the preset's: the
+  touchdown impact does not switch them on) or the measured tau_m (``"measured"``, eq. (5) as
+  printed): kp = kp_max / (1 + exp(tau_th - |tau|)), kd = kd_min + (kd_max - kd_min) times the same
+  logistic (``schedule = "logistic"``, tau_th = 80 N m); or COMMON-0315's linear lookup over |tau|
+  (``"table"``: nodes [0, 65, 350, 700] N m, kp [0.3, 0.3, 6, 6], kd [0.0025, 0.0025, 0.1, 0.1] s);
+* dtau_m: backward difference of tau_m, low-passed at ``torque_rate_cutoff_hz`` (the preset's 60 Hz,
+  actuator_control_params after 2015-06; 20 Hz in the 2015-03 code); dtau*: the caller's, or the
+  same filtered difference of tau*;
 * feed-forward K_ff I_m thetadd_load: the motor's reflected inertia (3.75 kg m^2) times the
   *desired* load (segment) acceleration given by the caller (eq. (4)'s accelerations in stance, the
   trajectory's in swing): the motor has to follow the load. Fig. 5 does not say whether the load
@@ -71,7 +73,6 @@ class SeaTorqueLoop:
         sp = self.sp
         self.a = np.array([sp.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.k = np.array([sp.friction_sensitivity[n] for n in SEA_ACTUATOR_NAMES])
-        self._a_list, self._k_list = self.a.tolist(), self.k.tolist()
         f = p.filters
         self.rate_measured = LowPass(f.torque_rate_cutoff_hz, dt)
         self.rate_desired = LowPass(f.torque_rate_cutoff_hz, dt)
@@ -88,9 +89,13 @@ class SeaTorqueLoop:
             schedule_measured=sp.schedule_on == "measured", torque_threshold=sp.torque_threshold,
             kp_max=sp.kp_max, kd_min=sp.kd_min, kd_max=sp.kd_max, nodes=list(sp.table_torques),
             table_kp=list(sp.table_kp), table_kd=list(sp.table_kd),
-            feedforward=sp.feedforward_gain * sp.motor_inertia, friction_a=self._a_list,
-            friction_k=self._k_list, notch_when_unloaded=bool(sp.notch_when_unloaded),
+            feedforward=sp.feedforward_gain * sp.motor_inertia, friction_a=self.a.tolist(),
+            friction_k=self.k.tolist(), notch_when_unloaded=bool(sp.notch_when_unloaded),
             rate=self.rate_measured._coef, notch=(*nt.b, nt.a[1], nt.a[2]))
+        if self._core is not None:
+            self._layout, self._out_size = tuple(cls.layout), cls.out_size
+            offset = {name: o for name, o, _ in self._layout}["command"]
+            self._command = slice(offset, offset + 4)
 
     @property
     def backend(self) -> str:
@@ -102,28 +107,10 @@ class SeaTorqueLoop:
         """The last tick's signals: ``kp``, ``kd`` (s), ``rate_measured``, ``rate_desired`` (N m/s),
         ``load_acceleration`` (rad/s^2) and ``command`` (N m), arrays of 4 (SEA order)."""
         raw = self._last_raw
-        if raw is not None:
-            self._last = {"kp": raw[4:8], "kd": raw[8:12], "rate_measured": raw[12:16],
-                          "rate_desired": raw[16:20], "load_acceleration": raw[20:24], "command": raw[:4]}
+        if raw is not None:  # the compiled kernel's output, by the names of its layout
+            self._last = {name: raw[offset:offset + math.prod(shape)] for name, offset, shape in self._layout}
             self._last_raw = None
         return self._last
-
-    def _notch(self, u: list) -> list:
-        """The notch (its state: arrays of 4) on the four commands ``u`` (floats), entry by entry."""
-        nt = self.notch
-        if nt.s1 is None or np.ndim(nt.s1) == 0:
-            return np.asarray(nt(np.array(u)), dtype=float).tolist()
-        b0, b1, b2 = nt.b
-        _, a1, a2 = nt.a
-        y = []
-        s1n, s2n = [], []
-        for x, s1, s2 in zip(u, nt.s1.tolist(), nt.s2.tolist()):
-            yi = b0 * x + s1
-            y.append(yi)
-            s1n.append(b1 * x - a1 * yi + s2)
-            s2n.append(b2 * x - a2 * yi)
-        nt.s1, nt.s2 = np.array(s1n), np.array(s2n)
-        return y
 
     def gains(self, measured_torque) -> tuple[np.ndarray, np.ndarray]:
         """(kp, kd (s)) scheduled on |tau_m| (N m): eq. (5) or the code's table."""
@@ -158,7 +145,7 @@ class SeaTorqueLoop:
         core = self._core
         if core is None:
             return self._step_python(desired, measured, motor_velocity, load_acceleration, desired_rate)
-        out = np.empty(24)
+        out = np.empty(self._out_size)
         try:
             core.step(desired, measured, motor_velocity,
                       None if load_acceleration is None else np.asarray(load_acceleration, dtype=float),
@@ -170,52 +157,34 @@ class SeaTorqueLoop:
                       None if load_acceleration is None else four(load_acceleration, "load_acceleration"),
                       None if desired_rate is None else four(desired_rate, "desired_rate"), out)
         self._last_raw = out
-        return out[:4]
+        return out[self._command]
 
     def _step_python(self, desired, measured, motor_velocity, load_acceleration=None,
                      desired_rate=None) -> np.ndarray:
         """:meth:`step` in Python: the reference of the compiled kernel."""
         if self.previous is None:
             self.reset(np.array(desired, dtype=float), np.array(measured, dtype=float))
-        # per SEA in floats: the arithmetic of the array form, with math.exp / math.tanh
-        dl = four(desired, "desired").tolist()
-        ml = four(measured, "measured").tolist()
-        mvl = four(motor_velocity, "motor_velocity").tolist()
-        d_prev, m_prev = (x.tolist() for x in self.previous)
+        des, mea = four(desired, "desired"), four(measured, "measured")
+        motor_velocity = four(motor_velocity, "motor_velocity")
+        d_prev, m_prev = self.previous
         inv = 1.0 / self.dt
-        rate_m = self.rate_measured.step_list([(m - mp) * inv for m, mp in zip(ml, m_prev)])
+        rate_m = self.rate_measured((mea - m_prev) * inv)
         if desired_rate is None:
-            rate_d = self.rate_desired.step_list([(d - dp) * inv for d, dp in zip(dl, d_prev)])
+            rate_d = self.rate_desired((des - d_prev) * inv)
         else:
-            rate_d = four(desired_rate, "desired_rate").tolist()
-        self.previous = (np.array(dl), np.array(ml))
+            rate_d = four(desired_rate, "desired_rate")
+        self.previous = (des.copy(), mea.copy())
         sp = self.sp
-        load = ml if sp.schedule_on == "measured" else dl
-        if sp.schedule == "logistic":
-            # gains(): 1 / (1 + exp(tau_th - |tau|)), the exponent capped at 700
-            thr, kp_max, kd_min, kd_span = sp.torque_threshold, sp.kp_max, sp.kd_min, sp.kd_max - sp.kd_min
-            sched = [1.0 / (1.0 + math.exp(min(thr - abs(x), 700.0))) for x in load]
-            kp = [kp_max * x for x in sched]
-            kd = [kd_min + kd_span * x for x in sched]
-        else:
-            kp, kd = (g.tolist() for g in self.gains(np.array(load)))
-        u = [d + p * (d - m) + k * (r_d - r_m) + fa * math.tanh(fk * w)
-             for d, m, p, k, r_d, r_m, fa, fk, w in zip(dl, ml, kp, kd, rate_d, rate_m, self._a_list,
-                                                        self._k_list, mvl)]
+        kp, kd = self.gains(mea if sp.schedule_on == "measured" else des)
+        u = des + kp * (des - mea) + kd * (rate_d - rate_m) + self.a * np.tanh(self.k * motor_velocity)
         if load_acceleration is None:
             load_acc = np.zeros(4)
         else:
             load_acc = four(load_acceleration, "load_acceleration")
-            ff = sp.feedforward_gain * sp.motor_inertia
-            u = [x + ff * a for x, a in zip(u, load_acc.tolist())]
-        notched = self._notch(u)
-        lim, thr = self.torque_limit, sp.torque_threshold
-        if sp.notch_when_unloaded:
-            out = [y if abs(m) < thr else x for y, x, m in zip(notched, u, ml)]
-        else:
-            out = notched
-        out = np.array([min(max(x, -lim), lim) for x in out])
-        kp, kd, rate_m, rate_d = np.array(kp), np.array(kd), np.array(rate_m), np.array(rate_d)
+            u = u + sp.feedforward_gain * sp.motor_inertia * load_acc
+        notched = self.notch(u)
+        out = np.where(np.abs(mea) < sp.torque_threshold, notched, u) if sp.notch_when_unloaded else notched
+        out = np.clip(out, -self.torque_limit, self.torque_limit)
         self._last = {"kp": kp, "kd": kd, "rate_measured": rate_m, "rate_desired": rate_d,
                       "load_acceleration": load_acc, "command": out}
         return out

@@ -217,10 +217,6 @@ class StanceController:
         # eq. (4) from the full model: stance_terms with its constants precomputed, one per side
         self._kernels = ({s: StanceKernel(robot, s) for s in ("left", "right")}
                          if self.params.stance.dynamics == "full" else None)
-        sp = self.params.stance
-        self._rotation_limit = math.sin(math.radians(sp.max_rotation_deg))
-        self._K = np.zeros((7, 7))
-        self._rhs = np.zeros(7)
 
     def target_grf(self, com, foot, com_velocity, foot_velocity, pitch: float, pitch_rate: float,
                    energy_error: float, rest_length: float | None = None):
@@ -255,16 +251,11 @@ class StanceController:
             r = self.qp.solve(terms, grf, self.torque_limit)
             saturated = bool(np.abs(r.tau).max() >= self.torque_limit * (1 - 1e-9))
             return r.tau_target, r.tau, r.force, saturated, r.ydd
-        # K z = rhs0 + B F (stance_kkt: K = [[M, -S], [J, 0]], rhs0 = [h; -Jdot ydot],
-        # B = [J^T; 0]), built in place
-        K, rhs = self._K, self._rhs
-        K[:5, :5] = terms.M
-        K[:5, 5:] = -terms.S
-        K[5:, :5] = terms.J
+        # K z = rhs0 + B F (stance_kkt: K = [[M, -S], [J, 0]], rhs0 = [h; -Jdot ydot], B = [J^T; 0])
+        K, rhs0, B = stance_kkt(terms)
         F = np.asarray(grf, dtype=float)
         J = terms.J
-        rhs[:5] = terms.h + J.T @ F
-        rhs[5:] = -terms.Jdot_v
+        rhs = rhs0 + B @ F
         # eq. (4) solved directly (solve_stance_inverse_dynamics also checks the condition number
         # with an SVD, ~50 us a tick; the leg-length limit keeps the stance leg off the straight-leg
         # singularity)
@@ -282,7 +273,6 @@ class StanceController:
             A = np.zeros((7, 7))
             A[:, :5] = K[:, :5]
             A[:5, 5:] = -J.T
-            rhs0 = np.concatenate([terms.h, -terms.Jdot_v])
             sol = solve(A, rhs0 - K[:, 5:] @ tau)
             achieved, ydd = sol[5:], sol[:5]
         return tau_star, tau, achieved, saturated, ydd
@@ -293,64 +283,18 @@ class StanceController:
         and the energy error dE = E_sys - E (J); ``rest_length``: eq. (1)'s l0 for this tick (m;
         None: ``control.stance.rest_length``)."""
         leg = estimate.legs[side]
-        gx, gy, gsx, gsy, k, thdd, rot, lv, lvd = self._target_grf(
+        grf, grf_s, k, thdd, rot, lv, lvd = self.target_grf(
             estimate.com, leg.foot_contact, estimate.com_velocity, leg.foot_velocity, estimate.torso_pitch,
             estimate.torso_pitch_rate, energy_error, rest_length)
         if self.params.stance.boom_compensation:
             # the foot's lever on the boom: a GRF at the foot moves the COM lever times as much as
             # it would at the COM, so ask for GRF* / lever to give the COM the SMM's force
-            lever = leg.lever
-            gx, gy = gx / lever, gy / lever
-        grf = np.array([gx, gy])
+            grf = grf / leg.lever
         t = self.terms(estimate, side)
         tau_star, tau, achieved, sat, ydd = self.torques(t, grf)
         acc = segment_accelerations(t, ydd, self.segment_length)
-        return StanceOutput(np.array([gsx, gsy]), k, grf, thdd, rot, lv, lvd, np.asarray(tau_star),
+        return StanceOutput(grf_s, k, grf, thdd, rot, lv, lvd, np.asarray(tau_star),
                             np.asarray(tau), np.asarray(achieved), sat, acc)
-
-    def _target_grf(self, com, foot, com_velocity, foot_velocity, pitch: float, pitch_rate: float,
-                    energy_error: float, rest_length: float | None = None):
-        """:meth:`target_grf` (steps 1-4, the same arithmetic) in floats: (GRF*_x, GRF*_y, spring
-        GRF x, y, k, thetadd*, theta_rot, l_v, l_v_dot)."""
-        sp = self.params.stance
-        cx, cy = com.tolist() if isinstance(com, np.ndarray) else (float(com[0]), float(com[1]))
-        fx, fy = foot.tolist() if isinstance(foot, np.ndarray) else (float(foot[0]), float(foot[1]))
-        rx, ry = cx - fx, cy - fy
-        lv = math.hypot(rx, ry)
-        vx = float(com_velocity[0]) - float(foot_velocity[0])
-        vy = float(com_velocity[1]) - float(foot_velocity[1])
-        lv_rate = (rx * vx + ry * vy) / lv
-        # eq. (2)
-        k0 = sp.stiffness
-        de = 0.0 if not math.isfinite(energy_error) else float(energy_error)
-        sign = 1.0 if sp.energy_sign == "adds" else -1.0
-        k = k0 + sign * sp.energy_gain * de * lv_rate
-        lo, hi = sp.stiffness_bounds
-        k = min(max(k, lo * k0), hi * k0)
-        # eq. (1)
-        l0 = sp.rest_length if rest_length is None else rest_length
-        magnitude = max(k * (l0 - lv), 0.0)
-        gsx, gsy = magnitude * rx / lv, magnitude * ry / lv
-        # eq. (3)
-        thdd = sp.trunk_kp * (sp.trunk_target - pitch) - sp.trunk_kd * pitch_rate
-        sine = sp.trunk_inertia * thdd / (lv * (float(np.hypot(gsx, gsy)) + 1.0))
-        lim = self._rotation_limit
-        sine = min(max(sine, -lim), lim)
-        c = math.sqrt(max(0.0, 1.0 - sine * sine))
-        x, y = c * gsx - sine * gsy, sine * gsx + c * gsy
-        # friction cone
-        norm = math.hypot(x, y)
-        if norm == 0.0:
-            x = y = 0.0
-        else:
-            ang = math.atan2(y, x)
-            if ang < -0.5 * math.pi:
-                ang += 2.0 * math.pi
-            beta = sp.friction_angle
-            clipped = min(max(ang, beta), math.pi - beta)
-            if clipped != ang:
-                x, y = norm * math.cos(clipped), norm * math.sin(clipped)
-        return x, y, gsx, gsy, k, thdd, math.asin(sine), lv, lv_rate
 
 
 __all__ = ["virtual_spring_grf", "virtual_leg_rate", "modulated_stiffness", "trunk_acceleration",

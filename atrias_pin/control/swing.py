@@ -7,7 +7,8 @@ the secondary leg's mirroring and retraction, and the position PD of Fig. 6 (pap
   radius too): for a virtual-leg angle alpha* (rad, from the ground ahead), the rest length l0, the
   trunk pitch theta and the COM position relative to the hip, the hip angle phi* (relative to the
   trunk) and leg length l*; then eq. (6) (CMU sign):
-  theta_f/b* = phi* -+ arccos(l*/2 l_s). Limits (CTRL-0315): l* in [0.4, 0.97] m, phi* in
+  theta_f/b* = phi* -+ arccos(l*/2 l_s). Limits: l* in [0.4, 0.93] m (the preset's
+  ``leg_length_limits``; CTRL-0315's 0.97 m let the extended leg overshoot into its stop), phi* in
   [130, 230] deg, theta_f* in [85, 216] deg, theta_b* in [146, 277] deg (applied in that order; a
   clipped segment angle changes l* and phi*, which are recomputed from the clipped pair).
 * Cubics (:class:`CubicTrajectory`): l*(t) and phi*(t) on [0, t_a] matching the initial and final
@@ -107,24 +108,39 @@ def alpha_joint_targets(alpha: float, pitch: float, params: SwingParams, rest_le
 
 
 def alpha_leg_rates(alpha: float, alpha_rate: float, alpha_acceleration: float, pitch: float,
-                    params: SwingParams, rest_length: float, step: float = 1e-4, com_offset=None,
-                    foot_radius: float = 0.0, lever: float = 1.0):
+                    params: SwingParams, rest_length: float, com_offset=None, foot_radius: float = 0.0,
+                    lever: float = 1.0):
     """(L*, phi*) and their first and second time derivatives for alpha(t) at fixed trunk pitch and
-    COM offset: the chain rule with d/dalpha of :func:`virtual_leg_targets` by central differences
-    (step ``step`` rad: the second difference's round-off, eps |L| / step^2, is 2e-8 at 1e-4, its
-    truncation ~step^2 / 12 of the fourth derivative ~1e-9; at 1e-5 the round-off was 2e-6, and it
-    turned the last bit of the COM offset into 1e-4 N m of command). Returns ((L, Ld, Ldd),
+    COM offset, in closed form: with the leg's end relative to the hip
+    f(alpha) = (lever (o_x + l0 cos alpha), o_y - l0 sin alpha + r) (:func:`virtual_leg_targets`),
+    f' = (-lever l0 sin alpha, -l0 cos alpha), f'' = (-lever l0 cos alpha, l0 sin alpha),
+    L = |f|, L' = f.f' / L, L'' = (|f'|^2 + f.f'' - L'^2) / L, and gamma = atan2(f_x, f_y),
+    gamma' = (f_y f_x' - f_x f_y') / L^2, gamma'' = (f_y f_x'' - f_x f_y'') / L^2 - 2 gamma' L' / L
+    (phi = gamma - theta, so phi' = gamma'); then the chain rule, Ld = L' alphad,
+    Ldd = L'' alphad^2 + L' alphadd (the same for phi). Every term is a product of quantities known
+    to a few ulps: the rates carry the round-off of L and phi, not an amplification of it (a
+    central difference's second derivative divides it by step^2). Returns ((L, Ld, Ldd),
     (phi, phid, phidd)), limits not applied."""
-    a = np.array([alpha - step, alpha, alpha + step])
-    phi, L = virtual_leg_targets(a, rest_length, pitch, com_offset, params.com_hip_distance, foot_radius,
-                                 lever)
-    (L0, L1, L2), (p0, p1, p2) = L.tolist(), phi.tolist()  # floats: numpy's scalar arithmetic, faster
-    dL, dphi = (L2 - L0) / (2 * step), (p2 - p0) / (2 * step)
-    ddL = (L2 - 2 * L1 + L0) / step**2
-    ddphi = (p2 - 2 * p1 + p0) / step**2
-    Lt = (L1, dL * alpha_rate, ddL * alpha_rate**2 + dL * alpha_acceleration)
-    pt = (p1, dphi * alpha_rate, ddphi * alpha_rate**2 + dphi * alpha_acceleration)
-    return Lt, pt
+    if com_offset is None:
+        d = params.com_hip_distance
+        ox, oy = d * math.sin(pitch), d * math.cos(pitch)
+    else:
+        ox, oy = float(com_offset[0]), float(com_offset[1])
+    l0, a = float(rest_length), float(alpha)
+    sa, ca = math.sin(a), math.cos(a)
+    fx = lever * (ox + l0 * ca)
+    fy = oy - l0 * sa + foot_radius
+    dfx, dfy = -lever * l0 * sa, -l0 * ca
+    ddfx, ddfy = -lever * l0 * ca, l0 * sa
+    L = math.hypot(fx, fy)
+    dL = (fx * dfx + fy * dfy) / L
+    ddL = (dfx * dfx + dfy * dfy + fx * ddfx + fy * ddfy - dL * dL) / L
+    L2 = L * L
+    dg = (fy * dfx - fx * dfy) / L2
+    ddg = (fy * ddfx - fx * ddfy) / L2 - 2.0 * dg * dL / L
+    phi = (math.atan2(fx, fy) - pitch) % (2.0 * math.pi)  # as virtual_leg_targets
+    ad, add = float(alpha_rate), float(alpha_acceleration)
+    return (L, dL * ad, ddL * ad * ad + dL * add), (phi, dg * ad, ddg * ad * ad + dg * add)
 
 
 def segment_trajectory(L, Ld, Ldd, phi, phid, phidd, segment_length: float = 0.5):
@@ -181,21 +197,6 @@ class CubicTrajectory:
         self.b = (3.0 * (p1 - p0) - (2.0 * v0 + v1) * T) / T**2
         self.a = (2.0 * (p0 - p1) + (v0 + v1) * T) / T**3
         self.p1, self.v1 = p1, v1
-        self._lists = None
-
-    def floats(self, time: float):
-        """:meth:`__call__` for a cubic of 2 entries, in floats (the same arithmetic):
-        ((p_0, p_1), (v_0, v_1), (a_0, a_1))."""
-        if self._lists is None:
-            self._lists = tuple(x.tolist() for x in (self.a, self.b, self.c, self.d, self.p1, self.v1))
-        (a0, a1), (b0, b1), (c0, c1), (d0, d1), p1, v1 = self._lists
-        t = float(time) - self.start
-        if t >= self.duration:
-            return tuple(p1), tuple(v1), (0.0, 0.0)
-        t = max(t, 0.0)
-        return ((((a0 * t + b0) * t + c0) * t + d0, ((a1 * t + b1) * t + c1) * t + d1),
-                ((3.0 * a0 * t + 2.0 * b0) * t + c0, (3.0 * a1 * t + 2.0 * b1) * t + c1),
-                (6.0 * a0 * t + 2.0 * b0, 6.0 * a1 * t + 2.0 * b1))
 
     def __call__(self, time: float):
         """(position, velocity, acceleration) at absolute ``time`` (s)."""
@@ -247,7 +248,6 @@ class SwingPD:
         self.reference = np.zeros((2, 4))  # ideal sources: the reference model's angle and rate
         self.a = np.array([p.sea.friction_coulomb[n] for n in SEA_ACTUATOR_NAMES])
         self.b = np.array([p.sea.friction_offset[n] for n in SEA_ACTUATOR_NAMES])
-        self._a_list, self._b_list = self.a.tolist(), self.b.tolist()
         self.notches = [Notch(p.filters.notch_hz, p.timing.control_dt, p.filters.notch_zeta) for _ in range(4)]
         self.was_active = [False] * 4
         self.torque_limit = float(torque_limit if torque_limit is not None else p.distribution.torque_limit)
@@ -255,7 +255,7 @@ class SwingPD:
         nt = self.notches[0]
         self._core = None if cls is None else cls(
             ideal=self.ideal, kp=self.kp, kd=self.kd, feedforward_inertia=self.feedforward_inertia,
-            friction_a=self._a_list, friction_b=self._b_list, torque_limit=self.torque_limit,
+            friction_a=self.a.tolist(), friction_b=self.b.tolist(), torque_limit=self.torque_limit,
             notch=(*nt.b, nt.a[1], nt.a[2]), ref_kp=self.sw.kp, ref_kd=self.sw.kd,
             ref_inertia=self.sw.reflected_inertia, dt=p.timing.control_dt)
 
@@ -273,26 +273,10 @@ class SwingPD:
 
     def raw(self, target, target_rate, target_acceleration, angle, rate):
         """The PD law before the notch (N m)."""
-        sw = self.sw
         td = np.asarray(target_rate, dtype=float)
         friction = 0.0 if self.ideal else self.a * np.sign(td) + self.b  # no gearbox without a rotor
         return (self.kp * (np.asarray(target, dtype=float) - angle) + self.kd * (td - rate)
                 + self.feedforward_inertia * np.asarray(target_acceleration, dtype=float) + friction)
-
-    def _raw_floats(self, target, target_rate, target_acceleration, angle, rate) -> list:
-        """:meth:`raw` for four SEAs, in floats (the same arithmetic)."""
-        t, td, tdd, a, r = (four(x, n).tolist() for x, n in (
-            (target, "target"), (target_rate, "target_rate"), (target_acceleration, "target_acceleration"),
-            (angle, "angle"), (rate, "rate")))
-        kp, kd, ff = self.kp, self.kd, self.feedforward_inertia
-        if self.ideal:
-            return [kp * (ti - ai) + kd * (tdi - ri) + ff * tddi + 0.0
-                    for ti, tdi, tddi, ai, ri in zip(t, td, tdd, a, r)]
-        out = []
-        for ti, tdi, tddi, ai, ri, fa, fb in zip(t, td, tdd, a, r, self._a_list, self._b_list):
-            sign = 1.0 if tdi > 0.0 else (-1.0 if tdi < 0.0 else (0.0 if tdi == 0.0 else tdi))  # np.sign
-            out.append(kp * (ti - ai) + kd * (tdi - ri) + ff * tddi + (fa * sign + fb))
-        return out
 
     def step(self, target, target_rate, target_acceleration, angle, rate, active=None) -> np.ndarray:
         """Motor torque commands (N m, 4) for the targets (rad, rad/s, rad/s^2), the measured
@@ -323,7 +307,9 @@ class SwingPD:
             target, target_rate, target_acceleration = self._reference(
                 np.asarray(target, dtype=float), np.asarray(target_rate, dtype=float),
                 np.asarray(target_acceleration, dtype=float), angle, rate, active)
-        u = self._raw_floats(target, target_rate, target_acceleration, angle, rate)
+        u = self.raw(four(target, "target"), four(target_rate, "target_rate"),
+                     four(target_acceleration, "target_acceleration"), four(angle, "angle"),
+                     four(rate, "rate")).tolist()
         out = [0.0, 0.0, 0.0, 0.0]
         lim = self.torque_limit
         act = [True] * 4 if active is None else [bool(a) for a in four(active, "active")]

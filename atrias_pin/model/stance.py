@@ -176,24 +176,18 @@ STANCE_BACKENDS = ("auto", "compiled", "python")
 #: Environment variable with the default backend of the controller's compiled kernels
 #: (``StanceKernel(backend=None)`` and the state estimator's kinematics): one of STANCE_BACKENDS.
 STANCE_BACKEND_ENV = "ATRIAS_CONTROL_BACKEND"
-_STANCE_LAYOUT = (("M", (5, 5)), ("h", (5,)), ("J", (2, 5)), ("Jdot_v", (2,)), ("S", (5, 2)), ("y", (5,)),
-                  ("ydot", (5,)), ("T", (5, 5)), ("Tdot_v", (5,)), ("M_p", (5, 5)), ("h_p", (5,)),
-                  ("S_p", (5, 2)), ("J_p", (2, 5)), ("Jdot_p_v", (2,)))
 
 
 class StanceKernel:
-    """:func:`stance_terms` for one ``side`` with its constants precomputed, for a control loop.
+    """:func:`stance_terms` for one ``side`` in a control loop: the compiled port (the core's
+    ``StanceCore``, the reduction's constants built once, its own Pinocchio data; the same terms as
+    :func:`stance_terms` to ~1e-14, 17 us a call) or :func:`stance_terms` itself (the reference,
+    ~0.2 ms a call). :meth:`terms` takes a full ``q`` and ``v`` (float64 arrays of nv, not checked
+    on the compiled path) and returns the :class:`StanceTerms`.
 
-    The same Pinocchio calls and the same arithmetic as :func:`stance_terms` (which stays the
-    reference), without the argument checks and with the reduction's index arrays, the foot frame,
-    the counterweight's force and the torque selection ``S_p`` built once; it runs on its own
-    Pinocchio data. :meth:`terms` takes a full ``q`` and ``v`` (float64 arrays of nv, not checked)
-    and returns the :class:`StanceTerms`.
-
-    ``backend``: ``"python"`` (:meth:`terms_python`, the reference), ``"compiled"`` (the C++ port
-    in the compiled core, ``atrias_pin.sim._plant_core.StanceCore``: the same terms to ~1e-14,
-    17 us a call against the Python kernel's 96, docs/performance.md) or ``"auto"`` (compiled when the core is built, else Python);
-    None: ``$ATRIAS_CONTROL_BACKEND`` or ``auto``. ``self.backend`` is the one in use.
+    ``backend``: ``"python"`` (:func:`stance_terms`), ``"compiled"`` or ``"auto"`` (compiled when
+    the core is built, else Python); None: ``$ATRIAS_CONTROL_BACKEND`` or ``auto``.
+    ``self.backend`` is the one in use.
     """
 
     def __init__(self, robot, side: str, backend: str | None = None):
@@ -202,116 +196,45 @@ class StanceKernel:
         requested = control_backend(backend)
         self.side = side
         self.model = model = robot.model
-        self.data = model.createData()
         self.joints = joints = stance_joints(side)
         self.A = reduction_matrix(robot, side)
-        self.AT = self.A.T
         self.p_index = np.array([robot.v_index[n] for n in joints])
-        self.S_p = self.AT[:, [robot.v_index[f"{side}_thigh_front"], robot.v_index[f"{side}_thigh_back"]]]
         self.fid = robot.frame_id[f"{side}_foot"]
         self.root = robot_root_joint(robot)
         self.R = float(robot.travel_radius)
         self.ls = float(robot.params.geometry.segment_length)
         self.i_front, self.i_back = robot.q_index[joints[3]], robot.q_index[joints[4]]
         self.i_pitch = robot.q_index["torso_pitch"]
-        self.zero_a = np.zeros(model.nv)
-        self._lower = np.tril_indices(model.nv, -1)
         # counterweight_force: jac^T (0, 0, -m g) = -m g (the z row of the frame's Jacobian)
         self.cw = robot.counterweight_mode == "force" and robot.counterweight_mass != 0.0
         self.cw_fid = robot.counterweight_frame
         self.cw_weight = -robot.counterweight_mass * robot.gravity
-        self.cw_zero = np.zeros(model.nv)
+        self.robot = robot
         self._core = None
         if requested != "python":
             self._core = _compiled_stance_core(self, robot, side)
             if self._core is None and requested == "compiled":
-                from ..sim.compiled import CompiledCoreUnavailable, unavailable_reason
+                from ..compiled_core import CompiledCoreUnavailable, unavailable_reason
 
                 raise CompiledCoreUnavailable(
                     f"backend = 'compiled': the compiled core has no StanceCore "
                     f"({unavailable_reason() or 'built before it had one: reinstall atrias-pin'})")
         self.backend = "compiled" if self._core is not None else "python"
+        if self._core is not None:  # the named fields of the core's output
+            self._layout, self._out_size = tuple(self._core.layout), self._core.out_size
 
     def terms(self, q, v) -> StanceTerms:
         """The :class:`StanceTerms` at full ``q`` and ``v`` (float64 arrays of nv, not checked)."""
         core = self._core
         if core is None:
-            return self.terms_python(q, v)
-        out = np.empty(144)
+            return stance_terms(self.robot, q, v, self.side)
+        out = np.empty(self._out_size)
         core.compute(q, v, out)
         t = _new_terms()
         d = t.__dict__
-        o = 0
-        for name, shape in _STANCE_LAYOUT:
-            n = shape[0] * shape[1] if len(shape) == 2 else shape[0]
-            d[name] = out[o:o + n].reshape(shape)
-            o += n
+        for name, offset, shape in self._layout:  # the core's named layout of out
+            d[name] = out[offset:offset + math.prod(shape)].reshape(shape)
         d["side"], d["p_joints"] = self.side, self.joints
-        return t
-
-    def terms_python(self, q, v) -> StanceTerms:
-        """:meth:`terms` in Python (the reference of the compiled port)."""
-        model, data, A, AT = self.model, self.data, self.A, self.AT
-        pdot = v[self.p_index]
-        v_red = A @ pdot
-        ls, R = self.ls, self.R
-
-        m_full = pin.crba(model, data, q).copy()
-        lo = self._lower
-        m_full[lo] = m_full.T[lo]  # = np.triu(m) + np.triu(m, 1).T
-        M_p = AT @ m_full @ A
-        nle = pin.nonLinearEffects(model, data, q, v_red)
-        if self.cw:
-            nle -= pin.computeFrameJacobian(model, data, q, self.cw_fid, LWA)[2] * self.cw_weight
-        h_p = -AT @ nle
-        S_p = self.S_p
-
-        # foot: sagittal Jacobian and drift (zero joint acceleration)
-        fid = self.fid
-        pin.forwardKinematics(model, data, q, v_red, self.zero_a)
-        pin.updateFramePlacement(model, data, fid)
-        foot = data.oMf[fid].translation.tolist()
-        foot_v = pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()
-        foot_a = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear.tolist()
-        pin.computeJointJacobians(model, data, q)
-        J_p = _sagittal_jacobian(R, foot, pin.getFrameJacobian(model, data, fid, LWA), A)
-        Jdot_p_v = np.array(_sagittal_acceleration(R, foot, foot_v, foot_a))
-
-        # robot COM (torso subtree), world-aligned
-        root = self.root
-        pin.centerOfMass(model, data, q, v_red, self.zero_a, True)
-        oMr = data.oMi[root]
-        rot = oMr.rotation
-        com = oMr.act(data.com[root]).tolist()
-        vcom = (rot @ data.vcom[root]).tolist()
-        acom = (rot @ data.acom[root]).tolist()
-        J_com = _sagittal_jacobian(R, com, pin.jacobianSubtreeCenterOfMass(model, data, q, root), A)
-        cax, caz = _sagittal_acceleration(R, com, vcom, acom)
-
-        tf, tb, theta = float(q[self.i_front]), float(q[self.i_back]), float(q[self.i_pitch])
-        _, _, _, dtf, dtb = pdot.tolist()
-        rho, rho_dot = tb - tf, dtb - dtf
-        c_half = math.cos(rho / 2.0)
-        L = 2.0 * ls * c_half
-        gamma = theta + 0.5 * (tf + tb)
-        s_half = math.sin(rho / 2.0)
-        dL = ls * s_half
-        T, Tdot_v = _coordinate_map(J_com, ls, c_half, s_half, rho_dot, cax, caz)
-        y = np.array([R * np.arctan2(com[0], -com[1]), com[2], L, gamma, theta])
-        ydot = T @ pdot
-
-        T_inv = _inverse_T(J_com, dL)
-        T_invT = T_inv.T
-        M = T_invT @ M_p @ T_inv
-        M = 0.5 * (M + M.T)
-        h = T_invT @ (h_p + M_p @ (T_inv @ Tdot_v))
-        S = T_invT @ S_p
-        J = J_p @ T_inv
-        Jdot_v = Jdot_p_v - J @ Tdot_v
-        t = _new_terms()
-        t.__dict__.update(side=self.side, M=M, h=h, J=J, Jdot_v=Jdot_v, S=S, y=y, ydot=ydot, T=T,
-                          Tdot_v=Tdot_v, M_p=M_p, h_p=h_p, S_p=S_p, J_p=J_p, Jdot_p_v=Jdot_p_v,
-                          p_joints=self.joints)
         return t
 
 
@@ -330,9 +253,9 @@ def control_backend(backend: str | None) -> str:
 def _compiled_stance_core(kernel: StanceKernel, robot, side: str):
     """The compiled core's StanceCore for ``kernel``, or None without the core (or one built
     before it had a StanceCore)."""
-    from ..sim import compiled
+    from .. import compiled_core
 
-    module = compiled._load()
+    module = compiled_core.load()
     if module is None or not hasattr(module, "StanceCore"):
         return None
     v_index = robot.v_index
@@ -346,51 +269,6 @@ def _compiled_stance_core(kernel: StanceKernel, robot, side: str):
 def _new_terms() -> StanceTerms:
     """An empty :class:`StanceTerms` to fill (the frozen dataclass's __init__ costs microseconds)."""
     return object.__new__(StanceTerms)
-
-
-def _sagittal_jacobian(R: float, p, jac, A) -> np.ndarray:
-    """``sagittal_jacobian(robot, p, jac[:3]) @ A`` (2 x 5) for the world point ``p`` (a list)."""
-    px, py = p[0], p[1]
-    r2 = px * px + py * py
-    out = np.empty((2, A.shape[1]))
-    ja = jac[:3] @ A
-    out[0] = (R * (-py / r2)) * ja[0] + (R * (px / r2)) * ja[1]
-    out[1] = ja[2]
-    return out
-
-
-def _sagittal_acceleration(R: float, p, dp, ddp) -> tuple[float, float]:
-    """The sagittal acceleration (x, z) of a world point (lists of 3) with velocity ``dp`` and
-    acceleration ``ddp``: :func:`_sagittal_point`'s, in floats."""
-    px, py = p[0], p[1]
-    r2 = px * px + py * py
-    gx, gy = -py / r2, px / r2
-    r4 = r2 * r2
-    hxx = 2.0 * px * py / r4
-    hyy = -2.0 * px * py / r4
-    hxy = (py * py - px * px) / r4
-    vx, vy = dp[0], dp[1]
-    quad = (vx * hxx + vy * hxy) * vx + (vx * hxy + vy * hyy) * vy
-    return R * (gx * ddp[0] + gy * ddp[1] + quad), ddp[2]
-
-
-def _inverse_T(J_com, dL: float) -> np.ndarray:
-    """Inverse of the stance change of coordinates T = [[P, Q], [0, D]] (P, Q: the COM rows; D the
-    rows of L, gamma, theta) in closed form: [[P^-1, -P^-1 Q D^-1], [0, D^-1]] with
-    D^-1 = [[0, 0, 1], [k, 1, -1], [-k, 1, -1]], k = 1 / (2 dL)."""
-    (p00, p01, q00, q01, q02), (p10, p11, q10, q11, q12) = J_com.tolist()
-    det = p00 * p11 - p01 * p10
-    i00, i01, i10, i11 = p11 / det, -p01 / det, -p10 / det, p00 / det
-    k = 0.5 / dL
-    # W = Q D^-1
-    w00, w01, w02 = (q01 - q02) * k, q01 + q02, q00 - q01 - q02
-    w10, w11, w12 = (q11 - q12) * k, q11 + q12, q10 - q11 - q12
-    return np.array([
-        [i00, i01, -(i00 * w00 + i01 * w10), -(i00 * w01 + i01 * w11), -(i00 * w02 + i01 * w12)],
-        [i10, i11, -(i10 * w00 + i11 * w10), -(i10 * w01 + i11 * w11), -(i10 * w02 + i11 * w12)],
-        [0.0, 0.0, 0.0, 0.0, 1.0],
-        [0.0, 0.0, k, 1.0, -1.0],
-        [0.0, 0.0, -k, 1.0, -1.0]])
 
 
 @dataclass(frozen=True)

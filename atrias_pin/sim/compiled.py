@@ -1,7 +1,7 @@
 """The compiled plant core: the whole plant step of :class:`atrias_pin.sim.plant.Plant` in C++.
 
 ``Plant(..., backend="compiled")`` (the default when the core is built) hands its steps to
-``atrias_pin.sim._plant_core``, a C++ port of :meth:`Plant.step_python` (kinematics and dynamics
+``atrias_pin._plant_core`` (loaded by :mod:`atrias_pin.compiled_core`), a C++ port of :meth:`Plant.step_python` (kinematics and dynamics
 through Pinocchio's C++ API, ground contact with stick/slip, hard stops, the series-elastic
 actuators with their motor electrics and gearbox friction, both integrators, the closure map),
 built by scikit-build-core at ``pip install`` against the ``libpinocchio`` wheel (sources:
@@ -40,7 +40,8 @@ import warnings
 
 import numpy as np
 
-from ..errors import AtriasRuntimeError
+from .. import compiled_core
+from ..compiled_core import INSTALL_HINT, CompiledCoreUnavailable, available, unavailable_reason
 from ..interface import ACTUATORS
 from ..model.urdf import SIDES
 from .ground import NONE, SLIP, STICK, ContactForce
@@ -57,46 +58,12 @@ _MODE_CODE = {NONE: 0, STICK: 1, SLIP: 2}
 _MODE_NAME = (NONE, STICK, SLIP)
 _FOOT = 29  # numbers per foot in a step report (see _LastStep)
 _SEA_STATE = ("current", "voltage", "current_command", "motor_torque")  # SeaActuators' state
-_module = None
-_import_error: str | None = None
 _warned = False
-
-INSTALL_HINT = ("install a C++17 compiler (Debian/Ubuntu: apt-get install g++) and reinstall "
-                "atrias-pin (pip install -e .), which builds the core")
-
-
-class CompiledCoreUnavailable(AtriasRuntimeError):
-    """``backend="compiled"`` was asked for but the core is not built or cannot run this plant."""
 
 
 def _load():
-    global _module, _import_error
-    if _module is None and _import_error is None:
-        try:
-            import pinocchio  # loads libpinocchio_default.so and Boost from the pin wheels first
-
-            from . import _plant_core
-        except ImportError as exc:
-            _import_error = f"{type(exc).__name__}: {exc}"
-        else:
-            built = getattr(_plant_core, "PINOCCHIO_BUILT_AGAINST", "?")
-            if built != pinocchio.__version__:
-                _import_error = (f"the core was built against Pinocchio {built} but Pinocchio "
-                                 f"{pinocchio.__version__} is installed; reinstall atrias-pin")
-            else:
-                _module = _plant_core
-    return _module
-
-
-def available() -> bool:
-    """True when the compiled core is built and importable."""
-    return _load() is not None
-
-
-def unavailable_reason() -> str | None:
-    """Why the compiled core cannot be imported (None when it can)."""
-    _load()
-    return _import_error
+    """The compiled core's module, or None (:func:`atrias_pin.compiled_core.load`)."""
+    return compiled_core.load()
 
 
 def unsupported_reason(plant) -> str | None:

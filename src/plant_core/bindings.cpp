@@ -1,6 +1,8 @@
-// nanobind module atrias_pin.sim._plant_core: the compiled plant core (see plant_core.hpp) and its
-// force laws, for atrias_pin/sim/compiled.py (which is the only intended user: the arguments are
-// checked there, not here).
+// nanobind module atrias_pin._plant_core (loaded by atrias_pin/compiled_core.py): the compiled plant
+// core (see plant_core.hpp) and its force laws, for atrias_pin/sim/compiled.py, and the controller's
+// kernels and whole tick, for atrias_pin/control and atrias_pin/model/stance.py (the arguments are
+// checked there, not here). Flat outputs are described by their kernels' ``layout`` (named fields,
+// layout.hpp), which the Python side reads by name.
 #include "control_core.hpp"
 #include "estimator_core.hpp"
 #include "plant_core.hpp"
@@ -15,6 +17,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
+#include <nanobind/stl/pair.h>
 
 #include <optional>
 
@@ -34,6 +37,35 @@ namespace
   {
     if (!ok)
       throw nb::value_error(what);
+  }
+
+  // a kernel's layout for Python: [(name, offset, shape)], shape () for a scalar
+  template<size_t N>
+  nb::list layout_of(const Field (&fields)[N], int base = 0)
+  {
+    nb::list out;
+    for (const Field & f : fields)
+    {
+      nb::tuple shape = f.cols > 0 ? nb::make_tuple(f.rows, f.cols)
+                                   : (f.rows == 1 ? nb::make_tuple() : nb::make_tuple(f.rows));
+      out.append(nb::make_tuple(f.name, base + f.offset, shape));
+    }
+    return out;
+  }
+
+  // one output as a dict by name (scalars as floats, vectors as lists)
+  template<size_t N>
+  nb::dict dict_of(const Field (&fields)[N], const double * data)
+  {
+    nb::dict d;
+    for (const Field & f : fields)
+    {
+      if (f.size() == 1 && f.cols == 0)
+        d[f.name] = data[f.offset];
+      else
+        d[f.name] = std::vector<double>(data + f.offset, data + f.offset + f.size());
+    }
+    return d;
   }
 
   template<class Array>
@@ -89,9 +121,8 @@ namespace
     NUM(ls); NUM(foot_radius);
     c.policy_p = nb::cast<std::vector<double>>(field(d, "policy_p"));
     c.policy_dp = nb::cast<std::vector<double>>(field(d, "policy_dp"));
+    c.policy_ddp = nb::cast<std::vector<double>>(field(d, "policy_ddp"));
     NUM(switch_time); NUM(final_angle);
-    c.atan2_loop = nb::cast<std::uintptr_t>(field(d, "atan2_loop"));
-    c.atan2_data = nb::cast<std::uintptr_t>(field(d, "atan2_data"));
 #undef NUM
 #undef INT
 #undef BOOL
@@ -316,6 +347,9 @@ NB_MODULE(_plant_core, m)
       "model_text"_a, "A"_a, "p_index"_a, "s_cols"_a, "foot_frame"_a, "root_joint"_a, "cw"_a,
       "cw_frame"_a, "cw_weight"_a, "R"_a, "ls"_a, "i_front"_a, "i_back"_a, "i_pitch"_a)
     .def_prop_ro("nv", &StanceCore::nv)
+    .def_prop_ro_static("out_size", [](nb::handle) { return STANCE_OUT; })
+    .def_prop_ro_static("layout", [](nb::handle) { return layout_of(STANCE_FIELDS); },
+                        "[(name, offset, shape)] of compute's out: StanceTerms' arrays, row-major")
     .def(
       "compute",
       [](StanceCore & c, Vec1 q, Vec1 v, Vec1 out) {
@@ -325,8 +359,7 @@ NB_MODULE(_plant_core, m)
         c.compute(q.data(), v.data(), out.data());
       },
       "q"_a, "v"_a, "out"_a,
-      "StanceKernel.terms into out: M (25), h (5), J (10), Jdot_v (2), S (10), y (5), ydot (5), T "
-      "(25), Tdot_v (5), M_p (25), h_p (5), S_p (10), J_p (10), Jdot_p_v (2), row-major.");
+      "StanceKernel.terms into out (out_size numbers, named in layout).");
 
   nb::class_<EstimatorCore>(m, "EstimatorCore")
     .def(nb::init<const std::string &, int, int, int>(), "model_text"_a, "root_joint"_a, "left_foot"_a,
@@ -372,6 +405,9 @@ NB_MODULE(_plant_core, m)
       "SeaTorqueLoop's law for the four SEAs; rate and notch: (b0, b1, b2, a1, a2) of the torque-rate "
       "low-pass and of the notch.")
     .def_prop_ro("started", &SeaLoopCore::started)
+    .def_prop_ro_static("out_size", [](nb::handle) { return SEA_LOOP_OUT; })
+    .def_prop_ro_static("layout", [](nb::handle) { return layout_of(SEA_LOOP_FIELDS); },
+                        "[(name, offset, shape)] of step's out: SeaTorqueLoop.last's arrays")
     .def(
       "reset",
       [](SeaLoopCore & c, Vec1 desired, Vec1 measured) {
@@ -497,27 +533,30 @@ NB_MODULE(_plant_core, m)
       },
       "positions"_a, "torques"_a.none(), "out"_a.noconvert(),
       "StateEstimator.update's first part into out (see finish).")
+    .def_prop_ro(
+      "layout",
+      [](StateEstimatorCore & c) {
+        nb::list out;
+        for (const NamedField & f : estimate_layout(c.nq()))
+          out.append(nb::make_tuple(f.name, f.offset, f.size));
+        return out;
+      },
+      "[(name, offset, size)] of out: the Estimate's arrays and numbers, then 'left.<name>' and "
+      "'right.<name>' of its LegEstimates")
     .def(
       "finish",
-      [](StateEstimatorCore & c, Vec1 out, double norm_com, double norm_left, double norm_right) {
-        const double norms[3] = {norm_com, norm_left, norm_right};
+      [](StateEstimatorCore & c, Vec1 out) {
         try
         {
-          c.finish(data_of(out, c.out_size(), "out"), norms);
+          c.finish(data_of(out, c.out_size(), "out"));
         }
         catch (const std::logic_error & e)
         {
           throw nb::value_error(e.what());
         }
       },
-      "out"_a.noconvert(), "norm_com"_a, "norm_left"_a, "norm_right"_a,
-      "The tick's second part on out, after reset or update: out holds velocities (13), q (nq), v "
-      "(nq), spring torques (4), torso pitch and rate, com, com velocity, its average (2 each), then "
-      "per side (left, right) 27: theta_front, theta_back, leg_length, leg_angle, leg_angle_global, "
-      "splay, leg_length_rate, leg_angle_rate, spring_torque_front, spring_torque_back, leg_force, "
-      "hip_torque, lever, grf, grf_filtered, grf_statics, foot, foot_velocity, foot_contact, "
-      "com_offset (2 each), then x (3) and -y (3) of the COM and feet and their angles atan2(x, -y) "
-      "(3, which the caller may replace before finish); norms: hypot(x, y) of the three.");
+      "out"_a.noconvert(),
+      "The tick's second part on out, after reset or update; out's fields are named in layout.");
 
 
   nb::class_<RunningControllerCore>(m, "RunningControllerCore")
@@ -539,7 +578,32 @@ NB_MODULE(_plant_core, m)
       "The running controller's whole tick (RunningController.step's port) on the compiled kernels "
       "given (kept alive; their state is the controller's)")
     .def_prop_ro_static("out_size", [](nb::handle) { return RUN_OUT; })
+    .def_prop_ro_static(
+      "signal_names",
+      [](nb::handle) {
+        nb::list names;
+        for (const char * n : RUN_SIGNAL_NAMES)
+          names.append(n);
+        return names;
+      },
+      "the names of the signals after the 6 commands of step's out")
     .def_prop_ro("started", &RunningControllerCore::started)
+    .def(
+      "set_policy",
+      [](RunningControllerCore & c, nb::dict d) {
+        try
+        {
+          c.set_policy(nb::cast<std::vector<double>>(field(d, "policy_p")),
+                       nb::cast<std::vector<double>>(field(d, "policy_dp")),
+                       nb::cast<std::vector<double>>(field(d, "policy_ddp")), fnum(d, "switch_time"),
+                       fnum(d, "final_angle"));
+        }
+        catch (const std::invalid_argument & e)
+        {
+          throw nb::value_error(e.what());
+        }
+      },
+      "policy"_a, "a new polynomial policy (policy_p, policy_dp, policy_ddp, switch_time, final_angle)")
     .def(
       "reset",
       [](RunningControllerCore & c, double t, Vec1 pos) {
@@ -562,27 +626,41 @@ NB_MODULE(_plant_core, m)
         }
       },
       "time"_a, "positions"_a.noconvert(), "out"_a.noconvert(),
-      "One tick: out = the 6 commands (ACTUATORS order), then the 34 signals")
+      "One tick: out = the 6 commands (ACTUATORS order), then the signals (signal_names)")
     .def("estimate", [](RunningControllerCore & c) { return c.estimate(); },
          "The estimator's last output (StateEstimatorCore's layout)")
-    .def("state", &RunningControllerCore::state,
-         "primary, stage, apex_time, energy_offset, target_energy, energy, takeoff_time, energy apex_time, "
-         "takeoff vx, vy, takeoff height, start_time, accelerate_from, strides_at_speed, "
-         "last_stance_duration, stance ticks, saturated ticks, rebounds")
+    .def(
+      "state",
+      [](RunningControllerCore & c) {
+        const std::vector<double> v = c.state();
+        nb::dict d;
+        for (int k = 0; k < RUN_STATE; ++k)
+          d[RUN_STATE_NAMES[k]] = v[k];
+        return d;
+      },
+      "the tick's state by name (primary, stage, apex_time, energy_offset, target_energy, energy, ...)")
     .def("last_stance",
-         [](RunningControllerCore & c) -> std::optional<std::vector<double>> {
+         [](RunningControllerCore & c) -> nb::object {
            const double * s = c.last_stance();
            if (s == nullptr)
-             return std::nullopt;
-           return std::vector<double>(s, s + RUN_STANCE);
-         })
+             return nb::none();
+           return dict_of(RUN_STANCE_FIELDS, s);
+         },
+         "the last stance tick's StanceOutput fields by name (None before the first)")
     .def("contact",
          [](RunningControllerCore & c, int side) {
            need(side == 0 || side == 1, "side: 0 (left) or 1 (right)");
            const ContactMachine & m = c.contact(side);
-           return std::make_tuple(m.phase, m.entered, m.event, m.last_touchdown, m.last_takeoff);
+           nb::dict d;
+           d["phase"] = m.phase;
+           d["entered"] = m.entered;
+           d["event"] = m.event;
+           d["last_touchdown"] = m.last_touchdown;
+           d["last_takeoff"] = m.last_takeoff;
+           return d;
          },
-         "side"_a, "(phase code, entered, this tick's event code or -1 (6: scuff), last touchdown, last takeoff)")
+         "side"_a, "{phase code, entered, event: this tick's event code or -1 (6: scuff), last_touchdown, "
+         "last_takeoff}")
     .def_prop_ro("primary", &RunningControllerCore::primary, "the primary side (0 left, 1 right)")
     .def(
       "phase",
@@ -591,7 +669,6 @@ NB_MODULE(_plant_core, m)
         return c.contact(side).phase;
       },
       "side"_a, "the side's contact phase code (flight 0 ... takeoff 5)")
-    .def_static("python_hypot", &python_hypot, "x"_a, "y"_a, "math.hypot's algorithm (the port's)")
     .def("events",
          [](RunningControllerCore & c) {
            return std::make_tuple(c.contact(0).event, c.contact(1).event);

@@ -69,22 +69,26 @@ namespace atrias_core
     return r;
   }
 
+  const Field SEA_LOOP_FIELDS[6] = {{"command", SEA_COMMAND, 4, 0},      {"kp", SEA_KP, 4, 0},
+                                    {"kd", SEA_KD, 4, 0},                {"rate_measured", SEA_RATE_M, 4, 0},
+                                    {"rate_desired", SEA_RATE_D, 4, 0}, {"load_acceleration", SEA_LOAD_ACC, 4, 0}};
+
   void SeaLoopCore::step(const double * desired, const double * measured, const double * motor_velocity,
                          const double * load_acceleration, const double * desired_rate, double * out)
   {
     if (!started_)
       reset(desired, measured);
-    double * command = out;
-    double * kp = out + 4;
-    double * kd = out + 8;
-    double * rate_m = out + 12;
-    double * rate_d = out + 16;
-    double * load_acc = out + 20;
+    double * command = out + SEA_COMMAND;
+    double * kp = out + SEA_KP;
+    double * kd = out + SEA_KD;
+    double * rate_m = out + SEA_RATE_M;
+    double * rate_d = out + SEA_RATE_D;
+    double * load_acc = out + SEA_LOAD_ACC;
     const double inv = 1.0 / c_.dt;
     const Biquad & lp = c_.rate;
     for (int i = 0; i < N_SEA; ++i)
     {
-      // LowPass.step_list on the backward differences
+      // the LowPass on the backward differences
       const double xm = (measured[i] - m_prev_[i]) * inv;
       rate_m[i] = lp.step(xm, rm_x1_[i], rm_x2_[i], rm_y1_[i], rm_y2_[i]);
       if (desired_rate == nullptr)
@@ -188,7 +192,7 @@ namespace atrias_core
     const double lim = c_.torque_limit;
     for (int i = 0; i < N_SEA; ++i)
     {
-      // SwingPD._raw_floats
+      // SwingPD.raw
       double u = c_.kp * (t[i] - angle[i]) + c_.kd * (td[i] - rate[i]) + c_.feedforward_inertia * tdd[i];
       if (c_.ideal)
         u = u + 0.0;

@@ -5,6 +5,8 @@
 // tests/test_control_sea.py and tests/test_control_swing.py). No Pinocchio, no Eigen here.
 #pragma once
 
+#include "layout.hpp"
+
 #include <array>
 #include <vector>
 
@@ -12,9 +14,11 @@ namespace atrias_core
 {
   //: The four SEAs (SEA order: left_front, left_back, right_front, right_back).
   constexpr int N_SEA = 4;
-  //: Number of doubles SeaLoopCore::step writes: command, kp, kd, rate_measured, rate_desired,
-  //: load_acceleration (4 each).
+  //: Number of doubles SeaLoopCore::step writes, named in SEA_LOOP_FIELDS (SeaTorqueLoop.last: 4
+  //: each).
   constexpr int SEA_LOOP_OUT = 24;
+  enum SeaLoopOffset { SEA_COMMAND = 0, SEA_KP = 4, SEA_KD = 8, SEA_RATE_M = 12, SEA_RATE_D = 16, SEA_LOAD_ACC = 20 };
+  extern const Field SEA_LOOP_FIELDS[6];
 
   // The coefficients of a two-pole section: b0, b1, b2, a1, a2 (a0 = 1), as the Python filters
   // hold them (LowPass._coef; Notch.b and Notch.a[1:]).

@@ -61,7 +61,7 @@ namespace atrias_core
 
   int StateEstimatorCore::out_size() const
   {
-    return N_ENC + 2 * nq_ + N_SEA + 2 + 6 + 2 * EST_LEG + EST_AUX;
+    return N_ENC + 2 * nq_ + N_SEA + E_LEGS + 2 * EST_LEG + EST_AUX;
   }
 
   void StateEstimatorCore::reset(const double * pos, const double * vel, const double * torques, double * out)
@@ -92,26 +92,26 @@ namespace atrias_core
     pending_ = PENDING_UPDATE;
   }
 
-  void StateEstimatorCore::finish(double * out, const double * norms)
+  void StateEstimatorCore::finish(double * out)
   {
     if (pending_ == PENDING_NONE)
       throw std::logic_error("StateEstimatorCore: finish without a reset or update before it");
     const bool resetting = pending_ == PENDING_RESET;
     pending_ = PENDING_NONE;
-    derive(out, norms);
+    derive(out);
     const int base = N_ENC + 2 * nq_;
-    double * com_velocity = out + base + N_SEA + 4;
-    double * average = com_velocity + 2;
+    double * com_velocity = out + base + N_SEA + E_COM_VELOCITY;
+    double * average = out + base + N_SEA + E_COM_VELOCITY_AVERAGE;
     if (resetting)
     {
       for (int s = 0; s < 2; ++s)
       {
-        double * leg = out + base + N_SEA + 8 + EST_LEG * s;
+        double * leg = out + base + N_SEA + E_LEGS + EST_LEG * s;
         for (int k = 0; k < 2; ++k)
         {
-          const double g = leg[13 + k];
+          const double g = leg[L_GRF + k];
           gx1_[s][k] = gx2_[s][k] = gy1_[s][k] = gy2_[s][k] = g;
-          leg[15 + k] = g; // grf_filtered = grf
+          leg[L_GRF_FILTERED + k] = g; // grf_filtered = grf
         }
       }
       // MovingAverage.reset(com_velocity): the buffer full of it, the total samples times it
@@ -130,9 +130,9 @@ namespace atrias_core
     }
     for (int s = 0; s < 2; ++s)
     {
-      double * leg = out + base + N_SEA + 8 + EST_LEG * s;
+      double * leg = out + base + N_SEA + E_LEGS + EST_LEG * s;
       for (int k = 0; k < 2; ++k)
-        leg[15 + k] = low_pass(c_.grf, leg[13 + k], gx1_[s][k], gx2_[s][k], gy1_[s][k], gy2_[s][k]);
+        leg[L_GRF_FILTERED + k] = low_pass(c_.grf, leg[L_GRF + k], gx1_[s][k], gx2_[s][k], gy1_[s][k], gy2_[s][k]);
     }
     // MovingAverage (its pair path): running sum, re-summed over the buffer once per window
     const int i = index_;
@@ -180,8 +180,8 @@ namespace atrias_core
     }
     for (int i = 0; i < N_SEA; ++i)
       taus[i] = torques != nullptr ? torques[i] : c_.k_sea[i] * (pos[c_.motor_ch[i]] - pos[c_.segment_ch[i]]);
-    scal[0] = pos[c_.pitch_ch];
-    scal[1] = vel[c_.pitch_ch];
+    scal[E_PITCH] = pos[c_.pitch_ch];
+    scal[E_PITCH_RATE] = vel[c_.pitch_ch];
     kin_.compute(q, v, kin_out_.data());
     const double * kin = kin_out_.data();
     // the arguments of the three angles about the boom post (COM, left foot, right foot)
@@ -190,11 +190,11 @@ namespace atrias_core
     {
       aux[k] = kin[6 * k];
       aux[3 + k] = -kin[6 * k + 1];
-      aux[6 + k] = std::atan2(aux[k], aux[3 + k]); // the caller may overwrite them (numpy's atan2)
+      aux[6 + k] = std::atan2(aux[k], aux[3 + k]);
     }
   }
 
-  void StateEstimatorCore::derive(double * out, const double * norms)
+  void StateEstimatorCore::derive(double * out)
   {
     const int nq = nq_;
     const double * pos = prev_; // this tick's positions
@@ -203,7 +203,9 @@ namespace atrias_core
     double * scal = out + N_ENC + 2 * nq + N_SEA;
     const double * aux = out + out_size() - EST_AUX;
     const double * kin = kin_out_.data();
-    const double th = scal[0];
+    // |(x, y)| of the COM and the feet (their distances from the boom post)
+    const double norms[3] = {std::hypot(aux[0], aux[3]), std::hypot(aux[1], aux[4]), std::hypot(aux[2], aux[5])};
+    const double th = scal[E_PITCH];
     const double cx = kin[0], cy = kin[1], cz = kin[2], vcx = kin[3], vcy = kin[4], vcz = kin[5];
     const double R = c_.R;
     double ang = aux[6];
@@ -213,15 +215,15 @@ namespace atrias_core
     com_angle_ = ang;
     have_angle_ = true;
     const double com_x = R * ang;
-    scal[2] = com_x;
-    scal[3] = cz;
-    scal[4] = R * ((-cy / r2) * vcx + (cx / r2) * vcy);
-    scal[5] = vcz;
+    scal[E_COM] = com_x;
+    scal[E_COM + 1] = cz;
+    scal[E_COM_VELOCITY] = R * ((-cy / r2) * vcx + (cx / r2) * vcy);
+    scal[E_COM_VELOCITY + 1] = vcz;
     const double c_norm = norms[0];
     const double ls = c_.ls;
     for (int n = 0; n < 2; ++n)
     {
-      double * leg = scal + 8 + EST_LEG * n;
+      double * leg = scal + E_LEGS + EST_LEG * n;
       const int i_f = c_.leg_front[n], i_b = c_.leg_back[n], k_front = c_.leg_sea[n];
       const double tf = pos[i_f], tb = pos[i_b];
       const double dtf = vel[i_f], dtb = vel[i_b];
@@ -234,45 +236,76 @@ namespace atrias_core
       const double g = th + phi;
       const double t_f = taus[k_front], t_b = taus[k_front + 1];
       const double force = (t_f - t_b) / w;
-      leg[0] = tf;
-      leg[1] = tb;
-      leg[2] = L;
-      leg[3] = phi;
-      leg[4] = g;
-      leg[5] = rho;
-      leg[6] = -ls * s_half * (dtb - dtf);
-      leg[7] = 0.5 * (dtf + dtb);
-      leg[8] = t_f;
-      leg[9] = t_b;
-      leg[10] = force;
-      leg[11] = t_f + t_b;
+      leg[L_THETA_FRONT] = tf;
+      leg[L_THETA_BACK] = tb;
+      leg[L_LENGTH] = L;
+      leg[L_ANGLE] = phi;
+      leg[L_ANGLE_GLOBAL] = g;
+      leg[L_SPLAY] = rho;
+      leg[L_LENGTH_RATE] = -ls * s_half * (dtb - dtf);
+      leg[L_ANGLE_RATE] = 0.5 * (dtf + dtb);
+      leg[L_SPRING_FRONT] = t_f;
+      leg[L_SPRING_BACK] = t_b;
+      leg[L_FORCE] = force;
+      leg[L_HIP_TORQUE] = t_f + t_b;
       const double sin_g = std::sin(g), cos_g = std::cos(g);
-      leg[13] = -force * sin_g;
-      leg[14] = -force * cos_g;
+      leg[L_GRF] = -force * sin_g;
+      leg[L_GRF + 1] = -force * cos_g;
       // statics_grf: F = -J^-T tau
       {
         const double a = th + tf, b = th + tb;
         const double j11 = ls * std::cos(a), j12 = ls * std::cos(b), j21 = -ls * std::sin(a),
                      j22 = -ls * std::sin(b);
         const double det = j11 * j22 - j12 * j21;
-        leg[17] = -(j22 * t_f - j21 * t_b) / det;
-        leg[18] = -(-j12 * t_f + j11 * t_b) / det;
+        leg[L_GRF_STATICS] = -(j22 * t_f - j21 * t_b) / det;
+        leg[L_GRF_STATICS + 1] = -(-j12 * t_f + j11 * t_b) / det;
       }
       const double * p = kin + 6 + 6 * n;
       const double px = p[0], py = p[1], pz = p[2], pvx = p[3], pvy = p[4], pvz = p[5];
       const double p2 = px * px + py * py;
       const double a2 = ang + std::remainder(aux[7 + n] - ang, TWO_PI);
       const double foot_x = R * a2;
-      leg[19] = foot_x;
-      leg[20] = pz;
-      leg[21] = R * ((-py / p2) * pvx + (px / p2) * pvy);
-      leg[22] = pvz;
-      leg[23] = foot_x;
-      leg[24] = pz - c_.foot_radius;
+      leg[L_FOOT] = foot_x;
+      leg[L_FOOT + 1] = pz;
+      leg[L_FOOT_VELOCITY] = R * ((-py / p2) * pvx + (px / p2) * pvy);
+      leg[L_FOOT_VELOCITY + 1] = pvz;
+      leg[L_FOOT_CONTACT] = foot_x;
+      leg[L_FOOT_CONTACT + 1] = pz - c_.foot_radius;
       const double lever = norms[1 + n] / c_norm;
-      leg[12] = lever;
-      leg[25] = com_x - (foot_x - L * (sin_g / lever));
-      leg[26] = cz - (pz - L * cos_g);
+      leg[L_LEVER] = lever;
+      leg[L_COM_OFFSET] = com_x - (foot_x - L * (sin_g / lever));
+      leg[L_COM_OFFSET + 1] = cz - (pz - L * cos_g);
     }
+  }
+
+  const Field EST_SCALAR_FIELDS[5] = {{"torso_pitch", E_PITCH, 1, 0},
+                                      {"torso_pitch_rate", E_PITCH_RATE, 1, 0},
+                                      {"com", E_COM, 2, 0},
+                                      {"com_velocity", E_COM_VELOCITY, 2, 0},
+                                      {"com_velocity_average", E_COM_VELOCITY_AVERAGE, 2, 0}};
+  const Field EST_LEG_FIELDS[20] = {
+    {"theta_front", L_THETA_FRONT, 1, 0},   {"theta_back", L_THETA_BACK, 1, 0},
+    {"leg_length", L_LENGTH, 1, 0},          {"leg_angle", L_ANGLE, 1, 0},
+    {"leg_angle_global", L_ANGLE_GLOBAL, 1, 0}, {"splay", L_SPLAY, 1, 0},
+    {"leg_length_rate", L_LENGTH_RATE, 1, 0}, {"leg_angle_rate", L_ANGLE_RATE, 1, 0},
+    {"spring_torque_front", L_SPRING_FRONT, 1, 0}, {"spring_torque_back", L_SPRING_BACK, 1, 0},
+    {"leg_force", L_FORCE, 1, 0},            {"hip_torque", L_HIP_TORQUE, 1, 0},
+    {"lever", L_LEVER, 1, 0},                {"grf", L_GRF, 2, 0},
+    {"grf_filtered", L_GRF_FILTERED, 2, 0},  {"grf_statics", L_GRF_STATICS, 2, 0},
+    {"foot", L_FOOT, 2, 0},                  {"foot_velocity", L_FOOT_VELOCITY, 2, 0},
+    {"foot_contact", L_FOOT_CONTACT, 2, 0},  {"com_offset", L_COM_OFFSET, 2, 0}};
+
+  std::vector<NamedField> estimate_layout(int nq)
+  {
+    std::vector<NamedField> out = {{"velocities", 0, N_ENC}, {"q", N_ENC, nq}, {"v", N_ENC + nq, nq},
+                                   {"spring_torques", N_ENC + 2 * nq, N_SEA}};
+    const int base = N_ENC + 2 * nq + N_SEA;
+    for (const Field & f : EST_SCALAR_FIELDS)
+      out.push_back({f.name, base + f.offset, f.size()});
+    const char * sides[2] = {"left.", "right."};
+    for (int s = 0; s < 2; ++s)
+      for (const Field & f : EST_LEG_FIELDS)
+        out.push_back({std::string(sides[s]) + f.name, base + E_LEGS + EST_LEG * s + f.offset, f.size()});
+    return out;
   }
 } // namespace atrias_core

@@ -6,11 +6,10 @@
 // moving average. It returns everything in one flat array that the Python estimator unpacks into
 // its Estimate.
 //
-// A tick is two calls: reset / update (velocities, configuration, spring torques, kinematics, and
-// the arguments of the three boom angles), then finish (the rest). Between them the caller may
-// replace the three angles atan2(x, -y) and gives the three norms hypot(x, y): the reference
-// takes them from numpy.arctan2 and math.hypot, which differ from libm's in the last bit now and
-// then, and the controller's finite differences amplify such a bit far past 1e-9 N m.
+// A tick is two calls: reset / update (velocities, configuration, spring torques, kinematics and
+// the three angles about the boom post), then finish (the rest). The output's numbers are named
+// in estimate_layout(nq) (EST_SCALAR_FIELDS, EST_LEG_FIELDS: the Estimate's and LegEstimate's
+// attribute names), the only description of where each lies.
 #pragma once
 
 #include "control_core.hpp"
@@ -24,14 +23,32 @@ namespace atrias_core
 {
   //: Encoder channels (atrias_pin.interface.ENCODER_CHANNELS).
   constexpr int N_ENC = 13;
-  //: Numbers per leg in the output: theta_front, theta_back, leg_length, leg_angle,
-  //: leg_angle_global, splay, leg_length_rate, leg_angle_rate, spring_torque_front,
-  //: spring_torque_back, leg_force, hip_torque, lever, then the pairs grf, grf_filtered,
-  //: grf_statics, foot, foot_velocity, foot_contact, com_offset.
-  constexpr int EST_LEG = 27;
+  //: The estimate's numbers after the spring torques (offsets from there), then per leg (offsets
+  //: from the leg's start, EST_LEG numbers each, left then right), named in EST_SCALAR_FIELDS and
+  //: EST_LEG_FIELDS.
+  enum EstScalar
+  {
+    E_PITCH = 0, E_PITCH_RATE = 1, E_COM = 2, E_COM_VELOCITY = 4, E_COM_VELOCITY_AVERAGE = 6, E_LEGS = 8
+  };
+  enum EstLeg
+  {
+    L_THETA_FRONT = 0, L_THETA_BACK, L_LENGTH, L_ANGLE, L_ANGLE_GLOBAL, L_SPLAY, L_LENGTH_RATE, L_ANGLE_RATE,
+    L_SPRING_FRONT, L_SPRING_BACK, L_FORCE, L_HIP_TORQUE, L_LEVER, L_GRF = 13, L_GRF_FILTERED = 15,
+    L_GRF_STATICS = 17, L_FOOT = 19, L_FOOT_VELOCITY = 21, L_FOOT_CONTACT = 23, L_COM_OFFSET = 25, EST_LEG = 27
+  };
+  extern const Field EST_SCALAR_FIELDS[5];
+  extern const Field EST_LEG_FIELDS[20];
   //: The output's last numbers: x and -y of the COM, the left and the right foot (the arguments
   //: of their angles about the boom post, 3 + 3), then those angles (3).
   constexpr int EST_AUX = 9;
+  //: The named fields of the whole output for nq (velocities, q, v, spring torques, the scalars,
+  //: then "left.<field>" and "right.<field>"): the layout bound as StateEstimatorCore.layout.
+  struct NamedField
+  {
+    std::string name;
+    int offset, size;
+  };
+  std::vector<NamedField> estimate_layout(int nq);
 
   struct StateEstimatorConfig
   {
@@ -62,8 +79,8 @@ namespace atrias_core
     void reset(const double * pos, const double * vel, const double * torques, double * out);
     // StateEstimator.update, first part
     void update(const double * pos, const double * torques, double * out);
-    // The tick's second part, on the same out; norms: hypot(x, y) of the COM, left and right foot
-    void finish(double * out, const double * norms);
+    // The tick's second part, on the same out
+    void finish(double * out);
     bool started() const { return started_; }
 
   private:
@@ -84,6 +101,6 @@ namespace atrias_core
     // StateEstimator._compute into out (velocities already in out[0:13]): up to the kinematics,
     // then the rest (pos: this tick's positions, kept in prev_)
     void kinematics(const double * pos, const double * vel, const double * torques, double * out);
-    void derive(double * out, const double * norms);
+    void derive(double * out);
   };
 } // namespace atrias_core

@@ -28,70 +28,6 @@ namespace atrias_core
     }
   } // namespace
 
-  double python_hypot(double x, double y)
-  {
-    // math_hypot: max of |x|, |y|, NaN and infinity first
-    const double ax = std::fabs(x), ay = std::fabs(y);
-    double max = 0.0;
-    bool found_nan = false;
-    for (double v : {ax, ay})
-    {
-      found_nan |= std::isnan(v);
-      if (v > max)
-        max = v;
-    }
-    if (std::isinf(max))
-      return max;
-    if (found_nan)
-      return NaN;
-    if (max == 0.0)
-      return max;
-    double vec[2] = {ax, ay};
-    int max_e;
-    std::frexp(max, &max_e);
-    if (max_e < -1023)
-    {
-      const double dmin = std::numeric_limits<double>::min();
-      return dmin * python_hypot(vec[0] / dmin, vec[1] / dmin);
-    }
-    const double scale = std::ldexp(1.0, -max_e);
-    double csum = 1.0, frac1 = 0.0, frac2 = 0.0;
-    for (double v : vec)
-    {
-      const double xs = v * scale;
-      const double hi = xs * xs, lo = std::fma(xs, xs, -hi); // dl_mul
-      const double sh = csum + hi, sl = hi - (sh - csum);     // dl_fast_sum
-      csum = sh;
-      frac1 += lo;
-      frac2 += sl;
-    }
-    double h = std::sqrt(csum - 1.0 + (frac1 + frac2));
-    const double phi = -h * h, plo = std::fma(-h, h, -phi);
-    const double sh = csum + phi, sl = phi - (sh - csum);
-    csum = sh;
-    frac1 += plo;
-    frac2 += sl;
-    const double xc = csum - 1.0 + (frac1 + frac2);
-    h += xc / (2.0 * h);
-    return h / scale;
-  }
-
-  void RunningControllerCore::np_atan2(const double * x, const double * y, double * out, int n) const
-  {
-    if (c_.atan2_loop == 0)
-    {
-      for (int k = 0; k < n; ++k)
-        out[k] = std::atan2(x[k], y[k]);
-      return;
-    }
-    using Loop = void (*)(char **, const std::intptr_t *, const std::intptr_t *, void *);
-    char * args[3] = {reinterpret_cast<char *>(const_cast<double *>(x)),
-                      reinterpret_cast<char *>(const_cast<double *>(y)), reinterpret_cast<char *>(out)};
-    const std::intptr_t dims[1] = {n};
-    const std::intptr_t steps[3] = {sizeof(double), sizeof(double), sizeof(double)};
-    reinterpret_cast<Loop>(c_.atan2_loop)(args, dims, steps, reinterpret_cast<void *>(c_.atan2_data));
-  }
-
   void CubicPlan::make(double t0, double T, const double * p0, const double * v0, const double * pe,
                        const double * ve)
   {
@@ -143,7 +79,7 @@ namespace atrias_core
   , sea_(sea)
   , swing_(swing)
   {
-    if (c_.policy_p.empty() || c_.policy_dp.empty())
+    if (c_.policy_p.empty() || c_.policy_dp.empty() || c_.policy_ddp.empty())
       throw std::invalid_argument("RunningControllerCore: the policy's coefficients are empty");
     nq_ = estimator.nq();
     b_ = N_ENC + 2 * nq_;
@@ -155,12 +91,7 @@ namespace atrias_core
 
   void RunningControllerCore::finish_estimate()
   {
-    // StateEstimator._finish: the angles from numpy's atan2, the norms from math.hypot
-    double * aux = est_.data() + est_.size() - EST_AUX;
-    np_atan2(aux, aux + 3, aux + 6, 3);
-    const double norms[3] = {python_hypot(aux[0], aux[3]), python_hypot(aux[1], aux[4]),
-                             python_hypot(aux[2], aux[5])};
-    est_core_.finish(est_.data(), norms);
+    est_core_.finish(est_.data());
   }
 
   // ------------------------------------------------------------------------------ contact (Fig. 8)
@@ -236,11 +167,28 @@ namespace atrias_core
     return t < c_.switch_time ? horner(c_.policy_dp, t) : 0.0;
   }
 
+  double RunningControllerCore::policy_acceleration(double t) const
+  {
+    return t < c_.switch_time ? horner(c_.policy_ddp, t) : 0.0;
+  }
+
+  void RunningControllerCore::set_policy(const std::vector<double> & p, const std::vector<double> & dp,
+                                         const std::vector<double> & ddp, double switch_time, double final_angle)
+  {
+    if (p.empty() || dp.empty() || ddp.empty())
+      throw std::invalid_argument("RunningControllerCore: the policy's coefficients are empty");
+    c_.policy_p = p;
+    c_.policy_dp = dp;
+    c_.policy_ddp = ddp;
+    c_.switch_time = switch_time;
+    c_.final_angle = final_angle;
+  }
+
   void RunningControllerCore::alpha(double t_policy, double * a3)
   {
     if (stage_ != 3)
     {
-      const double v = scal()[6];
+      const double v = scal()[E_COM_VELOCITY_AVERAGE];
       const double x_foot = v * last_stance_duration_ / 2.0
                             + c_.placement_gain * (v - desired_speed(time_));
       a3[0] = std::acos(clamp(x_foot / c_.rest_length, -0.9, 0.9));
@@ -250,8 +198,7 @@ namespace atrias_core
     const double t = py_max(t_policy, 0.0);
     a3[0] = policy(t);
     a3[1] = policy_rate(t);
-    const double h = 1e-4;
-    a3[2] = (policy_rate(t + h) - policy_rate(py_max(t - h, 0.0))) / (h + py_min(h, t));
+    a3[2] = policy_acceleration(t);
   }
 
   double RunningControllerCore::desired_speed(double t) const
@@ -302,35 +249,29 @@ namespace atrias_core
   // ------------------------------------------------------------------------------ swing targets
   void RunningControllerCore::leg_rates(int side, const double * a3, double * L3, double * phi3)
   {
-    // swing.alpha_leg_rates with swing.virtual_leg_targets at the leg's COM offset and lever
+    // swing.alpha_leg_rates (closed form) at the leg's COM offset and lever
     const double * lg = leg(side);
-    const double lever = c_.boom_compensation ? lg[12] : 1.0;
-    const double ox = lg[25], oy = lg[26];
-    const double pitch = scal()[0];
-    const double step = 1e-4; // swing.alpha_leg_rates' step
-    const double l0 = c_.rest_length;
-    double L[3], p[3], fx[3], fy[3], gamma[3];
-    const double as[3] = {a3[0] - step, a3[0], a3[0] + step};
-    for (int k = 0; k < 3; ++k)
-    {
-      fx[k] = lever * (ox + l0 * std::cos(as[k]));
-      fy[k] = oy - l0 * std::sin(as[k]) + c_.foot_radius;
-      L[k] = std::hypot(fx[k], fy[k]); // numpy.hypot is libm's
-    }
-    np_atan2(fx, fy, gamma, 3);
-    for (int k = 0; k < 3; ++k)
-      p[k] = np_mod(gamma[k] - pitch, 2.0 * PI);
-    const double dL = (L[2] - L[0]) / (2 * step), dphi = (p[2] - p[0]) / (2 * step);
-    const double s2 = std::pow(step, 2.0);
-    const double ddL = (L[2] - 2 * L[1] + L[0]) / s2;
-    const double ddphi = (p[2] - 2 * p[1] + p[0]) / s2;
+    const double lever = c_.boom_compensation ? lg[L_LEVER] : 1.0;
+    const double ox = lg[L_COM_OFFSET], oy = lg[L_COM_OFFSET + 1];
+    const double pitch = scal()[E_PITCH];
+    const double l0 = c_.rest_length, a = a3[0];
+    const double sa = std::sin(a), ca = std::cos(a);
+    const double fx = lever * (ox + l0 * ca), fy = oy - l0 * sa + c_.foot_radius;
+    const double dfx = -lever * l0 * sa, dfy = -l0 * ca;
+    const double ddfx = -lever * l0 * ca, ddfy = l0 * sa;
+    const double L = std::hypot(fx, fy);
+    const double dL = (fx * dfx + fy * dfy) / L;
+    const double ddL = (dfx * dfx + dfy * dfy + fx * ddfx + fy * ddfy - dL * dL) / L;
+    const double L2 = L * L;
+    const double dg = (fy * dfx - fx * dfy) / L2;
+    const double ddg = (fy * ddfx - fx * ddfy) / L2 - 2.0 * dg * dL / L;
     const double ad = a3[1], add = a3[2];
-    L3[0] = L[1];
+    L3[0] = L;
     L3[1] = dL * ad;
-    L3[2] = ddL * std::pow(ad, 2.0) + dL * add;
-    phi3[0] = p[1];
-    phi3[1] = dphi * ad;
-    phi3[2] = ddphi * std::pow(ad, 2.0) + dphi * add;
+    L3[2] = ddL * ad * ad + dL * add;
+    phi3[0] = np_mod(std::atan2(fx, fy) - pitch, 2.0 * PI);
+    phi3[1] = dg * ad;
+    phi3[2] = ddg * ad * ad + dg * add;
   }
 
   void RunningControllerCore::apex_target(int side, double * out5)
@@ -352,7 +293,7 @@ namespace atrias_core
     apex_target(side, ap);
     double ta = std::isfinite(apex_time_) ? apex_time_ - t : 0.2;
     ta = py_max(ta, c_.min_time_to_apex);
-    const double p0[2] = {lg[2], lg[3]}, v0[2] = {lg[6], lg[7]}, pe[2] = {ap[1], ap[3]}, ve[2] = {ap[2], ap[4]};
+    const double p0[2] = {lg[L_LENGTH], lg[L_ANGLE]}, v0[2] = {lg[L_LENGTH_RATE], lg[L_ANGLE_RATE]}, pe[2] = {ap[1], ap[3]}, ve[2] = {ap[2], ap[4]};
     plans_[side].make(t, ta, p0, v0, pe, ve);
   }
 
@@ -366,7 +307,7 @@ namespace atrias_core
     const double * lg = leg(side);
     double ap[5];
     apex_target(side, ap);
-    const double p0[2] = {lg[2], lg[3]}, v0[2] = {lg[6], lg[7]}, pe[2] = {prepare_length(), ap[3]},
+    const double p0[2] = {lg[L_LENGTH], lg[L_ANGLE]}, v0[2] = {lg[L_LENGTH_RATE], lg[L_ANGLE_RATE]}, pe[2] = {prepare_length(), ap[3]},
                  ve[2] = {0.0, 0.0};
     plan.make(t, c_.prepare_time, p0, v0, pe, ve);
   }
@@ -448,11 +389,11 @@ namespace atrias_core
   {
     const double * sc = scal();
     const double * lg = leg(side);
-    // StanceController._target_grf
-    const double cx = sc[2], cy = sc[3], fx = lg[23], fy = lg[24];
+    // StanceController.target_grf (eqs. 1-3, the friction cone)
+    const double cx = sc[E_COM], cy = sc[E_COM + 1], fx = lg[L_FOOT_CONTACT], fy = lg[L_FOOT_CONTACT + 1];
     const double rx = cx - fx, ry = cy - fy;
-    const double lv = python_hypot(rx, ry);
-    const double vx = sc[4] - lg[21], vy = sc[5] - lg[22];
+    const double lv = std::hypot(rx, ry);
+    const double vx = sc[E_COM_VELOCITY] - lg[L_FOOT_VELOCITY], vy = sc[E_COM_VELOCITY + 1] - lg[L_FOOT_VELOCITY + 1];
     const double lv_rate = (rx * vx + ry * vy) / lv;
     const double k0 = c_.k0;
     const double de = std::isfinite(dE) ? dE : 0.0;
@@ -460,13 +401,13 @@ namespace atrias_core
     k = py_min(py_max(k, c_.k_lo * k0), c_.k_hi * k0);
     const double magnitude = py_max(k * (rest_length_ - lv), 0.0);
     const double gsx = magnitude * rx / lv, gsy = magnitude * ry / lv;
-    const double thdd = c_.trunk_kp * (c_.trunk_target - sc[0]) - c_.trunk_kd * sc[1];
+    const double thdd = c_.trunk_kp * (c_.trunk_target - sc[E_PITCH]) - c_.trunk_kd * sc[E_PITCH_RATE];
     double sine = c_.trunk_inertia * thdd / (lv * (std::hypot(gsx, gsy) + 1.0));
     const double lim = c_.rotation_limit;
     sine = py_min(py_max(sine, -lim), lim);
     const double cr = std::sqrt(py_max(0.0, 1.0 - sine * sine));
     double x = cr * gsx - sine * gsy, y = sine * gsx + cr * gsy;
-    const double norm = python_hypot(x, y);
+    const double norm = std::hypot(x, y);
     if (norm == 0.0)
       x = y = 0.0;
     else
@@ -485,7 +426,7 @@ namespace atrias_core
     double gx = x, gy = y;
     if (c_.boom_compensation)
     {
-      const double lever = lg[12];
+      const double lever = lg[L_LEVER];
       gx = gx / lever;
       gy = gy / lever;
     }
@@ -495,13 +436,13 @@ namespace atrias_core
     stance_[side]->compute(q, v, terms_.data());
     using M7 = Eigen::Matrix<double, 7, 7, Eigen::RowMajor>;
     using V7 = Eigen::Matrix<double, 7, 1>;
-    const double * M = terms_.data();
-    const double * h = M + 25;
-    const double * J = h + 5;
-    const double * Jdv = J + 10;
-    const double * S = Jdv + 2;
-    const double * T = S + 10 + 10;
-    const double * Tdv = T + 25;
+    const double * M = terms_.data() + ST_M;
+    const double * h = terms_.data() + ST_H;
+    const double * J = terms_.data() + ST_J;
+    const double * Jdv = terms_.data() + ST_JDOT_V;
+    const double * S = terms_.data() + ST_S;
+    const double * T = terms_.data() + ST_T;
+    const double * Tdv = terms_.data() + ST_TDOT_V;
     M7 K = M7::Zero();
     for (int r = 0; r < 5; ++r)
     {
@@ -610,24 +551,24 @@ namespace atrias_core
     seg_acc2[0] = pdd(3);
     seg_acc2[1] = pdd(4);
     double * o = stance_out_;
-    o[0] = gsx;
-    o[1] = gsy;
-    o[2] = k;
-    o[3] = gx;
-    o[4] = gy;
-    o[5] = thdd;
-    o[6] = std::asin(sine);
-    o[7] = lv;
-    o[8] = lv_rate;
-    o[9] = tf;
-    o[10] = tb;
-    o[11] = tau_f;
-    o[12] = tau_b;
-    o[13] = ach[0];
-    o[14] = ach[1];
-    o[15] = saturated ? 1.0 : 0.0;
-    o[16] = pdd(3);
-    o[17] = pdd(4);
+    o[SO_GRF_SPRING] = gsx;
+    o[SO_GRF_SPRING + 1] = gsy;
+    o[SO_STIFFNESS] = k;
+    o[SO_GRF_TARGET] = gx;
+    o[SO_GRF_TARGET + 1] = gy;
+    o[SO_PITCH_ACC] = thdd;
+    o[SO_ROTATION] = std::asin(sine);
+    o[SO_LV] = lv;
+    o[SO_LV_RATE] = lv_rate;
+    o[SO_TAU_UNC] = tf;
+    o[SO_TAU_UNC + 1] = tb;
+    o[SO_TAU] = tau_f;
+    o[SO_TAU + 1] = tau_b;
+    o[SO_GRF_ACHIEVED] = ach[0];
+    o[SO_GRF_ACHIEVED + 1] = ach[1];
+    o[SO_SATURATED] = saturated ? 1.0 : 0.0;
+    o[SO_SEG_ACC] = pdd(3);
+    o[SO_SEG_ACC + 1] = pdd(4);
     has_stance_ = true;
   }
 
@@ -645,7 +586,7 @@ namespace atrias_core
     primary_ = c_.first_primary;
     for (int s = 0; s < 2; ++s)
     {
-      const double fy = leg(s)[16];
+      const double fy = leg(s)[L_GRF_FILTERED + 1];
       ContactMachine & m = contacts_[s];
       m.phase = fy > c_.f_loaded ? 2 : (fy > c_.f_touchdown ? 1 : 0);
       m.entered = t;
@@ -667,7 +608,7 @@ namespace atrias_core
     rest_length_ = c_.rest_length;
     last_stance_duration_ = 0.2;
     plans_[0].valid = plans_[1].valid = prepare_.valid = false;
-    filter_reset(leg(primary_)[3]);
+    filter_reset(leg(primary_)[L_ANGLE]);
     sea_.reset(spring(), spring());
     swing_.reset();
     has_signals_ = false;
@@ -676,7 +617,7 @@ namespace atrias_core
     {
       // energy.sample(t, com velocity x, 0, com y)
       const double * sc = scal();
-      const double vx = sc[4], vy = 0.0, y = sc[3];
+      const double vx = sc[E_COM_VELOCITY], vy = 0.0, y = sc[E_COM + 1];
       energy_ = c_.mass * (0.5 * (vx * vx + vy * vy) + c_.gravity * y);
       takeoff_time_ = t;
       takeoff_vx_ = vx;
@@ -703,7 +644,7 @@ namespace atrias_core
     for (int s = 0; s < 2; ++s)
     {
       const double * lg = leg(s);
-      contact_update(contacts_[s], t, lg[16], lg[2], lg[6]);
+      contact_update(contacts_[s], t, lg[L_GRF_FILTERED + 1], lg[L_LENGTH], lg[L_LENGTH_RATE]);
     }
     int prim = primary_, sec = 1 - primary_;
     const int ev = contacts_[prim].event;
@@ -725,9 +666,9 @@ namespace atrias_core
     if (ev == 5 && !too_short)
     {
       const double * sc = scal();
-      const double vx = sc[6], vy = sc[7];
-      const double ground = c_.height_takeoff_foot ? leg(prim)[24] : 0.0;
-      const double y = sc[3] - ground;
+      const double vx = sc[E_COM_VELOCITY_AVERAGE], vy = sc[E_COM_VELOCITY_AVERAGE + 1];
+      const double ground = c_.height_takeoff_foot ? leg(prim)[L_FOOT_CONTACT + 1] : 0.0;
+      const double y = sc[E_COM + 1] - ground;
       energy_ = c_.mass * (0.5 * (vx * vx + vy * vy) + c_.gravity * y);
       takeoff_time_ = t;
       takeoff_vx_ = vx;
@@ -742,7 +683,7 @@ namespace atrias_core
       primary_ = prim = sec;
       sec = 1 - prim;
       plan_to_apex(prim, t);
-      filter_reset(leg(prim)[3]);
+      filter_reset(leg(prim)[L_ANGLE]);
     }
     if (!contacts_[prim].in_stance() && contacts_[sec].in_stance() && contacts_[sec].phase != 1)
     {
@@ -755,7 +696,7 @@ namespace atrias_core
     double E = energy_;
     if (!std::isfinite(E))
     {
-      const double vx = sc[6], vy = sc[7], y = sc[3];
+      const double vx = sc[E_COM_VELOCITY_AVERAGE], vy = sc[E_COM_VELOCITY_AVERAGE + 1], y = sc[E_COM + 1];
       E = c_.mass * (0.5 * (vx * vx + vy * vy) + c_.gravity * y);
     }
     const double dE = target_energy_ - E + energy_offset_;
@@ -776,12 +717,12 @@ namespace atrias_core
       {
         const double * sc0 = scal();
         const double * lg0 = leg(prim);
-        const double want = python_hypot(sc0[2] - lg0[23], sc0[3] - lg0[24]) +
-                            python_hypot(lg0[15], lg0[16]) / c_.k0;
+        const double want = std::hypot(sc0[E_COM] - lg0[L_FOOT_CONTACT], sc0[E_COM + 1] - lg0[L_FOOT_CONTACT + 1]) +
+                            std::hypot(lg0[L_GRF_FILTERED], lg0[L_GRF_FILTERED + 1]) / c_.k0;
         rest_length_ = py_min(py_max(rest_length_, want), c_.rest_length + c_.impact_rest_length);
       }
       stance_step(prim, dE, t2, acc2);
-      const double k = stance_out_[2], k0 = c_.k0;
+      const double k = stance_out_[SO_STIFFNESS], k0 = c_.k0;
       stance_ticks_ += 1;
       stiffness_saturated_ += (k <= c_.k_lo * k0 * (1 + 1e-9) || k >= c_.k_hi * k0 * (1 - 1e-9)) ? 1 : 0;
       const int i = 2 * prim, j = 2 * prim + 1;
@@ -814,11 +755,11 @@ namespace atrias_core
       {
         // at least the stance leg's length minus the clearance (up to the maximum)
         const double * pl = leg(prim);
-        const double follow = py_min(pl[2] - c_.prepare_clearance, c_.prepare_max_length);
+        const double follow = py_min(pl[L_LENGTH] - c_.prepare_clearance, c_.prepare_max_length);
         if (follow > L3[0])
         {
           L3[0] = follow;
-          L3[1] = follow < c_.prepare_max_length ? pl[6] : 0.0;
+          L3[1] = follow < c_.prepare_max_length ? pl[L_LENGTH_RATE] : 0.0;
           L3[2] = 0.0;
         }
       }
@@ -827,8 +768,8 @@ namespace atrias_core
     else
     {
       const double * pl = leg(prim);
-      const double phi_p = filter_step(pl[3]);
-      const double pitch = sc[0];
+      const double phi_p = filter_step(pl[L_ANGLE]);
+      const double pitch = sc[E_PITCH];
       double phi_s;
       if (c_.mirror == 0)
         phi_s = 2.0 * PI - phi_p;
@@ -837,8 +778,8 @@ namespace atrias_core
       else
         phi_s = 2.0 * PI - (pitch + phi_p);
       const double Ls = c_.retraction_paper ? c_.retracted_length
-                                            : clamp(pl[2] - c_.retraction_delta, c_.retraction_lo, c_.retraction_hi);
-      const double rate = c_.mirror == 0 ? -pl[7] : 0.0;
+                                            : clamp(pl[L_LENGTH] - c_.retraction_delta, c_.retraction_lo, c_.retraction_hi);
+      const double rate = c_.mirror == 0 ? -pl[L_ANGLE_RATE] : 0.0;
       const double L3[3] = {Ls, 0.0, 0.0}, p3[3] = {phi_s, rate, 0.0};
       set_targets(targets, swing_mask, sec, L3, p3);
     }
@@ -870,46 +811,46 @@ namespace atrias_core
     }
     // signals (RunningController.step's order)
     double * g = signals_;
-    g[0] = t;
-    g[1] = E;
-    g[2] = dE;
-    g[3] = energy_offset_;
-    g[4] = target_energy_;
-    g[5] = static_cast<double>(stage_);
-    g[6] = apex_time_;
-    g[7] = alpha_star;
+    g[G_TIME] = t;
+    g[G_ENERGY] = E;
+    g[G_ENERGY_ERROR] = dE;
+    g[G_ENERGY_OFFSET] = energy_offset_;
+    g[G_TARGET_ENERGY] = target_energy_;
+    g[G_STAGE] = static_cast<double>(stage_);
+    g[G_APEX_TIME] = apex_time_;
+    g[G_ALPHA_STAR] = alpha_star;
     const double * pl = leg(prim);
-    g[8] = std::atan2(sc[3] - pl[24], -(sc[2] - pl[23]));
-    g[9] = prim == 0 ? 0.0 : 1.0;
+    g[G_ALPHA] = std::atan2(sc[E_COM + 1] - pl[L_FOOT_CONTACT + 1], -(sc[E_COM] - pl[L_FOOT_CONTACT]));
+    g[G_PRIMARY] = prim == 0 ? 0.0 : 1.0;
     if (prim_stance)
     {
-      g[10] = stance_out_[2];
-      g[11] = stance_out_[5];
-      g[12] = stance_out_[6];
-      g[13] = stance_out_[15];
-      g[14] = stance_out_[3];
-      g[15] = stance_out_[4];
+      g[G_STIFFNESS] = stance_out_[SO_STIFFNESS];
+      g[G_PITCH_ACC] = stance_out_[SO_PITCH_ACC];
+      g[G_ROTATION] = stance_out_[SO_ROTATION];
+      g[G_SATURATED] = stance_out_[SO_SATURATED];
+      g[G_GRF_TARGET_X] = stance_out_[SO_GRF_TARGET];
+      g[G_GRF_TARGET_Y] = stance_out_[SO_GRF_TARGET + 1];
     }
     else
     {
-      g[10] = g[11] = g[12] = NaN;
-      g[13] = 0.0;
-      g[14] = g[15] = 0.0;
+      g[G_STIFFNESS] = g[G_PITCH_ACC] = g[G_ROTATION] = NaN;
+      g[G_SATURATED] = 0.0;
+      g[G_GRF_TARGET_X] = g[G_GRF_TARGET_Y] = 0.0;
     }
     for (int s = 0; s < 2; ++s)
     {
       const double * lg = leg(s);
-      double * o = g + 16 + 5 * s;
-      o[0] = static_cast<double>(contacts_[s].phase);
-      o[1] = s == prim ? 1.0 : 0.0;
-      o[2] = lg[15];
-      o[3] = lg[16];
-      o[4] = lg[2];
+      double * o = g + G_SIDES + G_SIDE_FIELDS * s;
+      o[GS_PHASE] = static_cast<double>(contacts_[s].phase);
+      o[GS_ROLE] = s == prim ? 1.0 : 0.0;
+      o[GS_GRF_EST] = lg[L_GRF_FILTERED];
+      o[GS_GRF_EST + 1] = lg[L_GRF_FILTERED + 1];
+      o[GS_LEG_LENGTH] = lg[L_LENGTH];
     }
     for (int n = 0; n < N_SEA; ++n)
     {
-      g[26 + 2 * n] = stance_mask[n] ? tau[n] : NaN;
-      g[27 + 2 * n] = spr[n];
+      g[G_ACTUATORS + 2 * n] = stance_mask[n] ? tau[n] : NaN;
+      g[G_ACTUATORS + 2 * n + 1] = spr[n];
     }
     has_signals_ = true;
     for (int k = 0; k < RUN_SIGNALS; ++k)
@@ -918,10 +859,32 @@ namespace atrias_core
 
   std::vector<double> RunningControllerCore::state() const
   {
+    // in the order of RUN_STATE_NAMES
     return {static_cast<double>(primary_), static_cast<double>(stage_), apex_time_, energy_offset_,
             target_energy_, energy_, takeoff_time_, energy_apex_, takeoff_vx_, takeoff_vy_, takeoff_height_,
             start_time_, accelerate_from_, static_cast<double>(strides_at_speed_), last_stance_duration_,
             static_cast<double>(stance_ticks_), static_cast<double>(stiffness_saturated_),
-            static_cast<double>(rebounds_)};
+            static_cast<double>(rebounds_), rest_length_};
   }
+
+  const char * const RUN_STATE_NAMES[RUN_STATE] = {
+    "primary", "stage", "apex_time", "energy_offset", "target_energy", "energy", "takeoff_time",
+    "energy_apex_time", "takeoff_vx", "takeoff_vy", "takeoff_height", "start_time", "accelerate_from",
+    "strides_at_speed", "last_stance_duration", "stance_ticks", "saturated_ticks", "rebounds", "rest_length"};
+
+  const char * const RUN_SIGNAL_NAMES[RUN_SIGNALS] = {
+    "time", "energy", "energy_error", "energy_offset", "target_energy", "stage", "apex_time", "alpha_star",
+    "alpha", "primary", "stiffness", "pitch_acceleration_target", "rotation", "saturated", "grf_target.x",
+    "grf_target.y", "left.phase", "left.role", "left.grf_est.x", "left.grf_est.y", "left.leg_length",
+    "right.phase", "right.role", "right.grf_est.x", "right.grf_est.y", "right.leg_length",
+    "left_front.tau_star", "left_front.tau_meas", "left_back.tau_star", "left_back.tau_meas",
+    "right_front.tau_star", "right_front.tau_meas", "right_back.tau_star", "right_back.tau_meas"};
+
+  const Field RUN_STANCE_FIELDS[12] = {
+    {"grf_spring", SO_GRF_SPRING, 2, 0},      {"stiffness", SO_STIFFNESS, 1, 0},
+    {"grf_target", SO_GRF_TARGET, 2, 0},      {"pitch_acceleration", SO_PITCH_ACC, 1, 0},
+    {"rotation", SO_ROTATION, 1, 0},          {"virtual_length", SO_LV, 1, 0},
+    {"virtual_length_rate", SO_LV_RATE, 1, 0}, {"tau_unconstrained", SO_TAU_UNC, 2, 0},
+    {"tau", SO_TAU, 2, 0},                    {"grf_achieved", SO_GRF_ACHIEVED, 2, 0},
+    {"saturated", SO_SATURATED, 1, 0},        {"segment_accelerations", SO_SEG_ACC, 2, 0}};
 } // namespace atrias_core

@@ -7,10 +7,11 @@
 // offset integral, apex time, stages, role switches, plans), stance control (eqs. 1-4 and the
 // distribution), the swing targets of eqs. 6-8 with the policy, the secondary leg and the lateral PD.
 //
-// Round-off: the reference takes three boom angles from numpy.arctan2 and the policy's virtual-leg
-// targets from numpy's vectorised sin, cos, arctan2 and hypot; here they come from libm, which
-// differs in the last bit now and then, and the finite differences of the swing targets amplify
-// such a bit (see tests/test_control_running.py for the measured differences).
+// Round-off: atan2, hypot, sin and cos come from libm here and from numpy or CPython's math in the
+// reference; they differ in the last bit now and then. Nothing differentiates numerically (the
+// policy's rates and the virtual-leg targets' derivatives are in closed form), so such a bit stays
+// a bit: tests/test_control_running.py holds the two ticks together at a tolerance set by the
+// conditioning of the 7 x 7 solves of eq. (4).
 #pragma once
 
 #include "control_core.hpp"
@@ -23,13 +24,28 @@
 
 namespace atrias_core
 {
-  //: Doubles RunningControllerCore::step writes: the 6 commands, then RUN_SIGNALS signals.
+  //: Doubles RunningControllerCore::step writes: the 6 commands, then RUN_SIGNALS signals, named in
+  //: RUN_SIGNAL_NAMES (the order of RunningController.signals()).
   constexpr int RUN_SIGNALS = 34;
+  extern const char * const RUN_SIGNAL_NAMES[RUN_SIGNALS];
+  enum RunSignal
+  {
+    G_TIME = 0, G_ENERGY, G_ENERGY_ERROR, G_ENERGY_OFFSET, G_TARGET_ENERGY, G_STAGE, G_APEX_TIME, G_ALPHA_STAR,
+    G_ALPHA, G_PRIMARY, G_STIFFNESS, G_PITCH_ACC, G_ROTATION, G_SATURATED, G_GRF_TARGET_X, G_GRF_TARGET_Y,
+    G_SIDES = 16,    // then per side (left, right) G_SIDE_FIELDS numbers:
+    G_SIDE_FIELDS = 5, // phase, role, grf_est (2), leg_length
+    G_ACTUATORS = 26 // then per SEA (SEA order) tau_star, tau_meas
+  };
+  enum RunSideSignal { GS_PHASE = 0, GS_ROLE = 1, GS_GRF_EST = 2, GS_LEG_LENGTH = 4 };
   constexpr int RUN_OUT = 6 + RUN_SIGNALS;
-  //: Doubles of the last stance output: grf_spring (2), stiffness, grf_target (2),
-  //: pitch_acceleration, rotation, virtual_length, virtual_length_rate, tau_unconstrained (2),
-  //: tau (2), grf_achieved (2), saturated, segment_accelerations (2).
+  //: Doubles of the last stance output, named in RUN_STANCE_FIELDS (StanceOutput's fields).
   constexpr int RUN_STANCE = 18;
+  extern const Field RUN_STANCE_FIELDS[12];
+  enum RunStanceOffset
+  {
+    SO_GRF_SPRING = 0, SO_STIFFNESS = 2, SO_GRF_TARGET = 3, SO_PITCH_ACC = 5, SO_ROTATION = 6, SO_LV = 7,
+    SO_LV_RATE = 8, SO_TAU_UNC = 9, SO_TAU = 11, SO_GRF_ACHIEVED = 13, SO_SATURATED = 15, SO_SEG_ACC = 16
+  };
 
   struct RunningConfig
   {
@@ -72,18 +88,10 @@ namespace atrias_core
     std::array<int, 2> lateral_ch;
     // geometry
     double ls, foot_radius;
-    // policy: p and p' coefficients (lowest power first), switch time, final angle
-    std::vector<double> policy_p, policy_dp;
+    // policy: p, p' and p'' coefficients (lowest power first), switch time, final angle
+    std::vector<double> policy_p, policy_dp, policy_ddp;
     double switch_time, final_angle;
-    // numpy's float64 arctan2 loop (its ufunc's inner loop for dd->d and that loop's data; 0: libm's
-    // atan2): the reference's boom angles and virtual-leg angles come from numpy.arctan2
-    std::uintptr_t atan2_loop = 0, atan2_data = 0;
   };
-
-  // CPython's math.hypot for two floats (Modules/mathmodule.c, vector_norm: the scaled, exactly
-  // rounded sum of squares with a differential correction), which differs from libm's hypot in
-  // the last bit now and then
-  double python_hypot(double x, double y);
 
   struct CubicPlan
   {
@@ -105,6 +113,10 @@ namespace atrias_core
     bool in_stance() const { return phase >= 1 && phase <= 4; }
   };
 
+  //: The names of RunningControllerCore::state(), in its order.
+  constexpr int RUN_STATE = 19;
+  extern const char * const RUN_STATE_NAMES[RUN_STATE];
+
   class RunningControllerCore
   {
   public:
@@ -118,8 +130,11 @@ namespace atrias_core
     int primary() const { return primary_; }
     // the estimator's last output (the Estimate's numbers)
     const std::vector<double> & estimate() const { return est_; }
-    // state numbers for Python's attributes (see the binding)
+    // the state for Python's attributes, by name (RUN_STATE_NAMES)
     std::vector<double> state() const;
+    // a new polynomial policy (RunningController.policy = ...), from the next tick on
+    void set_policy(const std::vector<double> & p, const std::vector<double> & dp,
+                    const std::vector<double> & ddp, double switch_time, double final_angle);
     const double * last_stance() const { return has_stance_ ? stance_out_ : nullptr; }
     const ContactMachine & contact(int side) const { return contacts_[side]; }
     const double * signals() const { return signals_; }
@@ -166,6 +181,7 @@ namespace atrias_core
     double filter_step(double x);
     double policy(double t) const;
     double policy_rate(double t) const;
+    double policy_acceleration(double t) const;
     void alpha(double t_policy, double * a3);
     double desired_speed(double t) const;
     double stage_energy(double t) const;
@@ -180,7 +196,5 @@ namespace atrias_core
     void set_targets(double targets[3][N_SEA], bool * mask, int side, const double * L3, const double * phi3);
     void stance_step(int side, double dE, double * tau2, double * seg_acc2);
     void leg_limits(double L, double phi, double * Lc, double * pc) const;
-    // numpy.arctan2 on n pairs (the configured loop, else libm)
-    void np_atan2(const double * x, const double * y, double * out, int n) const;
   };
 } // namespace atrias_core

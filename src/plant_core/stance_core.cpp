@@ -211,26 +211,31 @@ namespace atrias_core
     const Mat25 J = J_p * Ti;
     const Vec2 Jdot_v = Jdot_p_v - J * Tdot_v;
 
-    double * o = out;
-    auto put = [&o](const double * src, int n) {
+    auto put = [out](int offset, const double * src, int n) {
       for (int i = 0; i < n; ++i)
-        *o++ = src[i];
+        out[offset + i] = src[i];
     };
-    put(Ms.data(), 25);
-    put(h.data(), 5);
-    put(J.data(), 10);
-    put(Jdot_v.data(), 2);
-    put(S.data(), 10);
-    put(y.data(), 5);
-    put(ydot.data(), 5);
-    put(T.data(), 25);
-    put(Tdot_v.data(), 5);
-    put(M_p.data(), 25);
-    put(h_p.data(), 5);
-    put(S_p.data(), 10);
-    put(J_p.data(), 10);
-    put(Jdot_p_v.data(), 2);
+    put(ST_M, Ms.data(), 25);
+    put(ST_H, h.data(), 5);
+    put(ST_J, J.data(), 10);
+    put(ST_JDOT_V, Jdot_v.data(), 2);
+    put(ST_S, S.data(), 10);
+    put(ST_Y, y.data(), 5);
+    put(ST_YDOT, ydot.data(), 5);
+    put(ST_T, T.data(), 25);
+    put(ST_TDOT_V, Tdot_v.data(), 5);
+    put(ST_M_P, M_p.data(), 25);
+    put(ST_H_P, h_p.data(), 5);
+    put(ST_S_P, S_p.data(), 10);
+    put(ST_J_P, J_p.data(), 10);
+    put(ST_JDOT_P_V, Jdot_p_v.data(), 2);
   }
+
+  const Field STANCE_FIELDS[STANCE_FIELD_COUNT] = {
+    {"M", ST_M, 5, 5},         {"h", ST_H, 5, 0},           {"J", ST_J, 2, 5},     {"Jdot_v", ST_JDOT_V, 2, 0},
+    {"S", ST_S, 5, 2},         {"y", ST_Y, 5, 0},           {"ydot", ST_YDOT, 5, 0}, {"T", ST_T, 5, 5},
+    {"Tdot_v", ST_TDOT_V, 5, 0}, {"M_p", ST_M_P, 5, 5},     {"h_p", ST_H_P, 5, 0}, {"S_p", ST_S_P, 5, 2},
+    {"J_p", ST_J_P, 2, 5},     {"Jdot_p_v", ST_JDOT_P_V, 2, 0}};
 
   struct EstimatorCore::Impl
   {

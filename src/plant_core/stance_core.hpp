@@ -3,6 +3,8 @@
 // constants precomputed), which stays the reference. Pinocchio only in stance_core.cpp.
 #pragma once
 
+#include "layout.hpp"
+
 #include <Eigen/Core>
 
 #include <memory>
@@ -10,10 +12,16 @@
 
 namespace atrias_core
 {
-  //: Number of doubles StanceCore::compute writes: M (25), h (5), J (10), Jdot_v (2), S (10),
-  //: y (5), ydot (5), T (25), Tdot_v (5), M_p (25), h_p (5), S_p (10), J_p (10), Jdot_p_v (2),
-  //: matrices row-major.
+  //: Number of doubles StanceCore::compute writes, named in STANCE_FIELDS (StanceTerms' arrays,
+  //: matrices row-major).
   constexpr int STANCE_OUT = 144;
+  enum StanceOffset
+  {
+    ST_M = 0, ST_H = 25, ST_J = 30, ST_JDOT_V = 40, ST_S = 42, ST_Y = 52, ST_YDOT = 57, ST_T = 62,
+    ST_TDOT_V = 87, ST_M_P = 92, ST_H_P = 117, ST_S_P = 122, ST_J_P = 132, ST_JDOT_P_V = 142
+  };
+  constexpr int STANCE_FIELD_COUNT = 14;
+  extern const Field STANCE_FIELDS[STANCE_FIELD_COUNT];
 
   class StanceCore
   {

@@ -1,0 +1,125 @@
+"""The running controller's stages and its leg-angle target alpha*(t) (paper III-D; ``[control.start]``,
+``[control.hop]``).
+
+Stages of mode ``run`` from rest: ``hop`` (hopping in place, paper IV-B), ``accelerate`` (the
+desired speed ramps up at ``start.acceleration``) and ``run`` (the policy); mode ``hop`` stays in
+``hop``, a flying start (``start = "running"``) is in ``run`` from the first tick. The switches
+happen at the primary leg's take-off (:func:`advance_stage`).
+
+alpha*(t) (:func:`policy_angle`): while running the policy's angle, rate and acceleration at the
+time since the apex, in closed form for a :class:`~atrias_pin.smm.PolynomialPolicy` (the
+polynomial's first and second derivatives); while hopping Raibert's placement
+(:func:`hop_placement_angle`), with zero rate and acceleration.
+
+These are the Python reference's; the compiled tick (``RunningControllerCore``,
+src/plant_core/running_core.cpp) ports them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: The stages, in the order of their code in the signals (``stage``) and in the compiled tick.
+STAGES = ("stand", "hop", "accelerate", "run")
+
+
+def desired_speed(stage: str, mode: str, params, t: float, accelerate_from: float) -> float:
+    """The hopping's desired forward speed (m/s) at time ``t``: ``hop.desired_speed`` while hopping,
+    then a ramp of ``start.acceleration`` from ``accelerate_from`` up to ``start.running_speed``."""
+    if stage == "hop" or mode == "hop":
+        return params.hop.desired_speed
+    st = params.start
+    return min(st.running_speed, st.acceleration * max(t - accelerate_from, 0.0))
+
+
+def stage_energy(stage: str, mode: str, params, mass: float, gravity: float, t: float,
+                 accelerate_from: float) -> float:
+    """The energy target (J) while starting: m (g y + v^2/2) from the hop's apex at rest to the
+    policy's apex and speed (y and v in proportion to the desired speed), then E_sys
+    (``energy.target_energy``) once running or with ``start.energy = "system"``."""
+    if stage == "run" or params.start.energy == "system":
+        return params.energy.target_energy
+    st = params.start
+    v = desired_speed(stage, mode, params, t, accelerate_from)
+    share = v / st.running_speed if st.running_speed > 0 else 1.0
+    y = params.hop.apex_height + share * (st.running_apex_height - params.hop.apex_height)
+    return mass * (gravity * y + 0.5 * v * v)
+
+
+def advance_stage(stage: str, mode: str, params, t: float, start_time: float, accelerate_from: float,
+                  strides_at_speed: int, speed: float, last_takeoff_speed: float):
+    """At the primary's take-off: hop -> accelerate after ``start.hop_time``; accelerate -> run
+    after ``start.switch_strides`` strides near the running speed (the mean of the last two
+    take-off speeds: the two legs push differently on the boom, their levers). Returns (stage,
+    accelerate_from, strides_at_speed)."""
+    st = params.start
+    if stage == "hop" and mode == "run" and t - start_time >= st.hop_time:
+        return "accelerate", t, strides_at_speed
+    if stage == "accelerate":
+        mean = 0.5 * (speed + last_takeoff_speed)
+        at_speed = (desired_speed(stage, mode, params, t, accelerate_from) >= st.running_speed
+                    and abs(mean - st.running_speed) <= st.speed_tolerance)
+        strides_at_speed = strides_at_speed + 1 if at_speed else 0
+        if strides_at_speed >= st.switch_strides:
+            stage = "run"
+    return stage, accelerate_from, strides_at_speed
+
+
+def hop_placement_angle(speed: float, last_stance_duration: float, desired: float, params) -> float:
+    """Raibert's foot placement while hopping (rad): the foot x_f = v T_s / 2 + k (v - v*) ahead of
+    the COM, alpha = acos(x_f / l0) with x_f / l0 clamped to +-0.9."""
+    x_foot = speed * last_stance_duration / 2.0 + params.hop.placement_gain * (speed - desired)
+    return math.acos(min(max(x_foot / params.stance.rest_length, -0.9), 0.9))
+
+
+def polynomial_coefficients(policy):
+    """(p, p', p'') of a :class:`~atrias_pin.smm.PolynomialPolicy` as lists of floats, lowest power
+    first, or None for any other policy."""
+    from ..smm.policies import PolynomialPolicy
+
+    if not isinstance(policy, PolynomialPolicy):
+        return None
+    c = np.asarray(policy.coefficients, dtype=float)[::-1]  # lowest power first
+    p = np.polynomial.Polynomial(c)
+    dp = p.deriv()
+    return p.coef.tolist(), dp.coef.tolist(), dp.deriv().coef.tolist()
+
+
+def _horner(c: list, x: float) -> float:
+    y = c[-1]
+    for a in reversed(c[:-1]):
+        y = a + y * x
+    return y
+
+
+def policy_angle(policy, t: float, coefficients=None):
+    """(alpha*, its rate, its acceleration) of ``policy`` at ``t`` s after the apex (``t`` < 0 is
+    held at 0). A :class:`~atrias_pin.smm.PolynomialPolicy` (``coefficients``: its
+    :func:`polynomial_coefficients`, computed when None) in closed form: p, p', p'' before its
+    ``switch_time``, then the final angle with zero rate and acceleration. Any other policy: its
+    ``rate`` and ``acceleration`` methods when it has them; without ``acceleration`` the central
+    difference of ``rate`` (step 1e-4 s), without ``rate`` the difference of the angle and a zero
+    acceleration (such policies run in the Python tick only)."""
+    t = max(float(t), 0.0)
+    if coefficients is None:
+        coefficients = polynomial_coefficients(policy)
+    if coefficients is not None:
+        if t < policy.switch_time:
+            p, dp, ddp = coefficients
+            return _horner(p, t), _horner(dp, t), _horner(ddp, t)
+        return float(policy.final_angle), 0.0, 0.0
+    a = float(policy(t))
+    h = 1e-4
+    rate = getattr(policy, "rate", None)
+    if rate is None:
+        return a, (float(policy(t + h)) - float(policy(max(t - h, 0.0)))) / (h + min(h, t)), 0.0
+    acceleration = getattr(policy, "acceleration", None)
+    if acceleration is not None:
+        return a, float(rate(t)), float(acceleration(t))
+    return a, float(rate(t)), (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
+
+
+__all__ = ["STAGES", "desired_speed", "stage_energy", "advance_stage", "hop_placement_angle",
+           "polynomial_coefficients", "policy_angle"]
