@@ -16,6 +16,9 @@ an optional run directory), e.g.::
 
 __version__ = "0.1.0"
 
+# the name resolver the simulator uses (atrias_pin.names): above sim and control, light to import
+from . import resolve as _resolve  # noqa: E402,F401
+
 
 def load_robot(preset="paper", urdf=None):
     """Load ATRIAS on its boom; see :func:`atrias_pin.model.load_robot`."""

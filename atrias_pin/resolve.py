@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from . import names as _names
 from .errors import AtriasTypeError, AtriasValueError
 
 __all__ = [
@@ -705,3 +706,9 @@ def start_state(robot, start: str, ground_height: float = 0.0):
     if start == "standing":
         return standing_configuration(robot, ground_height=ground_height), None
     raise UnknownNameError("start", start, list(STARTS))
+
+
+# the simulator resolves the command line's names through this module (atrias_pin.names)
+import sys as _sys  # noqa: E402
+
+_names.install(_sys.modules[__name__])

@@ -410,8 +410,10 @@ def test_backend_selection(robot, monkeypatch):
 def test_without_the_core_auto_warns_and_compiled_says_what_to_install(robot, monkeypatch):
     """When the core cannot be imported: auto uses the Python plant with one warning naming the
     compiler to install; compiled raises with the same hint."""
-    monkeypatch.setattr(compiled, "_module", None)
-    monkeypatch.setattr(compiled, "_import_error", "ImportError: no module named _plant_core")
+    from atrias_pin import compiled_core
+
+    monkeypatch.setattr(compiled_core, "_module", None)
+    monkeypatch.setattr(compiled_core, "_import_error", "ImportError: no module named _plant_core")
     monkeypatch.setattr(compiled, "_warned", False)
     monkeypatch.delenv(compiled.BACKEND_ENV, raising=False)
     with pytest.warns(RuntimeWarning, match=r"not available .*apt-get install g\+\+"):

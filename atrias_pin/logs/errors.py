@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ..errors import AtriasRuntimeError, AtriasTypeError, AtriasValueError
 
-__all__ = ["RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError"]
+__all__ = ["RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError",
+           "LogContentError"]
 
 
 class RunDirectoryError(AtriasValueError):
@@ -36,3 +37,8 @@ class LogTypeError(AtriasTypeError):
 
 class RunClosedError(AtriasRuntimeError):
     """A RunWriter was used after it was closed."""
+
+
+class LogContentError(AtriasValueError):
+    """A run's log lacks the columns a reader needs (e.g. the ``q.<joint>`` columns of its
+    configurations), or holds values it cannot use."""

@@ -99,7 +99,7 @@ def stance_table(log: pd.DataFrame, events: pd.DataFrame, robot, params=None) ->
     :data:`atrias_pin.smm.PAPER_PARAMS`, the SMM the paper's policy was made for).
     """
     from atrias_pin.smm import PAPER_PARAMS
-    from atrias_pin.viz.replay import log_configurations
+    from .configurations import log_configurations
 
     for name, frame in (("log", log), ("events", events)):
         if not isinstance(frame, pd.DataFrame):

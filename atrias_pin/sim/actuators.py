@@ -185,6 +185,8 @@ class SeaActuators:
     in ACTUATORS order.
     """
 
+    compiled_kind = "sea"  # the compiled backend runs this exact class in C++
+
     name = "sea"
 
     def __init__(self, robot: Robot, params: ActuatorParams | None = None,
@@ -353,6 +355,8 @@ class IdealSources(IdealActuators):
     ``motor_angle`` / ``motor_speed`` the driven joint's, ``current`` and ``voltage`` what a motor
     rigidly geared to that joint would need (tau / (Kt N eta) and R i + Kb N omega; no limits), and
     ``motor_torque`` the applied torque."""
+
+    compiled_kind = "ideal"  # the compiled backend runs this exact class in C++
 
     name = "ideal"
 

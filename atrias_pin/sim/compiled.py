@@ -45,6 +45,7 @@ from ..compiled_core import INSTALL_HINT, CompiledCoreUnavailable, available, un
 from ..interface import ACTUATORS
 from ..model.urdf import SIDES
 from .ground import NONE, SLIP, STICK, ContactForce
+from .plant_errors import PlantError, PlantInputError
 from .terrain import FlatTerrain, PiecewiseTerrain
 
 #: Plant backends: ``auto`` (compiled when built and supported, else python), ``compiled``,
@@ -78,8 +79,6 @@ def select_backend(plant, backend: str | None) -> tuple[str, str | None]:
     """(backend, reason): the backend a plant uses for ``backend`` (None: ``$ATRIAS_PLANT_BACKEND``
     or ``auto``), with the reason when ``auto`` chose the Python plant."""
     global _warned
-    from .plant import PlantInputError
-
     requested = backend if backend is not None else os.environ.get(BACKEND_ENV, "auto")
     if requested not in BACKENDS:
         source = "backend" if backend is not None else f"${BACKEND_ENV}"
@@ -226,15 +225,15 @@ class CompiledCore:
         self._key = key
 
     def _configure_actuators(self, acts) -> None:
-        from .actuators import IdealSources, SeaActuators
-        from .plant import IdealActuators
-
         c = self.core
         self.kind = type(acts).__name__
         self.sea = self.external = False
-        if type(acts) in (IdealActuators, IdealSources):
+        # the exact classes that declare a compiled kind (IdealActuators, IdealSources: "ideal";
+        # SeaActuators: "sea"); a subclass may change the laws, so it runs in Python
+        kind = type(acts).__dict__.get("compiled_kind")
+        if kind == "ideal":
             c.configure_ideal(np.asarray(acts.map, dtype=float))
-        elif type(acts) is SeaActuators:
+        elif kind == "sea":
             brk, cou, visc, ws, wl = acts._friction
             c.configure_sea(
                 [int(i) for i in acts.rotor_v], [int(i) for i in acts.rotor_q],
@@ -273,8 +272,6 @@ class CompiledCore:
         return self._step_slow(plant, state, command, n, dt)
 
     def _raise(self, plant, state, command, code, stop, value):
-        from .plant import PlantError
-
         if code == 3:  # checked before the first step: nothing changed
             bad = [a for a, t in zip(ACTUATORS, command.torques) if not math.isfinite(t)]
             raise PlantError(f"actuator command not finite for {', '.join(bad)}: the amplifiers "
@@ -341,10 +338,8 @@ class CompiledCore:
 
     def _step_external(self, plant, state, command, q, v, dt, report):
         """One step with the actuator model in Python (any model with the plant's interface)."""
-        from .plant import evaluation_point
-
         modes, anchors = self._modes, self._anchors
-        qe = evaluation_point(plant.integrator, q, v, dt)
+        qe = plant.evaluation_point(plant.integrator, q, v, dt)
         q_std, v_std = plant.A @ qe, plant.A @ v
         acts = plant.actuators
         tau, K, D = acts.forces(state.actuator, command, q_std, v_std, dt)

@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import AtriasRuntimeError, AtriasValueError
 from ..interface import ACTUATORS, ENCODER_CHANNELS, Command
 from ..model.robot import Robot
 from ..model.urdf import SIDES
@@ -54,19 +53,12 @@ from ..model.robot import SEA_ACTUATORS
 from ..model.wholebody import LWA, _angle_derivatives, independent_coordinates, travel_angle
 from .ground import NONE, STICK, ContactForce, FootContact, evaluate_contact
 from .params import SimParams
+from .plant_errors import PlantError, PlantInputError
 from .terrain import FlatTerrain, Terrain
 
 
 #: The rotor joints of the four series-elastic actuators.
 SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
-
-
-class PlantError(AtriasRuntimeError):
-    """The plant's state became invalid (non-finite, or a hard stop penetrated too far)."""
-
-
-class PlantInputError(AtriasValueError):
-    """A bad argument to the plant (the message names it, its value and what is allowed)."""
 
 
 @dataclass
@@ -92,6 +84,7 @@ class IdealActuators:
     layer-2 comparison), the abduction command the abduction joint. No limits, no dynamics."""
 
     name = "ideal"
+    compiled_kind = "ideal"  # the compiled backend runs this exact class in C++
 
     def __init__(self, robot: Robot):
         nv = robot.model.nv
@@ -190,6 +183,9 @@ class Plant:
     ``$ATRIAS_PLANT_BACKEND`` (default ``auto``). ``plant.backend`` is the one in use and
     ``plant.backend_reason`` why ``auto`` chose python (None otherwise).
     """
+
+    #: the integrator's evaluation point (for the compiled backend's Python actuator models)
+    evaluation_point = staticmethod(evaluation_point)
 
     def __init__(self, robot: Robot, params: SimParams, terrain: Terrain | None = None,
                  actuators=None, backend: str | None = None):

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..interface import Controller
 from ..interrupts import Terminated, install_sigterm_handler
+from ..names import resolver
 from ..model.robot import Robot
 from .params import SimParams
 from .plant import PlantError
@@ -75,24 +76,21 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
     ``progress(sim_time, wall_time)`` is called
     about every 0.1 s of simulated time.
     """
-    from ..resolve import resolve_controller
-
+    names = resolver()  # atrias_pin.resolve, installed in atrias_pin.names
     duration = _check_duration(duration)
     if progress is not None and not callable(progress):
         raise SimulationTypeError(f"progress = {progress!r}: must be None or a callable "
                                   "progress(sim_time, wall_time)")
     options = {}
     if isinstance(controller, str):
-        from ..resolve import default_start, start_options
-
         if start is None and initial_configuration is None and initial_velocity is None:
-            start = default_start(controller)
-        options = start_options(controller, start)
+            start = names.default_start(controller)
+        options = names.start_options(controller, start)
     sim = Simulator(robot, terrain, actuators=actuators, params=params,
                     initial_configuration=initial_configuration, initial_velocity=initial_velocity,
                     start=start, seed=seed, duration=duration,
                     amplitude=amplitude, torque_limit=torque_limit, metadata=metadata)
-    controller = resolve_controller(controller, sim.robot, sim.params, sim.actuators, options=options)
+    controller = names.resolve_controller(controller, sim.robot, sim.params, sim.actuators, options=options)
     if out_dir is not None:
         meta = dict(metadata or {})
         meta["controller"] = getattr(controller, "name", type(controller).__name__)

@@ -62,6 +62,7 @@ from ..interface import ACTUATORS, Command, Measurement
 from ..interrupts import Terminated
 from ..logs import RunWriter
 from ..model.robot import Robot
+from ..names import resolver
 from ..model.urdf import SIDES
 from ..model.wholebody import (_angle_derivatives, check_robot, com_state, robot_effective_point_mass,
                                standing_configuration, travel_angle)
@@ -291,8 +292,7 @@ class Simulator:
                  duration: float | None = None, amplitude: float | None = None,
                  torque_limit: str | None = None, out_dir: str | Path | None = None,
                  overwrite: bool = False, metadata: Mapping[str, Any] | None = None):
-        from ..resolve import resolve_actuators, resolve_terrain
-
+        names = resolver()  # atrias_pin.resolve, installed in atrias_pin.names
         robot = check_robot(robot)
         self._duration = None if duration is None else _check_duration(duration)
         self._seed = _check_seed(seed)
@@ -304,22 +304,20 @@ class Simulator:
         if metadata is not None and not isinstance(metadata, Mapping):
             raise SimulationTypeError(f"metadata = {short_repr(metadata)} ({type(metadata).__name__}): "
                                       "must be None or a dict")
-        terrain = resolve_terrain("flat" if terrain is None else terrain, robot, amplitude=amplitude,
-                                  seed=self._seed)
-        actuators = resolve_actuators("sea" if actuators is None else actuators, robot,
-                                      torque_limit=torque_limit)
+        terrain = names.resolve_terrain("flat" if terrain is None else terrain, robot, amplitude=amplitude,
+                                        seed=self._seed)
+        actuators = names.resolve_actuators("sea" if actuators is None else actuators, robot,
+                                            torque_limit=torque_limit)
         self.robot, self.params = robot, params
         self.plant = Plant(robot, params, terrain, actuators)
         if start is not None:
-            from ..resolve import STARTS, UnknownNameError, start_state
-
-            if not isinstance(start, str) or start not in STARTS:
-                raise UnknownNameError("start", start, list(STARTS))
+            if not isinstance(start, str) or start not in names.STARTS:
+                raise names.UnknownNameError("start", start, list(names.STARTS))
             if initial_configuration is not None or initial_velocity is not None:
                 raise SimulationInputError(f"start = {start!r} together with initial_configuration or "
                                            "initial_velocity: give one or the other")
-            initial_configuration, initial_velocity = start_state(robot, start,
-                                                                  float(terrain.height(0.0)))
+            initial_configuration, initial_velocity = names.start_state(robot, start,
+                                                                        float(terrain.height(0.0)))
         #: how the run starts: a :data:`~atrias_pin.resolve.STARTS` name, or "custom" (a given
         #: initial configuration or velocity)
         self.start = start or ("standing" if initial_configuration is None and initial_velocity is None

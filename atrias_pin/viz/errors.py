@@ -6,6 +6,7 @@ Every message names the parameter or path, the value and what is allowed, in one
 from __future__ import annotations
 
 from ..errors import AtriasTypeError, AtriasValueError
+from ..logs.errors import LogContentError as _LogContentError
 
 __all__ = ["VizError", "VizTypeError", "RunNotFoundError", "NotARunError", "OutputPathError",
            "PortInUseError", "LogContentError", "check_path", "check_robot"]
@@ -29,7 +30,7 @@ class NotARunError(VizError):
     """The path exists but is not a run directory (no valid metadata.json), or cannot be read."""
 
 
-class LogContentError(VizError):
+class LogContentError(VizError, _LogContentError):
     """The run's log lacks the columns a view needs, or holds values it cannot use."""
 
 
