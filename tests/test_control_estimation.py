@@ -318,9 +318,11 @@ def test_compiled_estimator_tick_equals_the_python_reference(robot, rng, monkeyp
     atan2 cut at +-pi (the unwrapping), a reset with velocities in the middle, and more than two
     windows of the moving average. Springs (k_sea (motor - segment)) or commanded torques
     (``applied_torques``, as with ideal sources). Every field of the Estimate to 1e-10: the same
-    operations in double precision (numpy's atan2 and math.hypot taken from Python as the reference
-    does), only round-off differs (measured 1.8e-15; the kinematics through Pinocchio's C++ against
-    its Python bindings)."""
+    operations in double precision, only round-off differs (libm's atan2 and hypot in the core,
+    numpy's and CPython's in the reference, a few ulps of angles and lengths of order 1; the
+    kinematics through Pinocchio's C++ against its Python bindings), and no step divides by a small
+    difference (the velocity filter's backward difference, 1/dt = 1e3, of angles known to ~1e-16
+    rad: ~1e-13 rad/s)."""
     from conftest import require_compiled_core
     from atrias_pin.interface import ENCODER_CHANNELS
 

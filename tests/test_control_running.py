@@ -180,11 +180,8 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     Python reference ($ATRIAS_CONTROL_BACKEND = python), fed the same measurements: 2 s of running
     from the flying start on the SEA plant (touchdowns, stances, swings, saturated torques). The
     kernels agree to ~1e-14 relative and the rest is the same code, so the commands differ by
-    round-off carried through the filters and the warm-started stance QP (measured 4e-12 N m), except
-    where one ulp reaches the swing targets' second central difference (alpha_leg_rates, step
-    1e-4 rad, round-off ~ulp / step^2 times alpha_rate^2 and the rotor's feed-forward): in this run
-    the take-off velocities' last bit moves the apex time by one ulp and the first tick after the
-    apex by 1.2e-6 N m (measured; with the same apex time, 0). 1e-5 N m asserted, far under any
+    round-off carried through eq. (4)'s solve and the SEA loop (the bound of
+    test_compiled_tick_gives_the_python_tick, ~3e-10 N m): 1e-9 N m asserted, far under any
     difference of law (a gain or threshold changed by 1 % moves the commands by N m)."""
     from conftest import require_compiled_core
     from atrias_pin.model import running_start
@@ -206,7 +203,7 @@ def test_compiled_controller_kernels_give_the_python_commands(robot, monkeypatch
     got = np.array([py.step(m).torques for m in rec.measurements[1:]])
     want = np.array(rec.commands)
     assert np.abs(want[:, :4]).max() > 250.0  # stances were run, near or at the limit
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 
 class _SignalRecorder(_Recorder):
@@ -301,11 +298,12 @@ def test_compiled_tick_gives_the_python_tick(robot, monkeypatch, compiled_tick_r
     tick by tick within 1e-9 N m, every signal within 1e-9 (NaN where the reference's is NaN),
     and the events, roles, stages and contact phases are identical.
 
-    Why 1e-9 holds: the core takes numpy's own float64 arctan2 loop (numpy's SIMD atan2 differs
-    from libm's in the last bit for ~8 % of arguments) and a port of math.hypot's algorithm (which
-    differs from libm's hypot for ~0.6 %); with libm's, the finite differences of the swing targets
-    amplified those bits to 1.8e-4 N m. What is left is the 7 x 7 solves (Eigen's LU against
-    LAPACK's dgesv) and the order of a few sums: measured <= 6e-12 N m and 2e-12 in the signals."""
+    Why 1e-9: the ticks differ by round-off only (the 7 x 7 solve of eq. (4), Eigen's LU against
+    LAPACK's; libm's atan2, hypot, sin, cos against numpy's and CPython's; the order of a few sums).
+    Nothing is differentiated numerically (the swing targets' and the policy's derivatives are in
+    closed form), eq. (4)'s KKT matrix has a condition number of ~80 in stance, and the SEA loop
+    multiplies a torque difference by at most 1 + k_p + k_d / dt ~ 1e2: a bound of ~3e-10 N m
+    (docs/control.md). Measured <= 1.9e-11 N m in the commands and 9e-12 in the signals."""
     if reference == "python":
         monkeypatch.setenv("ATRIAS_CONTROL_BACKEND", "python")
     for name, (kw, r, rec) in compiled_tick_recordings.items():

@@ -248,7 +248,8 @@ def test_compiled_swing_pd_equals_the_python_reference(monkeypatch, rng, ideal):
     switching between active and inactive (the notch, and for ideal sources the reference model,
     restarting), target rates exactly zero on some ticks (sign 0), commands past the 300 N m limit,
     and a reset: 1e-10 N m (and the ideal reference's state to 1e-10). The same operations in the
-    same order in double precision, so only round-off could differ (measured: bit for bit)."""
+    same order in double precision, so only round-off could differ (the gains multiply it by at most
+    kp = 3000 N m/rad: ~1e-12 N m)."""
     from conftest import require_compiled_core
 
     require_compiled_core()

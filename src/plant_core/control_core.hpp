@@ -1,8 +1,8 @@
 // Per-tick kernels of the running controller that need no model: the SEA torque loop of eq. (5)
 // (a port of atrias_pin.control.sea.SeaTorqueLoop.step) and the swing position PD of Fig. 6 (a port
-// of atrias_pin.control.swing.SwingPD.step). The Python classes stay the reference: every
-// expression is written in the same order, so the two agree to the last bit or nearly (see
-// tests/test_control_sea.py and tests/test_control_swing.py). No Pinocchio, no Eigen here.
+// of atrias_pin.control.swing.SwingPD.step). The Python classes stay the reference; the two agree
+// to round-off (1e-10 asserted, tests/test_control_sea.py and tests/test_control_swing.py). No
+// Pinocchio, no Eigen here.
 #pragma once
 
 #include "layout.hpp"

@@ -1,6 +1,6 @@
-// Python's and numpy's scalar rules the compiled core follows, so that its results equal the
-// Python reference's to the last bit: min / max (NaN handling), numpy.sign, numpy.maximum and
-// numpy's float remainder.
+// Python's and numpy's scalar rules the compiled core follows, so that it decides as the Python
+// reference does where the rules differ from C++'s: min / max (which argument a NaN comparison
+// returns), numpy.sign (of 0 and NaN), numpy.maximum (NaN) and numpy's float remainder (its sign).
 #pragma once
 
 #include <cmath>
