@@ -31,7 +31,7 @@ import warnings
 import numpy as np
 
 from ..errors import AtriasRuntimeError
-from ..interface import ENCODER_CHANNELS, Command, Measurement
+from ..interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
 from ..model.urdf import SIDES
 from ._compiled import ControlInputError, compiled_control_class
 from .contact import ContactEvent, ContactPhase, ContactPhaseQueries
@@ -222,6 +222,8 @@ class CompiledTick:
         self.core = cls(core_config(ctrl), ctrl.estimator._step_core, k["left"]._core, k["right"]._core,
                         ctrl.sea._core, ctrl.swing_pd._core)
         self.names = tuple(self.core.signal_names)
+        self._n_commands = len(ACTUATORS)  # out: the commands (ACTUATORS order), then the signals
+        self._time = self._n_commands + self.names.index("time")
         self.out = None  # the last tick's output (commands, signals)
         self._mass, self._gravity = ctrl.energy.mass, ctrl.energy.gravity
         self.contacts = {s: CoreContact(self.core, n, ctrl.params.contact, s) for n, s in enumerate(SIDES)}
@@ -238,11 +240,11 @@ class CompiledTick:
         out = np.empty(self.core.out_size)
         self.core.step(float(measurement.time), _positions(measurement), out)
         self.out = out
-        return Command(out[:6])
+        return Command(out[:self._n_commands])
 
     def signals(self) -> dict[str, float]:
         out = self.out
-        return {} if out is None else dict(zip(self.names, out[6:].tolist()))
+        return {} if out is None else dict(zip(self.names, out[self._n_commands:].tolist()))
 
     def read(self, name: str):
         """The state attribute ``name`` (one of :data:`CORE_ATTRIBUTES`) from the core."""
@@ -254,7 +256,7 @@ class CompiledTick:
                                  "compiled_tick=False to read them)")
         if name == "events":
             codes = core.events()
-            t = float(self.out[6]) if self.out is not None else float("nan")
+            t = float(self.out[self._time]) if self.out is not None else float("nan")
             return [ContactEvent(_EVENT_KINDS[c], t, s) for c, s in zip(codes, SIDES) if c >= 0]
         if name == "last_stance":
             v = core.last_stance()
