@@ -271,11 +271,84 @@ class RunningController:
     def step(self, measurement: Measurement) -> Command:
         e = self.estimator.update(measurement)
         t = measurement.time
-        sig = self._signals
         if self.mode == "stand":
             c = self.standing.step(measurement)
             tau = self._sea_command(c.torques[:4].copy(), e, np.ones(4, dtype=bool))
             return Command(np.concatenate([tau, c.torques[4:]]))
+        prim, sec = self._update_contacts_and_roles(e, t)
+        if self.mode == "run" and self.stage != "run":
+            self.target_energy = self._stage_energy(t)
+        # --- energy error: take-off energy (or, before the first take-off, the current one)
+        E = self.energy.energy
+        if not math.isfinite(E):
+            E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
+                                      float(e.com[1]))
+        dE = self.target_energy - E + self.energy_offset
+        tau = [0.0, 0.0, 0.0, 0.0]
+        stance_mask = [False, False, False, False]
+        swing_targets = [[0.0] * 4, [0.0] * 4, [0.0] * 4]
+        swing_mask = [False, False, False, False]
+        alpha_star = float("nan")
+        out = None
+        load_acc = None  # the stance SEAs' load accelerations (Fig. 5 feed-forward)
+        # --- primary leg
+        prim_stance = self.contacts[prim].in_stance
+        if prim_stance:
+            out = self.stance.step(e, prim, dE, self._impact_rest_length(e, prim))
+            self.last_stance = out
+            sp = self.params.stance
+            lo, hi = sp.stiffness_bounds
+            k0 = sp.stiffness
+            self._stance_ticks += 1
+            self._stiffness_saturated += out.stiffness <= lo * k0 * (1 + 1e-9) or out.stiffness >= hi * k0 * (1 - 1e-9)
+            i, j = _SEA[prim]
+            tau[i], tau[j] = out.tau.tolist()
+            stance_mask[i] = stance_mask[j] = True
+            if self.params.sea.stance_feedforward == "desired":  # Fig. 5: the rotors follow their segments
+                load_acc = [0.0, 0.0, 0.0, 0.0]
+                load_acc[i], load_acc[j] = out.segment_accelerations.tolist()
+            self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
+        else:
+            self.prepare_plan = None
+            L, phi, alpha_star = self._primary_swing_targets(prim, e, t)
+            self._set_targets(swing_targets, swing_mask, prim, L, phi)
+        self._secondary_targets(e, t, prim, sec, prim_stance, swing_targets, swing_mask)
+        # --- actuators
+        pos, vel = e.positions, e.velocities
+        # ideal torque sources drive the segments: no motor encoders to follow
+        fb = self.estimator.segment_ch if (self.params.swing.feedback == "segment" or self.actuators == "ideal") \
+            else self.estimator.motor_ch
+        st = np.array(swing_targets)
+        u_swing = self.swing_pd.step(st[0], st[1], st[2], pos[fb], vel[fb], np.array(swing_mask))
+        tau_a = np.array(tau)
+        u_stance = self._sea_command(tau_a, e, np.array(stance_mask), load_acc)
+        us, uw = u_stance.tolist(), u_swing.tolist()
+        cmd4 = [us[n] if stance_mask[n] else uw[n] for n in range(4)]
+        lat = self.params.lateral
+        target = self._lateral_target
+        pos_l, vel_l = pos.tolist(), vel.tolist()
+        cmd_l = cmd4 + [0.0, 0.0]
+        for k, ch in self._lateral_ch:
+            u = lat.kp * (target - pos_l[ch]) - lat.kd * vel_l[ch]
+            cmd_l[k] = min(max(u, -lat.max_torque), lat.max_torque)
+        cmd = np.array(cmd_l)
+        if self.estimator.applied_torques is not None:
+            self.estimator.applied_torques[:] = cmd[:4]
+        self._record_signals(e, t, prim, E, dE, alpha_star, out, tau, stance_mask)
+        return Command(cmd)
+
+    def signals(self) -> dict[str, float]:
+        return dict(self._signals)
+
+    # ------------------------------------------------------------------------------ roles (Fig. 1)
+    def _update_contacts_and_roles(self, e, t: float):
+        """The contact machines (Fig. 8) of both legs at this tick, then the primary's events: a
+        touchdown restarts the stance's counters and eq. (1)'s rest length; a second rebound without
+        a take-off integrates the energy offset; a take-off (not sooner than
+        ``contact.min_stance_time`` after the touchdown) samples the take-off energy and apex time,
+        advances the stage and hands the primary role to the other leg, which plans its swing to the
+        apex. A loaded secondary under a primary in swing becomes the primary. Returns
+        (primary, secondary)."""
         self.events = []
         for s in SIDES:
             leg = e.legs[s]
@@ -316,43 +389,12 @@ class RunningController:
                 and self.contacts[sec].phase is not ContactPhase.TOUCHDOWN:
             self.primary = prim = sec  # the secondary carries the robot: it is the stance leg
             sec = _other(prim)
-        if self.mode == "run" and self.stage != "run":
-            self.target_energy = self._stage_energy(t)
-        # --- energy error: take-off energy (or, before the first take-off, the current one)
-        E = self.energy.energy
-        if not math.isfinite(E):
-            E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
-                                      float(e.com[1]))
-        dE = self.target_energy - E + self.energy_offset
-        tau = [0.0, 0.0, 0.0, 0.0]
-        stance_mask = [False, False, False, False]
-        swing_targets = [[0.0] * 4, [0.0] * 4, [0.0] * 4]
-        swing_mask = [False, False, False, False]
-        alpha_star = float("nan")
-        out = None
-        load_acc = None  # the stance SEAs' load accelerations (Fig. 5 feed-forward)
-        # --- primary leg
-        prim_stance = self.contacts[prim].in_stance
-        if prim_stance:
-            out = self.stance.step(e, prim, dE, self._impact_rest_length(e, prim))
-            self.last_stance = out
-            sp = self.params.stance
-            lo, hi = sp.stiffness_bounds
-            k0 = sp.stiffness
-            self._stance_ticks += 1
-            self._stiffness_saturated += out.stiffness <= lo * k0 * (1 + 1e-9) or out.stiffness >= hi * k0 * (1 - 1e-9)
-            i, j = _SEA[prim]
-            tau[i], tau[j] = out.tau.tolist()
-            stance_mask[i] = stance_mask[j] = True
-            if self.params.sea.stance_feedforward == "desired":  # Fig. 5: the rotors follow their segments
-                load_acc = [0.0, 0.0, 0.0, 0.0]
-                load_acc[i], load_acc[j] = out.segment_accelerations.tolist()
-            self.prepare_plan = self.prepare_plan or self._plan_prepare(sec, e, t)
-        else:
-            self.prepare_plan = None
-            L, phi, alpha_star = self._primary_swing_targets(prim, e, t)
-            self._set_targets(swing_targets, swing_mask, prim, L, phi)
-        # --- secondary leg
+        return prim, sec
+
+    def _secondary_targets(self, e, t: float, prim: str, sec: str, prim_stance: bool, targets, mask) -> None:
+        """The secondary's swing targets: while the primary is in stance the prepare plan towards the
+        apex configuration's angle (while running at least the stance leg's length minus the
+        clearance, up to the maximum); else the mirror of the primary, retracted."""
         if prim_stance and self.prepare_plan is not None:
             (L, phi), (Ld, phid), (Ldd, phidd) = (x.tolist() for x in self.prepare_plan(t))
             sw = self.params.swing
@@ -362,7 +404,7 @@ class RunningController:
                 follow = min(pl.leg_length - sw.prepare_clearance, sw.prepare_max_length)
                 if follow > L:
                     L, Ld, Ldd = follow, (pl.leg_length_rate if follow < sw.prepare_max_length else 0.0), 0.0
-            self._set_targets(swing_targets, swing_mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
+            self._set_targets(targets, mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
         else:
             pl = e.legs[prim]
             sw = self.params.swing
@@ -370,29 +412,12 @@ class RunningController:
             phi_s = mirror_leg_angle(phi_p, e.torso_pitch, sw.mirror)
             Ls = secondary_leg_length(pl.leg_length, sw)
             rate = -pl.leg_angle_rate if sw.mirror == "trunk" else 0.0
-            self._set_targets(swing_targets, swing_mask, sec, (Ls, 0.0, 0.0), (phi_s, rate, 0.0))
-        # --- actuators
-        pos, vel = e.positions, e.velocities
-        # ideal torque sources drive the segments: no motor encoders to follow
-        fb = self.estimator.segment_ch if (self.params.swing.feedback == "segment" or self.actuators == "ideal") \
-            else self.estimator.motor_ch
-        st = np.array(swing_targets)
-        u_swing = self.swing_pd.step(st[0], st[1], st[2], pos[fb], vel[fb], np.array(swing_mask))
-        tau_a = np.array(tau)
-        u_stance = self._sea_command(tau_a, e, np.array(stance_mask), load_acc)
-        us, uw = u_stance.tolist(), u_swing.tolist()
-        cmd4 = [us[n] if stance_mask[n] else uw[n] for n in range(4)]
-        lat = self.params.lateral
-        target = self._lateral_target
-        pos_l, vel_l = pos.tolist(), vel.tolist()
-        cmd_l = cmd4 + [0.0, 0.0]
-        for k, ch in self._lateral_ch:
-            u = lat.kp * (target - pos_l[ch]) - lat.kd * vel_l[ch]
-            cmd_l[k] = min(max(u, -lat.max_torque), lat.max_torque)
-        cmd = np.array(cmd_l)
-        if self.estimator.applied_torques is not None:
-            self.estimator.applied_torques[:] = cmd[:4]
-        # --- signals
+            self._set_targets(targets, mask, sec, (Ls, 0.0, 0.0), (phi_s, rate, 0.0))
+
+    def _record_signals(self, e, t: float, prim: str, E: float, dE: float, alpha_star: float, out,
+                        tau, stance_mask) -> None:
+        """This tick's signals (:meth:`signals`; the compiled tick's ``signal_names``, in order)."""
+        sig = self._signals
         sig["time"] = t
         sig["energy"] = E
         sig["energy_error"] = dE
@@ -425,10 +450,6 @@ class RunningController:
         for n, a in enumerate(ACTUATORS[:4]):
             sig[f"{a}.tau_star"] = tau[n] if stance_mask[n] else float("nan")
             sig[f"{a}.tau_meas"] = meas[n]
-        return Command(cmd)
-
-    def signals(self) -> dict[str, float]:
-        return dict(self._signals)
 
     # ------------------------------------------------------------------------------ helpers
     def _impact_rest_length(self, e, prim: str) -> float:
