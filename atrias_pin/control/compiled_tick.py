@@ -193,7 +193,7 @@ class CoreContact(ContactPhaseQueries):
 
     @property
     def phase(self) -> ContactPhase:
-        return _PHASES[self._c()["phase"]]
+        return _PHASES[self._core.phase(self._index)]
 
     @property
     def entered(self) -> float:
