@@ -53,12 +53,14 @@ def test_writing_the_compiled_state_raises_a_named_error(robot):
 
 
 def test_configuration_is_fixed_or_reaches_the_core(robot):
-    """torque_limit, params, mode, ... raise ControllerConfigError after construction in either tick
-    (the blocks copied them); a new PolynomialPolicy reaches the compiled core; another policy class
-    raises there (and is taken by the Python tick)."""
+    """torque_limit, params, mode, ... and the blocks (sea, estimator, ...) raise
+    ControllerConfigError after construction in either tick (the blocks and the core copied them); a
+    new PolynomialPolicy reaches the compiled core; another policy class raises there (and is taken by
+    the Python tick)."""
     c = _compiled(robot)
     for name, value in (("torque_limit", 200.0), ("mode", "hop"), ("params", load_control_params()),
-                        ("actuators", "ideal"), ("start", "rest"), ("first_primary", "right")):
+                        ("actuators", "ideal"), ("start", "rest"), ("first_primary", "right"),
+                        ("hop_energy", 600.0), ("sea", None), ("estimator", None)):
         with pytest.raises(ControllerConfigError, match=f"{name} = .*fixed at construction"):
             setattr(c, name, value)
     assert c.torque_limit == 300.0

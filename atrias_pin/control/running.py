@@ -63,8 +63,10 @@ from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits,
 MODES = ("stand", "hop", "run")
 _CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
 _SEA = {"left": (0, 1), "right": (2, 3)}  # (front, back) indices in ACTUATORS
-#: The configuration a RunningController fixes at construction (its blocks copy it).
-_FIXED = ("robot", "params", "mode", "actuators", "start", "first_primary", "torque_limit")
+#: The configuration a RunningController fixes at construction (its blocks and the compiled tick
+#: copy it), and its blocks (the compiled tick runs their kernels).
+_FIXED = ("robot", "params", "mode", "actuators", "start", "first_primary", "torque_limit", "dt", "ls",
+          "foot_radius", "hop_energy", "estimator", "stance", "sea", "swing_pd", "standing", "primary_filter")
 
 
 def _other(side: str) -> str:
@@ -104,7 +106,8 @@ class RunningController:
     """
 
     name = "running"
-    robot, params, mode, actuators, start, first_primary, torque_limit = (_fixed(n) for n in _FIXED)
+    (robot, params, mode, actuators, start, first_primary, torque_limit, dt, ls, foot_radius, hop_energy,
+     estimator, stance, sea, swing_pd, standing, primary_filter) = (_fixed(n) for n in _FIXED)
 
     def __init__(self, robot, params: ControlParams | None = None, mode: str = "run", policy=None,
                  torque_limit: float | None = None, actuators: str = "sea", primary: str = "left",
