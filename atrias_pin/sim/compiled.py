@@ -1,7 +1,7 @@
 """The compiled plant core: the whole plant step of :class:`atrias_pin.sim.plant.Plant` in C++.
 
 ``Plant(..., backend="compiled")`` (the default when the core is built) hands its steps to
-``atrias_pin.sim._plant_core``, a C++ port of :meth:`Plant.step_python` (kinematics and dynamics
+``atrias_pin._plant_core`` (loaded by :mod:`atrias_pin.compiled_core`), a C++ port of :meth:`Plant.step_python` (kinematics and dynamics
 through Pinocchio's C++ API, ground contact with stick/slip, hard stops, the series-elastic
 actuators with their motor electrics and gearbox friction, both integrators, the closure map),
 built by scikit-build-core at ``pip install`` against the ``libpinocchio`` wheel (sources:
@@ -40,10 +40,12 @@ import warnings
 
 import numpy as np
 
-from ..errors import AtriasRuntimeError
+from .. import compiled_core
+from ..compiled_core import INSTALL_HINT, CompiledCoreUnavailable, available, unavailable_reason
 from ..interface import ACTUATORS
 from ..model.urdf import SIDES
 from .ground import NONE, SLIP, STICK, ContactForce
+from .plant_errors import PlantError, PlantInputError
 from .terrain import FlatTerrain, PiecewiseTerrain
 
 #: Plant backends: ``auto`` (compiled when built and supported, else python), ``compiled``,
@@ -57,46 +59,12 @@ _MODE_CODE = {NONE: 0, STICK: 1, SLIP: 2}
 _MODE_NAME = (NONE, STICK, SLIP)
 _FOOT = 29  # numbers per foot in a step report (see _LastStep)
 _SEA_STATE = ("current", "voltage", "current_command", "motor_torque")  # SeaActuators' state
-_module = None
-_import_error: str | None = None
 _warned = False
-
-INSTALL_HINT = ("install a C++17 compiler (Debian/Ubuntu: apt-get install g++) and reinstall "
-                "atrias-pin (pip install -e .), which builds the core")
-
-
-class CompiledCoreUnavailable(AtriasRuntimeError):
-    """``backend="compiled"`` was asked for but the core is not built or cannot run this plant."""
 
 
 def _load():
-    global _module, _import_error
-    if _module is None and _import_error is None:
-        try:
-            import pinocchio  # loads libpinocchio_default.so and Boost from the pin wheels first
-
-            from . import _plant_core
-        except ImportError as exc:
-            _import_error = f"{type(exc).__name__}: {exc}"
-        else:
-            built = getattr(_plant_core, "PINOCCHIO_BUILT_AGAINST", "?")
-            if built != pinocchio.__version__:
-                _import_error = (f"the core was built against Pinocchio {built} but Pinocchio "
-                                 f"{pinocchio.__version__} is installed; reinstall atrias-pin")
-            else:
-                _module = _plant_core
-    return _module
-
-
-def available() -> bool:
-    """True when the compiled core is built and importable."""
-    return _load() is not None
-
-
-def unavailable_reason() -> str | None:
-    """Why the compiled core cannot be imported (None when it can)."""
-    _load()
-    return _import_error
+    """The compiled core's module, or None (:func:`atrias_pin.compiled_core.load`)."""
+    return compiled_core.load()
 
 
 def unsupported_reason(plant) -> str | None:
@@ -111,8 +79,6 @@ def select_backend(plant, backend: str | None) -> tuple[str, str | None]:
     """(backend, reason): the backend a plant uses for ``backend`` (None: ``$ATRIAS_PLANT_BACKEND``
     or ``auto``), with the reason when ``auto`` chose the Python plant."""
     global _warned
-    from .plant import PlantInputError
-
     requested = backend if backend is not None else os.environ.get(BACKEND_ENV, "auto")
     if requested not in BACKENDS:
         source = "backend" if backend is not None else f"${BACKEND_ENV}"
@@ -259,15 +225,15 @@ class CompiledCore:
         self._key = key
 
     def _configure_actuators(self, acts) -> None:
-        from .actuators import IdealSources, SeaActuators
-        from .plant import IdealActuators
-
         c = self.core
         self.kind = type(acts).__name__
         self.sea = self.external = False
-        if type(acts) in (IdealActuators, IdealSources):
+        # the exact classes that declare a compiled kind (IdealActuators, IdealSources: "ideal";
+        # SeaActuators: "sea"); a subclass may change the laws, so it runs in Python
+        kind = type(acts).__dict__.get("compiled_kind")
+        if kind == "ideal":
             c.configure_ideal(np.asarray(acts.map, dtype=float))
-        elif type(acts) is SeaActuators:
+        elif kind == "sea":
             brk, cou, visc, ws, wl = acts._friction
             c.configure_sea(
                 [int(i) for i in acts.rotor_v], [int(i) for i in acts.rotor_q],
@@ -306,8 +272,6 @@ class CompiledCore:
         return self._step_slow(plant, state, command, n, dt)
 
     def _raise(self, plant, state, command, code, stop, value):
-        from .plant import PlantError
-
         if code == 3:  # checked before the first step: nothing changed
             bad = [a for a, t in zip(ACTUATORS, command.torques) if not math.isfinite(t)]
             raise PlantError(f"actuator command not finite for {', '.join(bad)}: the amplifiers "
@@ -374,10 +338,8 @@ class CompiledCore:
 
     def _step_external(self, plant, state, command, q, v, dt, report):
         """One step with the actuator model in Python (any model with the plant's interface)."""
-        from .plant import evaluation_point
-
         modes, anchors = self._modes, self._anchors
-        qe = evaluation_point(plant.integrator, q, v, dt)
+        qe = plant.evaluation_point(plant.integrator, q, v, dt)
         q_std, v_std = plant.A @ qe, plant.A @ v
         acts = plant.actuators
         tau, K, D = acts.forces(state.actuator, command, q_std, v_std, dt)
