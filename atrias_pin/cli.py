@@ -78,7 +78,12 @@ def model_command(preset: str) -> None:
 @click.option("--controller", default=None,
               help="run (the paper's running controller, default), hop (its hopping stage) or stand.")
 @click.option("--policy", default=None,
-              help="Swing-leg policy of run: paper (the paper's polynomial, default) or deadbeat.")
+              help="Swing-leg policy of run: paper (the paper's polynomial, default) or deadbeat (the "
+                   "deadbeat family of the paper's target, +-6 % of l0).")
+@click.option("--gait", default=None, metavar="NAME|FILE.toml",
+              help="Spring-mass gait of run: fig9 (the paper's target and polynomial) or fig10 (our Fig. 10 "
+                   "gait: 1.146 m, 2.467 m/s, its deadbeat family) or a gait TOML file; the controller's "
+                   "E_sys, k0, l0, policy and flying start follow it (docs/smm.md).")
 @click.option("--start", default=None, metavar="NAME",
               help="standing, drop (the authors' simulator start: released 1.187 m up) or running (in "
                    "flight at the policy's apex, 1.5 m/s); default: run running, hop drop, stand standing.")
@@ -97,7 +102,7 @@ def model_command(preset: str) -> None:
 @click.option("--torque-limit", "torque_limit", default=None,
               help="Torque-limit preset of the sea actuators: paper-300 (default), upgrade-700 (or "
                    "code-60A, code-140A, sim-200A); sea only.")
-def run_command(duration, seed, terrain_spec, amplitude, controller, policy, start, out_dir, overwrite, dt,
+def run_command(duration, seed, terrain_spec, amplitude, controller, policy, gait, start, out_dir, overwrite, dt,
                 preset, no_html, no_plot, quiet, actuator_mode, torque_limit):
     """Simulate ATRIAS under the paper's running controller (or its hopping or standing modes) and
     write a run.
@@ -110,7 +115,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, sta
       atrias run                              # running on flat ground, paper-300, 10 s
       atrias run --duration 30 --out runs/flat30
       atrias run --terrain tiles --amplitude 0.04 --seed 3
-      atrias run --terrain tiles --amplitude 0.2 --torque-limit upgrade-700
+      atrias run --terrain tiles --amplitude 0.2 --torque-limit upgrade-700 --gait fig10
       atrias run --controller hop             # hopping from the authors' drop start
       atrias run --controller run --start drop   # drop, hop, speed up, then the policy
     """
@@ -122,7 +127,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, sta
     inputs, _ = normalise_run_options({
         "controller": controller, "policy": policy, "terrain": terrain_spec, "amplitude": amplitude,
         "duration": duration, "actuators": actuator_mode, "torque_limit": torque_limit, "dt": dt,
-        "preset": preset, "seed": seed, "start": start})
+        "preset": preset, "seed": seed, "start": start, "gait": gait})
     setup = build_run(inputs, normalised=True)
     if out_dir is None:
         out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")

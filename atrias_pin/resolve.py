@@ -48,7 +48,7 @@ __all__ = [
     "available_policies", "controller_options", "controller_accepts_policy",
     "RUN_OPTIONS", "RUN_DEFAULTS", "TERRAIN_NAMES", "STARTS", "start_state",
     "check_seed", "check_duration", "check_amplitude", "terrain_kind",
-    "resolve_terrain", "resolve_torque_limit", "resolve_actuators", "resolve_policy",
+    "resolve_terrain", "resolve_torque_limit", "resolve_actuators", "resolve_policy", "resolve_gait",
     "resolve_controller", "resolve_preset", "resolve_sim_params", "load_robot_cached",
     "normalise_run_options", "RunSetup", "build_run",
 ]
@@ -414,6 +414,18 @@ def resolve_actuators(actuators: Any = "sea", robot=None, *, torque_limit: str |
 
 # --------------------------------------------------------------------------- controller, policy
 
+def resolve_gait(gait: Any):
+    """A spring-mass gait (:func:`atrias_pin.smm.gait`): a name of :data:`atrias_pin.smm.GAITS`
+    (``fig9``, ``fig10``) or a path to a .toml gait file; a bad one raises a :class:`ResolveError`
+    that says why."""
+    from .smm import GaitError, gait as load_gait
+
+    try:
+        return load_gait(gait)
+    except GaitError as exc:
+        raise ResolveError(str(exc)) from None
+
+
 def resolve_policy(policy: Any, robot=None, sim_params=None):
     """A swing-leg policy: None (the controller's default), a :data:`POLICIES` name, or a policy
     object (a callable alpha(t)) passed through."""
@@ -533,13 +545,13 @@ def resolve_preset(preset: str | Path = "paper", dt: float | None = None):
 
 #: The options of a run, as ``atrias run`` and sweep specs name them.
 RUN_OPTIONS = ("controller", "controller_options", "policy", "terrain", "amplitude", "duration",
-               "actuators", "torque_limit", "dt", "preset", "seed", "start")
+               "actuators", "torque_limit", "dt", "preset", "seed", "start", "gait")
 #: Their defaults (those of ``atrias run``); ``amplitude`` 0.2 applies to tiles only and
 #: ``torque_limit`` ``paper-300`` to sea actuators only; ``dt`` None is the preset's plant step.
 RUN_DEFAULTS: dict[str, Any] = {
     "controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
     "amplitude": 0.2, "duration": 10.0, "actuators": "sea", "torque_limit": "paper-300", "dt": None,
-    "preset": "paper", "seed": 0, "start": None,
+    "preset": "paper", "seed": 0, "start": None, "gait": None,
 }
 
 #: How a run starts: ``standing`` (both feet on the ground, at rest), ``drop`` (the authors'
@@ -659,6 +671,19 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
             not_applicable("policy", f"policy = {out['policy']!r} does not apply to controller "
                            f"{controller!r} (it takes no swing-leg policy)")
     out["controller_options"] = check_controller_options(controller, out["controller_options"])
+    if out["gait"] is not None:
+        gait_name = out["gait"]
+        if not isinstance(gait_name, (str, os.PathLike)):
+            raise ResolveTypeError(f"gait = {gait_name!r}: must be a gait name or a path to a .toml gait file")
+        if os.fspath(gait_name).endswith(".toml"):
+            out["gait"] = absolute(gait_name)
+        resolve_gait(out["gait"])  # a bad name or file fails now
+        if controller != "run":
+            not_applicable("gait", f"gait = {gait_name!r} does not apply to controller {controller!r}: "
+                           "only 'run' follows a spring-mass gait")
+        elif out["policy"] is not None:
+            not_applicable("policy", f"policy = {out['policy']!r} does not apply with gait = {gait_name!r}: "
+                           "the gait sets the policy")
     start = out["start"]
     if start is None:
         out["start"] = default_start(controller)
@@ -698,19 +723,35 @@ def build_run(inputs: Mapping[str, Any], *, normalised: bool = False) -> RunSetu
                                   preset=inputs["preset"])
     start = inputs.get("start") or default_start(inputs["controller"])
     options = {**start_options(inputs["controller"], start), **(inputs["controller_options"] or {})}
+    gait = resolve_gait(inputs["gait"]) if inputs.get("gait") is not None else None
+    policy = inputs["policy"]
+    if gait is not None:  # the controller's E_sys, k0, l0 and policy follow the gait
+        from .control.gaits import gait_control_params
+        from .control.params import load_control_params
+
+        options["params"] = gait_control_params(options.get("params") or load_control_params(), gait)
+        policy = gait.policy
     controller = resolve_controller(inputs["controller"], robot, params, actuators,
-                                    policy=inputs["policy"], options=options)
-    q0, v0 = start_state(robot, start, float(terrain.height(0.0)))
+                                    policy=policy, options=options)
+    q0, v0 = start_state(robot, start, float(terrain.height(0.0)), gait)
     return RunSetup(robot, params, terrain, actuators, controller, float(inputs["duration"]),
                     int(inputs["seed"]), inputs, q0, v0)
 
 
-def start_state(robot, start: str, ground_height: float = 0.0):
-    """(q, v or None) of a run's :data:`STARTS` entry over ground at ``ground_height`` (m)."""
+def start_state(robot, start: str, ground_height: float = 0.0, gait=None):
+    """(q, v or None) of a run's :data:`STARTS` entry over ground at ``ground_height`` (m); a
+    ``running`` start with a ``gait`` is at the gait's apex and speed, the leg at its alpha*(0)."""
     from .model import drop_configuration, running_start, standing_configuration
 
     if start == "running":
-        rs = running_start(robot, ground_height=ground_height)
+        if gait is None:
+            rs = running_start(robot, ground_height=ground_height)
+        else:
+            from .smm import policy_for_apex
+
+            alpha = float(policy_for_apex(gait.policy, gait.apex_height, gait.apex_speed)(0.0))
+            rs = running_start(robot, apex_height=gait.apex_height, speed=gait.apex_speed, alpha=alpha,
+                               rest_length=gait.params.rest_length, ground_height=ground_height)
         return rs.q, rs.v
     if start == "drop":
         return drop_configuration(robot, ground_height=ground_height), None

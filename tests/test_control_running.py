@@ -574,3 +574,33 @@ def test_impact_rest_length_rule():
             assert c._impact_rest_length(e, "left") == l0
         else:
             assert got == l0
+
+
+def test_a_policy_family_picks_the_member_of_each_predicted_apex(tmp_path):
+    """With a deadbeat family (the fig10 gait) the controller asks the family, at the flying start and
+    at every primary take-off, for the member of the apex it predicts above the take-off foot's ground
+    (y + vy^2 / (2 g) from the take-off state), and flies that member's alpha*(t): the apexes asked
+    for stay near the gait's 1.146 m (within 0.25 m: a running gait, not a fall)."""
+    import warnings
+
+    from atrias_pin.resolve import build_run, normalise_run_options
+    from atrias_pin.smm import SplinePolicy
+
+    inputs, _ = normalise_run_options({"gait": "fig10", "duration": 3.0, "torque_limit": "upgrade-700"})
+    setup = build_run(inputs, normalised=True)
+    ctrl, fam = setup.controller, setup.controller.policy
+    asked = []
+    original = fam.for_apex
+    fam.for_apex = lambda y, v=None: (asked.append(y), original(y, v))[1]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the compiled tick runs polynomials: the Python tick here
+            simulate(setup.robot, ctrl, setup.terrain, duration=setup.duration, seed=0, out_dir=tmp_path / "r",
+                     params=setup.sim_params, actuators=setup.actuators,
+                     initial_configuration=setup.initial_configuration, initial_velocity=setup.initial_velocity)
+    finally:
+        del fam.for_apex
+    assert len(asked) >= 5
+    assert asked[0] == pytest.approx(1.146, abs=0.02)
+    assert all(abs(y - 1.146) < 0.25 for y in asked)
+    assert isinstance(ctrl._stride_policy, SplinePolicy) and ctrl._stride_policy is not fam

@@ -185,3 +185,31 @@ def test_simulate_refuses_options_that_do_not_apply(robot):
         simulate(robot, "stand", duration=0.01, actuators="ideal", torque_limit="paper-300")
     with pytest.raises(UnknownNameError, match="controller = 'walk'"):
         simulate(robot, "walk", duration=0.01)
+
+
+def test_gait_option_sets_the_controllers_targets_and_policy():
+    """``gait`` (atrias run --gait): the run controller's E_sys, mass, gravity, l0, k0, running apex and
+    speed and its policy follow the gait, the flying start is at the gait's apex and speed; a bad name,
+    a gait with another controller and a gait with a policy are named errors."""
+    from atrias_pin.resolve import NotApplicableError, ResolveError, build_run, normalise_run_options
+    from atrias_pin.smm import DeadbeatFamily, gait
+
+    inputs, _ = normalise_run_options({"gait": "fig10", "duration": 0.01})
+    setup = build_run(inputs, normalised=True)
+    g = gait("fig10")
+    p = setup.controller.params
+    assert p.energy.target_energy == pytest.approx(g.system_energy) and p.energy.height_reference == "takeoff_foot"
+    assert (p.stance.stiffness, p.stance.rest_length) == (8820.0, g.params.rest_length)
+    assert (p.start.running_apex_height, p.start.running_speed) == (1.146, 2.467)
+    assert isinstance(setup.controller.policy, DeadbeatFamily)
+    import pinocchio as pin
+
+    data = setup.robot.model.createData()
+    com = pin.centerOfMass(setup.robot.model, data, setup.initial_configuration)
+    assert com[2] == pytest.approx(1.146, abs=0.02)  # the flying start's COM at the gait's apex (z up)
+    with pytest.raises(ResolveError, match="gait = 'fig12': unknown"):
+        normalise_run_options({"gait": "fig12"})
+    with pytest.raises(NotApplicableError, match="does not apply to controller 'stand'"):
+        normalise_run_options({"gait": "fig10", "controller": "stand"})
+    with pytest.raises(NotApplicableError, match="the gait sets the policy"):
+        normalise_run_options({"gait": "fig10", "policy": "paper"})

@@ -46,7 +46,7 @@ from ..interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
 from ..model.robot import SEA_ACTUATORS
 from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
-from ..smm.policies import PAPER_POLICY
+from ..smm.policies import PAPER_POLICY, policy_for_apex
 from . import compiled_tick as _ct
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
@@ -198,6 +198,9 @@ class RunningController:
             tick.set_policy(policy)
         self._policy = policy
         self._policy_coefficients = polynomial_coefficients(policy)
+        # the alpha*(t) of this flight: the policy itself, or for a policy family
+        # (atrias_pin.smm.DeadbeatFamily) the member of the apex predicted at the last take-off
+        self._stride_policy = policy
 
     @property
     def backend(self) -> str:
@@ -263,9 +266,11 @@ class RunningController:
         self.events = []
         if self.standing is not None:
             self.standing.reset(measurement)
+        self._stride_policy = self.policy
         if self.start == "running":
             self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
             self.apex_time = float(t)
+            self._stride_policy = policy_for_apex(self.policy, float(e.com[1]), float(e.com_velocity[0]))
             return
         for s in SIDES:  # a leg starting in the air plans its way to the apex configuration
             if not self.contacts[s].in_stance:
@@ -380,6 +385,10 @@ class RunningController:
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
                 self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
+                # a policy family: the member of the predicted apex above the take-off foot's ground
+                apex = float(e.com[1] - e.legs[prim].foot_contact[1]) + max(float(vy), 0.0) ** 2 / (
+                    2.0 * self.energy.gravity)
+                self._stride_policy = policy_for_apex(self.policy, apex, float(vx))
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
                     self.last_stance_duration = max(t - td, 0.05)
@@ -503,6 +512,8 @@ class RunningController:
             v = float(e.com_velocity_average[0])
             return hop_placement_angle(v, self.last_stance_duration, self._desired_speed(float(e.time)),
                                        self.params), 0.0, 0.0
+        if self._stride_policy is not self.policy:  # a family's member (a spline): its own derivatives
+            return policy_angle(self._stride_policy, t_policy)
         return policy_angle(self.policy, t_policy, self._policy_coefficients)
 
     def _integrate_energy_offset(self) -> None:
