@@ -52,13 +52,23 @@ from ..model.robot import Robot
 from ..model.urdf import SIDES
 from ..model.robot import SEA_ACTUATORS
 from ..model.wholebody import LWA, _angle_derivatives, independent_coordinates, travel_angle
-from .ground import NONE, STICK, ContactForce, FootContact, evaluate_contact
+from .ground import NONE, SLIP, STICK, ContactForce, FootContact, contact_force, step_depth
 from .params import SimParams
 from .terrain import FlatTerrain, Terrain
 
 
 #: The rotor joints of the four series-elastic actuators.
 SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
+
+#: Newton iterations of the contact solve at most, and its tolerance (relative change of a foot's
+#: force between the linearised prediction and the law at the new iterate)
+_NEWTON_ITERATIONS = 12
+_NEWTON_TOL = 1e-9
+
+#: Contact transients: a step is split so that a foot on the ground moves at most REFINE_LENGTH (m)
+#: per substep, into at most REFINE_MAX substeps (:func:`contact_substeps`)
+REFINE_LENGTH = 2e-5
+REFINE_MAX = 64
 
 
 class PlantError(AtriasRuntimeError):
@@ -136,6 +146,25 @@ def _hard_stop_rows(robot: Robot):
             upper.append(np.radians(rng[1]))
             names.append(name)
     return tuple(names), np.array(rows), np.array(lower), np.array(upper)
+
+
+def contact_substeps(feet, dt: float, midpoint: bool) -> int:
+    """How many substeps a step of ``dt`` takes: 1, or during a contact transient enough that a
+    foot on (or reaching) the ground moves at most :data:`REFINE_LENGTH` per substep (at most
+    :data:`REFINE_MAX`). ``feet``: (terrain height, contact point, its velocity, ...) per foot at
+    the step's evaluation point.
+
+    An impact or a skid is over in a few milliseconds (a 3 cm drop: the feet touch down at 0.3 m/s
+    sideways, stick for 1.9 ms, slip for 2.3 ms); a step of 1 ms cannot place a stick -> slip
+    switch inside it, so such steps are resolved at the contact's own scale. A standing or rolling
+    foot (mm/s) never triggers it.
+    """
+    worst = 0.0
+    for h, point, vc, *_ in feet:
+        back = 0.5 * dt if midpoint else 0.0
+        if h - (point[2] - back * vc[2]) > 0.0 or h - (point[2] + (dt - back) * vc[2]) > 0.0:
+            worst = max(worst, float(np.sqrt(vc @ vc)))
+    return int(min(REFINE_MAX, max(1, np.ceil(dt * worst / REFINE_LENGTH))))
 
 
 def evaluation_point(integrator: str, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
@@ -305,7 +334,8 @@ class Plant:
             self.step_python(state, command, dt)
         return state
 
-    def step_python(self, state: PlantState, command: Command, dt: float | None = None) -> PlantState:
+    def step_python(self, state: PlantState, command: Command, dt: float | None = None,
+                    refine: bool = True) -> PlantState:
         """The reference plant step: advance ``state`` in place by one plant step ``dt`` (s) under
         ``command`` and return it.
 
@@ -349,9 +379,15 @@ class Plant:
             lhs -= wk * Ks
             if Kf is not None:
                 Kf += Ks
-        feet = {}
+        lhs_r = Apt @ lhs @ Ap
+        rhs = dt * (Apt @ f)
+        if Kf is not None:
+            rhs += (dt * dt) * (Apt @ (Kf @ vp))
+        pen = self._apply_stops(qe, vi, rhs, lhs_r, dt, wd, wk, midpoint)
+        # the feet: the contact point, its material Jacobian (reduced: Jr = Jc A_p), the terrain
         radius = self.robot.travel_radius
         r = self.foot_radius
+        feet = {}
         for side, fid in self.foot_ids.items():
             centre = data.oMf[fid].translation
             J6 = pin.getFrameJacobian(model, data, fid, LWA)
@@ -363,39 +399,24 @@ class Plant:
             vc = Jc @ vp
             x = travel_angle(_angle_derivatives(point)[0], float(qp[self._yaw_q]))
             h = float(self.terrain.height(radius * x))
-            contact = state.contacts[side]
-            if contact.mode == STICK and share:
-                contact.anchor += (share * dt) * self._rolling(Jw, vp)  # the anchor at q_m
-            cf = evaluate_contact(self.params.ground, contact, point, vc, h)
-            if cf.penetration > 0:
-                f += Jc.T @ cf.force
-                JtK = Jc.T @ cf.dF_dp
-                lhs -= wk * (JtK @ Jc) + wd * (Jc.T @ cf.dF_dv @ Jc)
-                if Kf is not None:
-                    Kf += JtK @ Jc
-            feet[side] = (cf, h, point, vc, Jw, Jc)
-        lhs_r = Apt @ lhs @ Ap
-        rhs = dt * (Apt @ f)
-        if Kf is not None:
-            rhs += (dt * dt) * (Apt @ (Kf @ vp))
-        pen = self._apply_stops(qe, vi, rhs, lhs_r, dt, wd, wk, midpoint)
-        dv = np.linalg.solve(lhs_r, rhs)
+            feet[side] = (h, point, vc, Jw, Jc @ Ap)
+        if refine:
+            m = contact_substeps(feet.values(), dt, midpoint)
+            if m > 1:  # a contact transient: the step as m substeps (nothing was changed yet)
+                for _ in range(m):
+                    self.step_python(state, command, dt / m, refine=False)
+                return state
         self.actuators.advance(state.actuator, command, q, v, dt)
-        # the contact force the step applied: the law linearised at the scheme's averaging point
-        # (midpoint: the trapezoidal average of the step; euler: its end), as reported in the log
-        dvp = Ap @ dv
-        dq_share, dv_share = ((0.25 * dt) * dvp, 0.5 * dvp) if midpoint else (dt * (vp + dvp), dvp)
+        dv, applied = self._solve_contacts(state, feet, lhs_r, rhs, vp, dt, share)
         vi += dv
         qi[:] = position_update(scheme, qe, vi, dt)
+        dvp = Ap @ dv
         vp_new = vp + dvp
-        for side, (cf, h, point, vc, Jw, Jc) in feet.items():
+        for side, (h, point, vc, Jw, Jr) in feet.items():
             contact = state.contacts[side]
             if contact.mode == STICK:  # the anchor follows the rolling over the rest of the step
                 contact.anchor += ((1.0 - share) * dt) * self._rolling(Jw, vp_new)
-            if cf.penetration > 0:
-                applied = cf.force + cf.dF_dp @ (Jc @ dq_share) + cf.dF_dv @ (Jc @ dv_share)
-                cf = ContactForce(applied, cf.dF_dp, cf.dF_dv, cf.penetration)
-            feet[side] = (cf, h, point, vc)
+            feet[side] = (applied[side], h, point, vc)
         state.time += dt
         self.last = {"feet": feet, "stop_penetration": pen, "command": command}
         if not (np.isfinite(qi).all() and np.isfinite(vi).all()):
@@ -406,6 +427,116 @@ class Plant:
                              f"(> {self.params.hard_stops.max_penetration_deg} deg) at t = "
                              f"{state.time:.4f} s")
         return state
+
+    def _solve_contacts(self, state, feet, lhs_r, rhs, vp, dt, share):
+        """The step's velocity change with the ground treated implicitly; updates the feet's
+        contact states. Returns (dv, {side: ContactForce applied}).
+
+        Each foot touching (or reaching the ground by the step's end) feels the law at the step's
+        contact state: the position p_e + a_p J dv (midpoint: a_p = dt/4, the step's average
+        position; euler: p + dt (v + dv), its end) and the end velocity v_c + J dv -- the contact
+        damping backward-Euler, which damps the stiff normal and stiction dampers (k d / v_max up
+        to 2e4 N s/m on a foot of about a kilogram) instead of flipping their sign at every step as
+        the trapezoidal weight dt/2 does. The nonlinear system
+            lhs_r dv = rhs + dt sum_feet Jr^T F(p(dv), v(dv))
+        is solved by Newton's method on the law (semi-smooth: the clipping of F_n at zero, the
+        stick/slip branches), each iterate re-using the step's matrix and only the feet's terms.
+        The transitions are decided within the step: a foot whose converged stiction force exceeds
+        mu_stick F_n slides from the start of the step (the solve continues with the slide force,
+        the implicit Coulomb friction on the end velocity); a sliding foot that ends the step
+        slower than v_limit re-sticks at the step's end point.
+        """
+        g = self.params.ground
+        midpoint = self.integrator == "midpoint"
+        a_p = 0.25 * dt if midpoint else dt
+        active = {}
+        for side, (h, point, vc, Jw, Jr) in feet.items():
+            contact = state.contacts[side]
+            if contact.mode == STICK and share:
+                contact.anchor += (share * dt) * self._rolling(Jw, vp)  # the anchor at q_m
+            offset = np.zeros(3) if midpoint else dt * vc
+            # the penetration at the step's start and (with the start velocity) its end
+            d_start = h - (point[2] - ((0.5 * dt) * vc[2] if midpoint else 0.0))
+            d_end = h - (point[2] + ((0.5 if midpoint else 1.0) * dt) * vc[2])
+            if d_start <= 0.0 and d_end <= 0.0:  # off the ground, and not reaching it
+                contact.mode, contact.anchor = NONE, None
+                continue
+            start = point - ((0.5 * dt) * vc if midpoint else 0.0)
+            theta = 0.0 if d_start >= 0.0 else -d_start / (d_end - d_start)  # touchdown instant
+            if contact.mode == NONE:  # touchdown: anchored where the contact point meets the ground
+                contact.mode, contact.anchor = STICK, (start + (theta * dt) * vc)[:2].copy()
+            # a touchdown step (midpoint): the stiction spring acts from the touchdown instant on,
+            # at its mean stretch over that part, (anchor + end) / 2 = the step's mean + theta dt vc / 2
+            shift = np.zeros(3)
+            if midpoint and theta > 0.0:
+                shift[:2] = (0.5 * theta * dt) * vc[:2]
+            active[side] = (point + offset, vc, Jr, h, d_start, shift, 1.0 - theta if midpoint else 1.0)
+        dv = np.zeros(len(rhs))
+        if not active:
+            return np.linalg.solve(lhs_r, rhs), {
+                s: ContactForce(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), h - point[2])
+                for s, (h, point, vc, Jw, Jr) in feet.items()}
+
+        def law(side, dv, band=False):
+            p0, vc, Jr, h, d_start, shift, on = active[side]
+            w = Jr @ dv
+            c = state.contacts[side]
+            p = p0 + a_p * w
+            depth, slope = step_depth(d_start, h - p[2]) if midpoint else (h - p[2], 1.0)
+            return contact_force(g, c.mode, c.anchor, p + shift, vc + w, h, band, depth, slope, on)
+
+        laws = {s: law(s, dv)[0] for s in active}
+        v_prev = {s: active[s][1][:2].copy() for s in active}
+        for _ in range(_NEWTON_ITERATIONS):
+            lhs = lhs_r.copy()
+            b = rhs.copy()
+            for side, cf in laws.items():
+                Jr = active[side][2]
+                W = a_p * cf.dF_dp + cf.dF_dv
+                lhs -= dt * (Jr.T @ W @ Jr)
+                b += dt * (Jr.T @ (cf.force - W @ (Jr @ dv)))
+            dv_new = np.linalg.solve(lhs, b)
+            done = True
+            new = {}
+            for side, cf in laws.items():
+                Jr = active[side][2]
+                W = a_p * cf.dF_dp + cf.dF_dv
+                predicted = cf.force + W @ (Jr @ (dv_new - dv))
+                c = state.contacts[side]
+                vt = active[side][1][:2] + (Jr @ dv_new)[:2]
+                reversed_ = c.mode == SLIP and float(vt @ v_prev[side]) < 0.0
+                nxt, excess = law(side, dv_new, band=reversed_)
+                if np.max(np.abs(nxt.force - predicted)) > _NEWTON_TOL * max(1.0, np.max(np.abs(nxt.force))):
+                    done = False
+                new[side] = (nxt, excess, predicted)
+                v_prev[side] = vt
+            if done and not any(e for _, e, _ in new.values()):
+                dv = dv_new
+                applied = {s: ContactForce(pr, cf.dF_dp, cf.dF_dv, cf.penetration)
+                           for s, (cf, _, pr) in new.items()}
+                break
+            for side, (nxt, excess, _) in new.items():
+                if done and excess:  # converged sticking beyond mu_stick F_n: the foot slides
+                    state.contacts[side].mode = SLIP
+                    nxt = law(side, dv_new)[0]
+                laws[side] = nxt
+            dv = dv_new
+        else:  # not converged in the iterations allowed: the last linearisation is the step's law
+            applied = {}
+            for side, (nxt, _, pr) in new.items():
+                applied[side] = ContactForce(pr, nxt.dF_dp, nxt.dF_dv, nxt.penetration)
+        # slip -> stick: a foot ending the step slower than v_limit sticks at its end point
+        end = 0.5 * dt if midpoint else dt
+        for side, (p0, vc, Jr, h, *_) in active.items():
+            c = state.contacts[side]
+            w = Jr @ dv
+            if c.mode == SLIP and np.hypot(*(vc + w)[:2]) < g.v_limit:
+                p_end = feet[side][1] + end * (vc + w)
+                c.mode, c.anchor = STICK, p_end[:2].copy()
+        for side, (h, point, vc, Jw, Jr) in feet.items():
+            if side not in applied:
+                applied[side] = ContactForce(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), h - point[2])
+        return dv, applied
 
     def _apply_stops(self, qi, vi, rhs, lhs, dt, wd, wk, midpoint):
         """Add the hard stops (in place) to the step's right-hand side and matrix, in independent
