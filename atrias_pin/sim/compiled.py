@@ -243,6 +243,10 @@ class CompiledCore:
         g = plant.params.ground
         c.configure_ground(g.normal_stiffness, g.normal_vmax, g.tangential_stiffness,
                            g.tangential_vmax, g.mu_stick, g.mu_slide, g.v_limit)
+        from . import plant as plant_module
+
+        c.configure_contact_solve(plant_module.REFINE_LENGTH, plant_module.REFINE_MAX,
+                                  plant_module._NEWTON_ITERATIONS, plant_module._NEWTON_TOL)
         hs = plant.params.hard_stops
         rows = np.asarray(plant.stop_rows, dtype=float).reshape(-1, plant.n)
         c.configure_stops(rows, np.asarray(plant.stop_lower, dtype=float),
@@ -336,6 +340,17 @@ class CompiledCore:
             for _ in range(int(n)):
                 code, stop, value, time = self._step_external(plant, state, command, q, v, dt,
                                                               report)
+                if code == 4:  # a contact transient: the step as `value` substeps, as the reference
+                    m = int(value)
+                    self.core.refine = False
+                    try:
+                        for _ in range(m):
+                            code, stop, value, time = self._step_external(
+                                plant, state, command, q, v, dt / m, report)
+                            if code:
+                                break
+                    finally:
+                        self.core.refine = True
                 steps += 1
                 if code:
                     break

@@ -599,6 +599,16 @@ NB_MODULE(_plant_core, m)
 
   nb::class_<PyCore>(m, "PlantCore")
     .def(nb::init<const std::string &>(), "model_text"_a)
+    .def_rw("refine", &PyCore::refine, "split contact transients into substeps (plant.contact_substeps)")
+    .def(
+      "configure_contact_solve",
+      [](PyCore & c, double refine_length, int refine_max, int newton_iterations, double newton_tol) {
+        c.refine_length = refine_length;
+        c.refine_max = refine_max;
+        c.newton_iterations = newton_iterations;
+        c.newton_tol = newton_tol;
+      },
+      "refine_length"_a, "refine_max"_a, "newton_iterations"_a, "newton_tol"_a)
     .def(
       "set_names",
       [](PyCore & c, std::array<nb::object, 3> modes, std::array<nb::object, 2> sides,
@@ -859,21 +869,24 @@ NB_MODULE(_plant_core, m)
     "coulomb, viscous, stribeck speed, linear speed).");
 
   m.def(
-    "evaluate_contact",
+    "contact_force",
     [](
       std::array<double, 7> ground, int mode, std::array<double, 2> anchor, const Vec3 & point,
-      const Vec3 & velocity, double ground_height) {
+      const Vec3 & velocity, double ground_height, bool band, std::optional<double> depth,
+      double depth_slope, double share) {
       GroundParams g{ground[0], ground[1], ground[2], ground[3], ground[4], ground[5], ground[6]};
-      FootContact st;
-      st.mode = mode;
-      st.anchor[0] = anchor[0];
-      st.anchor[1] = anchor[1];
-      const ContactForce cf = evaluate_contact(g, st, point, velocity, ground_height);
-      return nb::make_tuple(
-        st.mode, std::array<double, 2>{st.anchor[0], st.anchor[1]}, Vec3(cf.force), Mat3(cf.dF_dp),
-        Mat3(cf.dF_dv), cf.penetration);
+      bool excess = false;
+      const double dd = depth ? *depth : 0.0;
+      const ContactForce cf = contact_force(g, mode, anchor.data(), point, velocity, ground_height,
+                                            band, depth ? &dd : nullptr, depth_slope, share, excess);
+      return nb::make_tuple(Vec3(cf.force), Mat3(cf.dF_dp), Mat3(cf.dF_dv), cf.penetration, excess);
     },
-    "ground"_a, "mode"_a, "anchor"_a, "point"_a, "velocity"_a, "ground_height"_a,
-    "ground.evaluate_contact: (mode, anchor, force, dF_dp, dF_dv, penetration); ground = "
-    "(k_n, v_max, k_t, v_max_t, mu_stick, mu_slide, v_limit), mode 0/1/2 = none/stick/slip.");
+    "ground"_a, "mode"_a, "anchor"_a, "point"_a, "velocity"_a, "ground_height"_a, "band"_a = false,
+    "depth"_a = nb::none(), "depth_slope"_a = 1.0, "share"_a = 1.0,
+    "ground.contact_force: (force, dF_dp, dF_dv, penetration, excess); ground = "
+    "(k_n, v_max, k_t, v_max_t, mu_stick, mu_slide, v_limit), mode 1/2 = stick/slip.");
+
+  m.def(
+    "step_depth", [](double d_start, double d_avg) { return step_depth(d_start, d_avg); },
+    "d_start"_a, "d_avg"_a, "ground.step_depth: (mean positive penetration, its slope).");
 }

@@ -1,5 +1,5 @@
 // The plant's force laws without the multibody part: ground contact, motor current, terrain.
-// Line-by-line ports of atrias_pin/sim/ground.py (evaluate_contact), atrias_pin/sim/actuators.py
+// Line-by-line ports of atrias_pin/sim/ground.py (contact_force, step_depth), atrias_pin/sim/actuators.py
 // (_drive_one) and atrias_pin/sim/terrain.py (height); the Python comments are not repeated.
 #include "plant_core.hpp"
 #include "py_numerics.hpp"
@@ -12,83 +12,84 @@ namespace atrias_core
 {
 
 
-  ContactForce evaluate_contact(
-    const GroundParams & params, FootContact & state, const Vec3 & p, const Vec3 & v,
-    double ground_height)
+  ContactForce contact_force(
+    const GroundParams & params, int mode, const double * anchor, const Vec3 & p, const Vec3 & v,
+    double ground_height, bool band, const double * depth, double depth_slope, double share,
+    bool & excess)
   {
     ContactForce out;
-    const double d = ground_height - p[2];
+    excess = false;
+    const double d = depth == nullptr ? ground_height - p[2] : *depth;
+    out.penetration = d;
     if (d <= 0.0)
-    {
-      state.mode = NONE;
-      out.penetration = d;
       return out;
-    }
     const double kn = params.normal_stiffness, vmax = params.normal_vmax;
     const double ddot = -v[2];
-    double fn = kn * d * (1.0 + ddot / vmax);
-    double dfn_dpz = 0.0, dfn_dvz = 0.0;
+    const double fn = kn * d * (1.0 + ddot / vmax);
     if (fn <= 0.0)
-      fn = 0.0;
-    else
-    {
-      dfn_dpz = -kn * (1.0 + ddot / vmax);
-      dfn_dvz = -kn * d / vmax;
-    }
+      return out;
+    const double dfn_dpz = -kn * (1.0 + ddot / vmax) * depth_slope;
+    const double dfn_dvz = -kn * d / vmax;
     out.force << 0.0, 0.0, fn;
     out.dF_dp(2, 2) = dfn_dpz;
     out.dF_dv(2, 2) = dfn_dvz;
     const double vt0 = v[0], vt1 = v[1];
-    if (state.mode == NONE)
-    {
-      state.mode = STICK;
-      state.anchor[0] = p[0];
-      state.anchor[1] = p[1];
-      state.reanchored = true;
-    }
-    else if (state.mode == SLIP && std::hypot(vt0, vt1) < params.v_limit)
-    {
-      state.mode = STICK;
-      state.anchor[0] = p[0];
-      state.anchor[1] = p[1];
-      state.reanchored = true;
-    }
-    if (state.mode == STICK)
+    if (mode == STICK)
     {
       const double kt = params.tangential_stiffness, vt_max = params.tangential_vmax;
-      const double disp0 = p[0] - state.anchor[0], disp1 = p[1] - state.anchor[1];
-      const double ft0 = -kt * disp0 - kt * std::abs(disp0) * vt0 / vt_max;
-      const double ft1 = -kt * disp1 - kt * std::abs(disp1) * vt1 / vt_max;
-      if (std::hypot(ft0, ft1) > params.mu_stick * fn)
-        state.mode = SLIP;
-      else
-      {
-        out.force[0] = ft0;
-        out.force[1] = ft1;
-        out.dF_dp(0, 0) = -kt - kt * np_sign(disp0) * vt0 / vt_max;
-        out.dF_dp(1, 1) = -kt - kt * np_sign(disp1) * vt1 / vt_max;
-        out.dF_dv(0, 0) = -kt * std::abs(disp0) / vt_max;
-        out.dF_dv(1, 1) = -kt * std::abs(disp1) / vt_max;
-      }
+      const double ks = kt * share;
+      const double disp0 = p[0] - anchor[0], disp1 = p[1] - anchor[1];
+      const double ft0 = -ks * disp0 - ks * std::abs(disp0) * vt0 / vt_max;
+      const double ft1 = -ks * disp1 - ks * std::abs(disp1) * vt1 / vt_max;
+      out.force[0] = ft0;
+      out.force[1] = ft1;
+      out.dF_dp(0, 0) = -ks - ks * np_sign(disp0) * vt0 / vt_max;
+      out.dF_dp(1, 1) = -ks - ks * np_sign(disp1) * vt1 / vt_max;
+      out.dF_dv(0, 0) = -ks * std::abs(disp0) / vt_max;
+      out.dF_dv(1, 1) = -ks * std::abs(disp1) / vt_max;
+      excess = std::hypot(ft0, ft1) > params.mu_stick * fn;
+      return out;
     }
-    if (state.mode == SLIP)
+    const double speed = std::hypot(vt0, vt1);
+    const double reg = 0.5 * params.v_limit;
+    const double mu = params.mu_slide;
+    double dir[2];
+    if (band || speed < reg)
     {
-      const double speed = std::hypot(vt0, vt1);
-      const double reg = py_max(speed, 0.5 * params.v_limit);
-      const double dir[2] = {vt0 / reg, vt1 / reg};
-      const double mu = params.mu_slide;
-      out.force[0] = -mu * fn * dir[0];
-      out.force[1] = -mu * fn * dir[1];
+      dir[0] = vt0 / reg;
+      dir[1] = vt1 / reg;
       for (int r = 0; r < 2; ++r)
-      {
         for (int c = 0; c < 2; ++c)
-          out.dF_dv(r, c) = -mu * fn * ((r == c ? 1.0 : 0.0) - dir[r] * dir[c]) / reg;
-        out.dF_dv(r, 2) = -mu * dir[r] * dfn_dvz;
-        out.dF_dp(r, 2) = -mu * dir[r] * dfn_dpz;
-      }
+          out.dF_dv(r, c) = -mu * fn * (r == c ? 1.0 : 0.0) / reg;
     }
-    out.penetration = d;
+    else
+    {
+      dir[0] = vt0 / speed;
+      dir[1] = vt1 / speed;
+      for (int r = 0; r < 2; ++r)
+        for (int c = 0; c < 2; ++c)
+          out.dF_dv(r, c) = -mu * fn * ((r == c ? 1.0 : 0.0) - dir[r] * dir[c]) / speed;
+    }
+    for (int r = 0; r < 2; ++r)
+    {
+      out.force[r] = -mu * fn * dir[r];
+      out.dF_dv(r, 2) = -mu * dir[r] * dfn_dvz;
+      out.dF_dp(r, 2) = -mu * dir[r] * dfn_dpz;
+    }
     return out;
+  }
+
+  std::array<double, 2> step_depth(double d_start, double d_avg)
+  {
+    const double d_end = 2.0 * d_avg - d_start;
+    if (d_start >= 0.0 && d_end >= 0.0)
+      return {d_avg, 1.0};
+    if (d_start <= 0.0 && d_end <= 0.0)
+      return {py_min(d_avg, 0.0), 0.0};
+    const double span = d_end - d_start;
+    if (d_end > 0.0)
+      return {d_end * d_end / (2.0 * span), d_end * (d_end - 2.0 * d_start) / (span * span)};
+    return {d_start * d_start / (-2.0 * span), d_start * d_start / (span * span)};
   }
 
   enum Regime : int

@@ -12,6 +12,8 @@
 
 #include <cmath>
 
+#include "py_numerics.hpp"
+
 namespace atrias_core
 {
   // defined in model_io.cpp (the only translation unit with Pinocchio's serialization)
@@ -28,15 +30,25 @@ namespace atrias_core
     pinocchio::Data data;
     Vec qe, qp, vp, zero, f, q_std, v_std, tau, rhs, dv, dvp, vp_new, dq_share, dv_share;
     Mat lhs, Ks, lhs_r, T;
-    Mat3x G;
     Vec c, proj, Kfv;
     Mat sea_lhs, sea_Ks; // the SEA's constant part of the step matrix, for sea_dt and sea_mid
     double sea_dt = -1.0;
     bool sea_mid = false;
     Mat6x J6;
-    Mat3x Jw[2], Jc[2];
-    Vec3 vc[2];
-    ContactForce cf[2];
+    Mat3x Jw[2], Jc[2], Jr[2];
+    Vec3 vc[2], point[2];
+    double h[2] = {0.0, 0.0};
+    // the contact solve (Plant._solve_contacts), per foot
+    bool active[2] = {false, false};
+    Vec3 p0[2], shift[2];
+    double d_start[2] = {0.0, 0.0}, on[2] = {1.0, 1.0};
+    ContactForce law[2], next[2];
+    Vec3 predicted[2];
+    bool excess[2] = {false, false};
+    double v_prev[2][2] = {{0.0, 0.0}, {0.0, 0.0}};
+    Vec dv_new, b, w13;
+    Mat lhs_c;
+    Mat3x G;
     Eigen::PartialPivLU<Mat> lu;
     // SEA per step
     double i_cmd[6], i_end[6], i_avg[6], v_avg[6], di[6];
@@ -159,6 +171,173 @@ namespace atrias_core
     }
   }
 
+  // Plant._solve_contacts
+  void PlantCore::solve_contacts(FootContact * feet, double dt, double share)
+  {
+    Dynamics & d = *dyn_;
+    const long n = A.cols();
+    const bool mid = midpoint;
+    const double a_p = mid ? 0.25 * dt : dt;
+    const double r = foot_radius;
+    bool any = false;
+    for (int s = 0; s < 2; ++s)
+    {
+      FootContact & contact = feet[s];
+      const Vec3 & point = d.point[s];
+      const Vec3 & vc = d.vc[s];
+      const double h = d.h[s];
+      d.active[s] = false;
+      if (contact.mode == STICK && share != 0.0)
+      {
+        const Vec3 w = d.Jw[s] * d.vp; // Plant._rolling: r (w_y, -w_x), the anchor at q_m
+        contact.anchor[0] += (share * dt) * (r * w[1]);
+        contact.anchor[1] += (share * dt) * (r * -w[0]);
+      }
+      const double d_start = h - (point[2] - (mid ? (0.5 * dt) * vc[2] : 0.0));
+      const double d_end = h - (point[2] + ((mid ? 0.5 : 1.0) * dt) * vc[2]);
+      if (d_start <= 0.0 && d_end <= 0.0)
+      {
+        contact.mode = NONE;
+        continue;
+      }
+      const Vec3 start = mid ? Vec3(point - (0.5 * dt) * vc) : point;
+      const double theta = d_start >= 0.0 ? 0.0 : -d_start / (d_end - d_start);
+      if (contact.mode == NONE)
+      {
+        contact.mode = STICK;
+        const Vec3 at = start + (theta * dt) * vc;
+        contact.anchor[0] = at[0];
+        contact.anchor[1] = at[1];
+        contact.reanchored = true;
+      }
+      d.shift[s].setZero();
+      if (mid && theta > 0.0)
+      {
+        d.shift[s][0] = (0.5 * theta * dt) * vc[0];
+        d.shift[s][1] = (0.5 * theta * dt) * vc[1];
+      }
+      d.p0[s] = mid ? point : Vec3(point + dt * vc);
+      d.d_start[s] = d_start;
+      d.on[s] = mid ? 1.0 - theta : 1.0;
+      d.active[s] = true;
+      any = true;
+    }
+    FootReport * rep = last_feet.data();
+    if (!any)
+    {
+      d.lu.compute(d.lhs_r);
+      d.dv = d.lu.solve(d.rhs);
+      for (int s = 0; s < 2; ++s)
+      {
+        rep[s].applied = ContactForce();
+        rep[s].applied.penetration = d.h[s] - d.point[s][2];
+      }
+      return;
+    }
+    // law(side, dv, band)
+    auto law = [&](int s, const Vec & dv, bool band, bool & excess) {
+      const Vec3 w = d.Jr[s] * dv;
+      const Vec3 p = d.p0[s] + a_p * w;
+      const double h = d.h[s];
+      std::array<double, 2> ds{h - p[2], 1.0};
+      if (mid)
+        ds = step_depth(d.d_start[s], h - p[2]);
+      return contact_force(ground, feet[s].mode, feet[s].anchor, Vec3(p + d.shift[s]),
+                           Vec3(d.vc[s] + w), h, band, &ds[0], ds[1], d.on[s], excess);
+    };
+    d.dv.setZero(n);
+    bool unused = false;
+    for (int s = 0; s < 2; ++s)
+      if (d.active[s])
+      {
+        d.law[s] = law(s, d.dv, false, unused);
+        d.v_prev[s][0] = d.vc[s][0];
+        d.v_prev[s][1] = d.vc[s][1];
+      }
+    bool converged = false;
+    for (int it = 0; it < newton_iterations; ++it)
+    {
+      d.lhs_c = d.lhs_r;
+      d.b = d.rhs;
+      for (int s = 0; s < 2; ++s)
+        if (d.active[s])
+        {
+          const Mat3 W = a_p * d.law[s].dF_dp + d.law[s].dF_dv;
+          d.G.noalias() = W * d.Jr[s];
+          d.lhs_c.noalias() -= dt * (d.Jr[s].transpose() * d.G);
+          const Vec3 res = d.law[s].force - d.G * d.dv;
+          d.b.noalias() += dt * (d.Jr[s].transpose() * res);
+        }
+      d.lu.compute(d.lhs_c);
+      d.dv_new = d.lu.solve(d.b);
+      bool done = true, any_excess = false;
+      for (int s = 0; s < 2; ++s)
+        if (d.active[s])
+        {
+          const Mat3 W = a_p * d.law[s].dF_dp + d.law[s].dF_dv;
+          d.w13 = d.dv_new - d.dv;
+          d.predicted[s] = d.law[s].force + W * (d.Jr[s] * d.w13);
+          const Vec3 wn = d.Jr[s] * d.dv_new;
+          const double vt0 = d.vc[s][0] + wn[0], vt1 = d.vc[s][1] + wn[1];
+          const bool reversed = feet[s].mode == SLIP
+                                && (vt0 * d.v_prev[s][0] + vt1 * d.v_prev[s][1]) < 0.0;
+          d.next[s] = law(s, d.dv_new, reversed, d.excess[s]);
+          const double big = d.next[s].force.cwiseAbs().maxCoeff();
+          if ((d.next[s].force - d.predicted[s]).cwiseAbs().maxCoeff() > newton_tol * py_max(1.0, big))
+            done = false;
+          any_excess = any_excess || d.excess[s];
+          d.v_prev[s][0] = vt0;
+          d.v_prev[s][1] = vt1;
+        }
+      if (done && !any_excess)
+      {
+        d.dv = d.dv_new;
+        converged = true;
+        break;
+      }
+      for (int s = 0; s < 2; ++s)
+        if (d.active[s])
+        {
+          if (done && d.excess[s]) // converged sticking beyond mu_stick F_n: the foot slides
+          {
+            feet[s].mode = SLIP;
+            d.next[s] = law(s, d.dv_new, false, unused);
+          }
+          d.law[s] = d.next[s];
+        }
+      d.dv = d.dv_new;
+    }
+    (void)converged;
+    // the applied forces: the law linearised at the last iterate
+    for (int s = 0; s < 2; ++s)
+      if (d.active[s])
+      {
+        rep[s].applied = d.next[s];
+        rep[s].applied.force = d.predicted[s];
+      }
+    // slip -> stick: a foot ending the step slower than v_limit sticks at its end point
+    const double end = mid ? 0.5 * dt : dt;
+    for (int s = 0; s < 2; ++s)
+    {
+      if (!d.active[s])
+      {
+        rep[s].applied = ContactForce();
+        rep[s].applied.penetration = d.h[s] - d.point[s][2];
+        continue;
+      }
+      FootContact & c = feet[s];
+      const Vec3 vend = d.vc[s] + d.Jr[s] * d.dv;
+      if (c.mode == SLIP && std::hypot(vend[0], vend[1]) < ground.v_limit)
+      {
+        const Vec3 p_end = d.point[s] + end * vend;
+        c.mode = STICK;
+        c.anchor[0] = p_end[0];
+        c.anchor[1] = p_end[1];
+        c.reanchored = true;
+      }
+    }
+  }
+
   StepResult PlantCore::step_n(
     double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
     const double * command, int n, double dt, const ExternalForces * external)
@@ -176,7 +355,7 @@ namespace atrias_core
     }
     for (int s = 0; s < n; ++s)
     {
-      res = step_once(q, v, time, feet, sea_state, command, dt, external);
+      res = step_once(q, v, time, feet, sea_state, command, dt, external, refine);
       res.steps = s + 1;
       if (res.code != 0)
         return res;
@@ -186,7 +365,7 @@ namespace atrias_core
 
   StepResult PlantCore::step_once(
     double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-    const double * command, double dt, const ExternalForces * external)
+    const double * command, double dt, const ExternalForces * external, bool refine_now)
   {
     Dynamics & d = *dyn_;
     const pinocchio::Model & model = d.model;
@@ -325,49 +504,6 @@ namespace atrias_core
       if (euler)
         d.Kfv.noalias() += d.Ks * d.vp;
     }
-    // the feet
-    const double r = foot_radius;
-    for (int s = 0; s < 2; ++s)
-    {
-      const auto fid = static_cast<pinocchio::FrameIndex>(foot_ids[s]);
-      const Vec3 centre = pinocchio::updateFramePlacement(model, data, fid).translation();
-      d.J6.setZero();
-      pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
-      Mat3x & Jw = d.Jw[s];
-      Mat3x & Jc = d.Jc[s];
-      Jw = d.J6.bottomRows<3>();
-      Jc = d.J6.topRows<3>(); // the contact point's material Jacobian: v_c = v_p + omega x (-r z)
-      Jc.row(0) -= r * Jw.row(1);
-      Jc.row(1) += r * Jw.row(0);
-      const Vec3 point(centre[0], centre[1], centre[2] - r);
-      d.vc[s].noalias() = Jc * d.vp;
-      // the travel angle within half a turn of the boom's unwrapped yaw (model.travel_angle)
-      const double x = qp[yaw_q] + std::remainder(std::atan2(point[0], -point[1]) - qp[yaw_q], 6.283185307179586);
-      const double h = terrain.height(travel_radius * x);
-      FootContact & contact = feet[s];
-      if (contact.mode == STICK && share != 0.0)
-      {
-        const Vec3 w = Jw * d.vp; // Plant._rolling: r (w_y, -w_x), the anchor at q_m
-        contact.anchor[0] += (share * dt) * (r * w[1]);
-        contact.anchor[1] += (share * dt) * (r * -w[0]);
-      }
-      ContactForce & cf = d.cf[s];
-      cf = evaluate_contact(ground, contact, point, d.vc[s], h);
-      if (cf.penetration > 0)
-      {
-        // f += Jc^T F; lhs -= Jc^T (w_K dF/dp + w_D dF/dv) Jc, as three rank-one updates
-        d.f.noalias() += Jc.transpose() * cf.force;
-        const Mat3 W = wk * cf.dF_dp + wd * cf.dF_dv;
-        d.G.noalias() = W * Jc;
-        for (int i = 0; i < 3; ++i)
-          d.lhs.noalias() -= Jc.row(i).transpose() * d.G.row(i);
-        if (euler)
-          d.Kfv.noalias() += Jc.transpose() * (cf.dF_dp * d.vc[s]);
-      }
-      last_feet[s].height = h;
-      last_feet[s].point = point;
-      last_feet[s].velocity = d.vc[s];
-    }
     project(d.lhs, d.lhs_r); // Apt @ lhs @ Ap
     project(d.f, d.proj);
     d.rhs = dt * d.proj;
@@ -396,8 +532,61 @@ namespace atrias_core
         d.lhs_r -= wk * Ks + wd * (stop_rows.transpose() * dd.asDiagonal() * stop_rows);
       }
     }
-    d.lu.compute(d.lhs_r);
-    d.dv = d.lu.solve(d.rhs);
+    // the feet: the contact point, its material Jacobian (reduced: Jr = Jc Ap), the terrain
+    const double r = foot_radius;
+    int m_sub = 1;
+    double worst = 0.0;
+    for (int s = 0; s < 2; ++s)
+    {
+      const auto fid = static_cast<pinocchio::FrameIndex>(foot_ids[s]);
+      const Vec3 centre = pinocchio::updateFramePlacement(model, data, fid).translation();
+      d.J6.setZero();
+      pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
+      Mat3x & Jw = d.Jw[s];
+      Mat3x & Jc = d.Jc[s];
+      Jw = d.J6.bottomRows<3>();
+      Jc = d.J6.topRows<3>(); // the contact point's material Jacobian: v_c = v_p + omega x (-r z)
+      Jc.row(0) -= r * Jw.row(1);
+      Jc.row(1) += r * Jw.row(0);
+      Mat3x & Jr = d.Jr[s];
+      Jr.setZero(3, n);
+      for (long j = 0; j < n; ++j)
+        for (const auto & [a, w] : ap_cols_[static_cast<size_t>(j)])
+          Jr.col(j) += w * Jc.col(a);
+      d.point[s] = Vec3(centre[0], centre[1], centre[2] - r);
+      d.vc[s].noalias() = Jc * d.vp;
+      // the travel angle within half a turn of the boom's unwrapped yaw (model.travel_angle)
+      const Vec3 & point = d.point[s];
+      const double x = qp[yaw_q] + std::remainder(std::atan2(point[0], -point[1]) - qp[yaw_q], 6.283185307179586);
+      d.h[s] = terrain.height(travel_radius * x);
+      // contact_substeps
+      const double back = mid ? 0.5 * dt : 0.0;
+      const Vec3 & vc = d.vc[s];
+      if (d.h[s] - (point[2] - back * vc[2]) > 0.0 || d.h[s] - (point[2] + (dt - back) * vc[2]) > 0.0)
+        worst = py_max(worst, std::sqrt(vc.dot(vc)));
+    }
+    if (refine_now)
+    {
+      const double c = std::ceil(dt * worst / refine_length);
+      m_sub = static_cast<int>(py_min(static_cast<double>(refine_max), py_max(1.0, c)));
+    }
+    if (m_sub > 1)
+    {
+      StepResult res;
+      if (actuator_kind == ACT_EXTERNAL)
+      {
+        res.code = 4;
+        res.value = m_sub;
+        return res;
+      }
+      for (int k = 0; k < m_sub; ++k)
+      {
+        res = step_once(q, v, time, feet, sea_state, command, dt / m_sub, external, false);
+        if (res.code != 0)
+          return res;
+      }
+      return res;
+    }
     if (actuator_kind == ACT_SEA)
     {
       // SeaActuators.advance: commit the step's end current
@@ -409,18 +598,8 @@ namespace atrias_core
         sea_state.motor_torque[k] = sea.torque_per_amp[k] * d.i_avg[k];
       }
     }
-    // the contact force the step applied (midpoint: the trapezoidal average; euler: its end)
+    solve_contacts(feet, dt, share);
     lift(Ap_rows_, d.dv, d.dvp);
-    if (mid)
-    {
-      d.dq_share = (0.25 * dt) * d.dvp;
-      d.dv_share = 0.5 * d.dvp;
-    }
-    else
-    {
-      d.dq_share = dt * (d.vp + d.dvp);
-      d.dv_share = d.dvp;
-    }
     vi += d.dv;
     qi = d.qe + ((mid ? 0.5 : 1.0) * dt) * vi;
     d.vp_new = d.vp + d.dvp;
@@ -433,12 +612,9 @@ namespace atrias_core
         contact.anchor[0] += ((1.0 - share) * dt) * (r * w[1]);
         contact.anchor[1] += ((1.0 - share) * dt) * (r * -w[0]);
       }
-      ContactForce & cf = d.cf[s];
-      ContactForce & applied = last_feet[s].applied;
-      applied = cf;
-      if (cf.penetration > 0)
-        applied.force = cf.force + cf.dF_dp * (d.Jc[s] * d.dq_share)
-                        + cf.dF_dv * (d.Jc[s] * d.dv_share);
+      last_feet[s].height = d.h[s];
+      last_feet[s].point = d.point[s];
+      last_feet[s].velocity = d.vc[s];
     }
     time += dt;
     last_stops_touched = touched;

@@ -2,8 +2,9 @@
 //
 // Every law here is a line-by-line port of the Python reference, which stays the executable
 // specification:
-//   atrias_pin/sim/plant.py      Plant.step, Plant._stops, Plant._apply_stops, Plant._rolling
-//   atrias_pin/sim/ground.py     evaluate_contact
+//   atrias_pin/sim/plant.py      Plant.step_python, Plant._solve_contacts, contact_substeps,
+//                                Plant._stops, Plant._apply_stops, Plant._rolling
+//   atrias_pin/sim/ground.py     contact_force, step_depth
 //   atrias_pin/sim/actuators.py  _drive_one, SeaActuators.forces / _friction_torques / advance
 //   atrias_pin/sim/terrain.py    FlatTerrain.height, PiecewiseTerrain.height
 // The Python wrapper atrias_pin/sim/compiled.py configures a PlantCore from a Python Plant and
@@ -59,10 +60,15 @@ namespace atrias_core
     double penetration = 0.0;
   };
 
-  // ground.evaluate_contact (updates `state`)
-  ContactForce evaluate_contact(
-    const GroundParams & params, FootContact & state, const Vec3 & point, const Vec3 & velocity,
-    double ground_height);
+  // ground.contact_force: the law at one state (no transitions); depth null: ground_height - p_z.
+  // `excess`: sticking beyond mu_stick F_n
+  ContactForce contact_force(
+    const GroundParams & params, int mode, const double * anchor, const Vec3 & point,
+    const Vec3 & velocity, double ground_height, bool band, const double * depth,
+    double depth_slope, double share, bool & excess);
+
+  // ground.step_depth: (mean positive penetration over a step, its derivative w.r.t. d_avg)
+  std::array<double, 2> step_depth(double d_start, double d_avg);
 
   // actuators._drive_one: (i_end, i_avg, v_avg, di_avg/demf)
   std::array<double, 4> drive_one(
@@ -128,7 +134,9 @@ namespace atrias_core
   };
 
   // outcome of step_n; code: 0 ok, 1 non-finite state, 2 a hard stop penetrated too far,
-  // 3 non-finite actuator command (checked before the first substep, nothing changed)
+  // 3 non-finite actuator command (checked before the first substep, nothing changed),
+  // 4 (external actuators only) the step needs `value` substeps (nothing changed: the caller
+  // steps dt / value with refine off)
   struct StepResult
   {
     int code = 0;
@@ -159,6 +167,11 @@ namespace atrias_core
 
     // ---------------------------------------------------------------- configuration
     bool midpoint = true;
+    bool refine = true; // contact transients split into substeps (plant.contact_substeps)
+    double refine_length = 2e-5;
+    int refine_max = 64;
+    int newton_iterations = 12;
+    double newton_tol = 1e-9;
     Mat A, Ap, Apt;   // 17 x 13 (standard map, the plant model's map) and Ap^T
     Vec unscale;      // S^-1 per full coordinate
     Mat unscale2;     // outer(unscale, unscale)
@@ -199,7 +212,9 @@ namespace atrias_core
   private:
     StepResult step_once(
       double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-      const double * command, double dt, const ExternalForces * external);
+      const double * command, double dt, const ExternalForces * external, bool refine_now);
+    // Plant._solve_contacts: d.dv from d.lhs_r, d.rhs and the feet; updates the contact states
+    void solve_contacts(FootContact * feet, double dt, double share);
 
     // Ap^T X Ap and Ap^T x through the nonzeros of Ap (21 of 17 x 13): the same sums as the
     // dense products, without the zeros
