@@ -20,10 +20,11 @@ from atrias_pin.control import StandingController
 from atrias_pin.interface import ACTUATORS, Command, Measurement
 from atrias_pin.model import full_configuration, leg_configuration, standing_configuration
 from atrias_pin.sim import (FlatTerrain, FootContact, IdealActuators, PiecewiseTerrain, Plant,
-                            PlantError, evaluate_contact, load_actuator_params, load_sim_params,
+                            PlantError, load_actuator_params, load_sim_params,
                             make_actuators, random_tiles)
 from atrias_pin.sim import compiled
 from atrias_pin.sim.actuators import _drive_one
+from atrias_pin.sim.ground import contact_force, step_depth
 from atrias_pin.sim.plant import PlantInputError
 from atrias_pin.sim.terrain import Terrain
 
@@ -248,8 +249,10 @@ class _JointSprings:
 
 
 def test_custom_actuator_model_runs_from_python(robot):
-    """A custom actuator model on the compiled backend: forces and advance called once per step,
-    the state within 1e-10 of the reference over 0.5 s of a drop onto the ground."""
+    """A custom actuator model on the compiled backend: forces and advance called as by the
+    reference (once per step; a step split into substeps at the impact calls forces once more
+    before it is split), the state within 1e-10 of the reference over 0.5 s of a drop onto the
+    ground."""
     q0 = standing_configuration(robot, ground_height=0.03)
     plants = [Plant(robot, QUIET, None, _JointSprings(robot, q0), backend=b)
               for b in ("python", "compiled")]
@@ -258,7 +261,7 @@ def test_custom_actuator_model_runs_from_python(robot):
         for p, s in zip(plants, states):
             p.step_n(s, Command(), 2)
     (pr, pc), (sr, sc) = plants, states
-    assert pc._core.external and pc.actuators.calls == 1000
+    assert pc._core.external and pc.actuators.calls == pr.actuators.calls > 1000
     assert np.max(np.abs(sr.q - sc.q)) < 1e-10 and np.max(np.abs(sr.v - sc.v)) < 1e-10
     assert sc.actuator["work"][0] == pytest.approx(0.5)
     assert {c.mode for c in sr.contacts.values()} == {c.mode for c in sc.contacts.values()} != {"none"}
@@ -288,33 +291,35 @@ def test_replaced_attributes_reconfigure_the_core(robot):
 
 # ------------------------------------------------------------------------------ the laws alone
 def test_ground_law_matches(rng):
-    """ground.evaluate_contact and its port on random contacts in every mode (forces, Jacobians,
-    transitions, anchors): equal to 1e-12 (they are the same operations)."""
+    """ground.contact_force and ground.step_depth and their ports on random contacts in both modes,
+    with and without the step's depth, share and the low-speed branch (forces, Jacobians, the
+    stick -> slip flag): equal to 1e-12 (they are the same operations)."""
     g = PARAMS.ground
     gp = (g.normal_stiffness, g.normal_vmax, g.tangential_stiffness, g.tangential_vmax, g.mu_stick,
           g.mu_slide, g.v_limit)
-    codes = {"none": 0, "stick": 1, "slip": 2}
+    core = compiled._load()
     seen = set()
     for _ in range(3000):
-        mode = ["none", "stick", "slip"][rng.integers(3)]
+        mode = ["stick", "slip"][rng.integers(2)]
         anchor = rng.normal(0.0, 0.003, 2)
         point = np.array([*rng.normal(0.0, 0.004, 2), rng.uniform(-0.012, 0.004)])
         vel = rng.normal(0.0, 0.03, 3) * (10.0 if rng.uniform() < 0.3 else 1.0)
-        state = FootContact(mode, None if mode == "none" else anchor.copy())
-        cf = evaluate_contact(g, state, point, vel, 0.0)
-        m, a, force, dfp, dfv, pen = compiled._load().evaluate_contact(
-            gp, codes[mode], anchor, point, vel, 0.0)
-        assert m == codes[state.mode], (mode, state.mode, m)
-        seen.add((mode, state.mode))
-        if state.anchor is not None:
-            np.testing.assert_allclose(a, state.anchor, rtol=0, atol=1e-15)
+        band = bool(rng.uniform() < 0.2)
+        depth = None if rng.uniform() < 0.5 else float(rng.uniform(-0.002, 0.012))
+        slope, share = float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.2, 1.0))
+        cf, excess = contact_force(g, mode, anchor, point, vel, 0.0, band, depth, slope, share)
+        force, dfp, dfv, pen, exc = core.contact_force(gp, 1 if mode == "stick" else 2, anchor,
+                                                       point, vel, 0.0, band, depth, slope, share)
+        seen.add((mode, bool(cf.force[2] > 0), excess))
         np.testing.assert_allclose(force, cf.force, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(dfp, cf.dF_dp, rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(dfv, cf.dF_dv, rtol=1e-12, atol=1e-9)
-        assert pen == cf.penetration
-    # every transition of the law was drawn
-    assert {("none", "none"), ("none", "stick"), ("stick", "slip"), ("slip", "stick"),
-            ("slip", "slip"), ("stick", "stick")} <= seen, seen
+        assert pen == cf.penetration and exc == excess
+        d0, d1 = rng.uniform(-0.003, 0.003, 2)
+        assert core.step_depth(d0, d1) == pytest.approx(step_depth(d0, d1), rel=1e-14, abs=1e-18)
+    # both modes, in and out of the ground, a stick beyond mu_stick F_n
+    assert {("stick", True, False), ("stick", True, True), ("slip", True, False),
+            ("stick", False, False), ("slip", False, False)} <= seen, seen
 
 
 @pytest.mark.parametrize("current_mode", [True, False])

@@ -401,8 +401,9 @@ class CompiledCore:
             np.ascontiguousarray(tau, dtype=float),
             None if K is None else np.ascontiguousarray(K, dtype=float),
             None if D is None else np.ascontiguousarray(D, dtype=float))
-        acts.advance(state.actuator, command, q_std, v_std, dt)
-        state.time = time
+        if code != 4:  # 4: nothing changed, the step is to be split (see _step_slow)
+            acts.advance(state.actuator, command, q_std, v_std, dt)
+            state.time = time
         return code, stop, value, time
 
 
