@@ -20,6 +20,7 @@ from atrias_pin.model import com_state, full_configuration, leg_configuration, s
 from atrias_pin.model import load_robot
 from atrias_pin.sim import (FlatTerrain, Plant, SeaActuators, load_actuator_params, load_sim_params,
                             make_actuators)
+from conftest import require_compiled_core
 
 PARAMS = load_sim_params()
 QUIET = dataclasses.replace(PARAMS, sensors=dataclasses.replace(PARAMS.sensors, noise_std=0.0))
@@ -159,40 +160,171 @@ def test_passive_swing_convergence_order(robot, backend, integrator, order_range
     assert all(order_range[0] <= o <= order_range[1] for o in orders), (errs, orders)
 
 
-def _drop_and_stand_height(robot, dt, ground, seconds=1.0):
-    """COM height (m) after ``seconds`` of a 3 cm drop onto flat ground with SEA actuators under the
-    standing controller at 1 kHz (with rotor damping for the leaf springs), no sensor noise."""
-    params = dataclasses.replace(_params(dt), ground=ground)
-    plant = Plant(robot, params, actuators=make_actuators(robot, "sea"))
-    st = plant.initial_state(standing_configuration(robot, ground_height=0.03))
+def _drop(robot, dt, drop=0.03, speed=0.0, seconds=1.0, ground=None, friction=True, record=False,
+          backend=None, air=False):
+    """A drop of ``drop`` m onto flat ground (negative: the feet start inside it), moving forward at
+    ``speed`` m/s (boom yaw), SEA actuators (gearbox friction on unless ``friction`` is False)
+    under the standing controller at 1 kHz (rotor damping for the leaf springs), no sensor noise;
+    ``air``: the ground 10 m down. Returns (plant, state, per-foot records when ``record``: contact
+    point, slip speed |v_t|, normal force and mode after each plant step, the touchdown anchor)."""
+    params = _params(dt)
+    if ground is not None:
+        params = dataclasses.replace(params, ground=ground)
+    acts = load_actuator_params()
+    if not friction:
+        acts = acts.with_(friction={"breakaway_torque": 0.0, "coulomb_torque": 0.0, "viscous": 0.0})
+    plant = Plant(robot, params, FlatTerrain(-10.0) if air else None, SeaActuators(robot, acts),
+                  backend=backend)
+    v0 = np.zeros(robot.model.nv)
+    v0[robot.v_index["boom_yaw"]] = speed / robot.travel_radius
+    st = plant.initial_state(standing_configuration(robot, ground_height=0.0 if air else drop), v0)
     ctrl = StandingController(spring_damping=130.0)
     ctrl.reset(Measurement(0.0, plant.encoders(st)))
     n = int(round(1e-3 / dt))
-    modes = set()
+    rec = {s: {"p": [], "v": [], "fn": [], "mode": [], "anchor": None} for s in ("left", "right")}
     for _ in range(int(round(seconds * 1000))):
         cmd = ctrl.step(Measurement(st.time, plant.encoders(st)))
+        if not record:
+            plant.step_n(st, cmd, n)
+            continue
         for _ in range(n):
             plant.step(st, cmd)
-            modes |= {c.mode for c in st.contacts.values()}
-    q, _ = plant.full(st)
-    return com_state(robot, q).z, modes
+            for side, r in rec.items():
+                cf, _, point, vc = plant.last["feet"][side]
+                c = st.contacts[side]
+                r["p"].append(point[:2].copy())
+                r["v"].append(math.hypot(vc[0], vc[1]))
+                r["fn"].append(float(cf.force[2]))
+                r["mode"].append(c.mode)
+                if r["anchor"] is None and c.mode != "none":
+                    r["anchor"] = c.anchor.copy()
+    return plant, st, rec
 
 
-def test_drop_and_stand_with_sea_converges_at_second_order(robot, backend):
-    """COM height at 1 s of a drop-and-stand with SEA actuators against a 1/32 ms reference: the
-    least-squares order over 0.5, 0.25, 0.125 ms is >= 1.8 (measured errors 1.2e-5, 2.0e-6, 3.9e-7 m:
-    order 2.45). Friction is raised (mu 3) so that the feet never slip: a stick <-> slip switch is a
-    jump of the friction law (the slide force replaces the stiction spring, the anchor is re-set where
-    the foot re-sticks), which costs O(dt) per switch whatever the scheme; with the paper's mu the
-    same drop slips at impact and its measured order is not a clean power (docs/architecture.md).
-    Touchdown itself is only a kink of the normal law (F = 0 at zero penetration) and keeps order 2."""
-    ground = dataclasses.replace(PARAMS.ground, mu_stick=3.0, mu_slide=2.7)
-    ref, modes = _drop_and_stand_height(robot, 1e-3 / 32, ground)
-    assert "slip" not in modes and "stick" in modes
-    dts = np.array([5e-4, 2.5e-4, 1.25e-4])
-    errs = np.array([abs(_drop_and_stand_height(robot, dt, ground)[0] - ref) for dt in dts])
-    order = np.polyfit(np.log(dts), np.log(errs), 1)[0]
-    assert order >= 1.8, (errs, order)
+def _zigzag(x):
+    """Step-to-step alternation of a sampled signal: at each interior sample where the signal turns
+    (its two differences of opposite sign), the smaller of the two differences; else 0."""
+    x = np.asarray(x)
+    d1, d2 = x[1:-1] - x[:-2], x[2:] - x[1:-1]
+    return np.where(d1 * d2 < 0, np.minimum(np.abs(d1), np.abs(d2)), 0.0)
+
+
+def _slides(rec):
+    """Each foot's slide: the distance from its touchdown anchor to its contact point at the end."""
+    return {s: float(np.linalg.norm(r["p"][-1] - r["anchor"])) for s, r in rec.items()}
+
+
+# the slides (mm) at 1, 0.5 ms and 1/16 ms, measured (left, right)
+_SLIDES = {0.0: ((1.34, 0.79), (1.34, 0.78), (1.34, 0.78)),
+           1.2: ((5.92, 15.82), (5.93, 15.94), (5.94, 16.09))}
+
+
+@pytest.mark.parametrize("speed, seconds", [(0.0, 0.4), (1.2, 0.3)])
+def test_stick_slip_slide_converges_in_dt(robot, speed, seconds):
+    """The 3 cm drop under the standing controller (SEA, gearbox friction on), vertical and at
+    1.2 m/s forward: each foot's slide (touchdown anchor to contact point, over the first stance:
+    0.4 s; moving, 0.3 s, before the feet lift again) at dt = 1 and 0.5 ms is within 10 % of its
+    value at 1/16 ms, and the slip speed never alternates from step to step by more than 10 % of
+    its mean over the slipping steps. Measured (mm, left / right): vertical 1.34 / 0.79, 1.34 /
+    0.78, 1.34 / 0.78 (the feet touch down moving 0.3 m/s sideways, stick 1.9 ms, slip 2.2 ms);
+    moving 5.92 / 15.82, 5.93 / 15.94, 5.94 / 16.09; alternation <= 1 % of the mean. With the
+    stick/slip decided at the step's start (the previous law's discretisation) the vertical drop
+    slid 11.3 / 3.8 mm at 1 ms, 1.8 / 0.8 at 0.5 ms, with the slip speed alternating 2.4-2.7 times
+    its mean. Compiled core (tested equal to the Python plant below)."""
+    require_compiled_core()
+    ref = _slides(_drop(robot, 1e-3 / 16, speed=speed, seconds=seconds, record=True,
+                        backend="compiled")[2])
+    assert min(ref.values()) > 5e-4, ref  # the feet did slide
+    for dt in (1e-3, 5e-4):
+        rec = _drop(robot, dt, speed=speed, seconds=seconds, record=True, backend="compiled")[2]
+        got = _slides(rec)
+        for side in ("left", "right"):
+            assert abs(got[side] - ref[side]) <= 0.1 * ref[side], (dt, side, got, ref)
+            r = rec[side]
+            slip = np.array(r["mode"]) == "slip"
+            assert slip.any()
+            v = np.array(r["v"])
+            inner = slip[1:-1] & slip[:-2] & slip[2:]
+            alternation = _zigzag(v)[inner]
+            assert alternation.max(initial=0.0) <= 0.1 * v[slip].mean(), (dt, side)
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+def test_foot_started_inside_the_ground_settles_without_force_alternation(robot, dt):
+    """The robot started with its feet 1 cm inside the ground (standing controller, SEA): after
+    50 ms the normal force of each foot never alternates from step to step by more than 0.1 % of
+    its mean, over 0.5 s, and the feet stick throughout (measured: no alternation at all). The
+    previous discretisation (the contact damping k_n d / v_max ~ 4e4 N s/m at the trapezoidal
+    weight dt/2, whose amplification tends to -1) made it jump 0 <-> 410 N at every step for 2 s
+    at 1 ms, and slipped 73-100 % of the steps."""
+    require_compiled_core()
+    _, st, rec = _drop(robot, dt, drop=-0.01, seconds=0.5, record=True, backend="compiled")
+    late = int(round(0.05 / dt))
+    for side, r in rec.items():
+        fn = np.array(r["fn"][late:])
+        assert fn.min() > 50.0  # loaded throughout
+        assert _zigzag(fn).max() <= 1e-3 * fn.mean(), side
+        assert set(r["mode"]) == {"stick"}, set(r["mode"])
+
+
+@pytest.mark.parametrize("drop, speed", [(0.03, 0.0), (0.03, 1.2), (-0.01, 0.0)])
+def test_contact_solve_compiled_equals_python(robot, drop, speed):
+    """The implicit contact solve, the touchdown located within the step and the split transient
+    steps: the compiled core and the Python plant over 0.15 s of each drop at 1 ms, to 1e-11 (rad,
+    rad/s; measured 2e-14), with the same contact modes and anchors."""
+    require_compiled_core()
+    (_, sa, _), (_, sb, _) = (_drop(robot, 1e-3, drop, speed, 0.15, backend=b)
+                              for b in ("python", "compiled"))
+    assert np.max(np.abs(sa.q - sb.q)) < 1e-11 and np.max(np.abs(sa.v - sb.v)) < 1e-11
+    for side in ("left", "right"):
+        a, b = sa.contacts[side], sb.contacts[side]
+        assert a.mode == b.mode != "none"
+        np.testing.assert_allclose(a.anchor, b.anchor, rtol=0, atol=1e-12)
+
+
+def _errors(robot, case_kw, dts=(1e-3, 5e-4, 2.5e-4), seconds=1.0):
+    """Max error of the independent coordinates and of the COM height at ``seconds`` for each dt,
+    against 1/32 ms (compiled core)."""
+    def final(dt):
+        plant, st, _ = _drop(robot, dt, seconds=seconds, backend="compiled", **case_kw)
+        q, _ = plant.full(st)
+        return st.q.copy(), com_state(robot, q).z
+
+    qr, zr = final(1e-3 / 32)
+    out = [final(dt) for dt in dts]
+    return (np.array([np.max(np.abs(q - qr)) for q, _ in out]),
+            np.array([abs(z - zr) for _, z in out]))
+
+
+def test_sea_in_the_air_with_gearbox_friction_converges_at_second_order(robot):
+    """The SEA robot in the air (ground 10 m down) under the standing controller for 1 s, the
+    gearbox friction on (its Stribeck curve is smooth: tanh-regularised): the independent
+    coordinates converge at order >= 1.6 between 1, 0.5 and 0.25 ms against 1/32 ms (measured
+    errors 2.2e-6, 6.6e-7, 1.8e-7 rad, orders 1.72, 1.86; 2.00, 2.02 with the friction off)."""
+    require_compiled_core()
+    eq, _ = _errors(robot, {"air": True})
+    orders = np.log2(eq[:-1] / eq[1:])
+    assert orders.min() >= 1.6, (eq, orders)
+
+
+@pytest.mark.parametrize("kw, bound", [({"drop": 0.03}, 1e-5), ({"drop": 0.03, "speed": 1.2}, 5e-5)])
+def test_contact_converges_at_first_order(robot, kw, bound):
+    """With ground contact the scheme is first order: the contact damping is backward Euler (for
+    the stiff normal and stiction dampers, see Plant._solve_contacts), the stick <-> slip switches
+    are jumps of the law located at a step's (or substep's) end, and impacts are resolved at 20 um
+    of foot travel per substep whatever dt. The COM height at the end of a 3 cm drop and stand (1 s)
+    and of the same drop at 1.2 m/s (0.3 s; the feet skid at impact), paper friction, gearbox
+    friction on, against 1/32 ms: the error at 1 ms is below ``bound`` and it shrinks with dt at a
+    least-squares order >= 0.8 over 1, 0.5, 0.25 ms. Measured: 4.9e-6, 2.2e-6, 8.5e-7 m (order
+    1.26) and 2.6e-5, 1.2e-5, 6.2e-6 m (order 1.05); the joint angles' errors there are 2.0e-5,
+    8.3e-6, 4.7e-6 rad and 7.8e-5, 8.1e-5, 6.4e-5 rad (the skid's transitions, at substeps of a
+    fixed length, dominate at these steps)."""
+    require_compiled_core()
+    seconds = 0.3 if kw.get("speed") else 1.0
+    dts = np.array([1e-3, 5e-4, 2.5e-4])
+    _, ez = _errors(robot, kw, tuple(dts), seconds)
+    order = np.polyfit(np.log(dts), np.log(ez), 1)[0]
+    assert ez[0] <= bound and order >= 0.8, (ez, order)
 
 
 # ------------------------------------------------------------------------------ contact point
