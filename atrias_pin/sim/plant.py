@@ -37,6 +37,12 @@ Integrators (``SimParams.step.integrator``; docs/architecture.md gives the evide
   (M_r - dt D_r - dt^2 K_r) dv = dt (f(q, v) + dt K_r v), q+ = q + dt v+, with the stiff forces'
   Jacobians only. Unconditionally stable, but it damps a linear spring at a ratio of about
   omega dt / 2.
+
+The ground, in either scheme, is not part of that linear update: :meth:`Plant._solve_contacts`
+solves the step's contact forces implicitly (the law at the step's average position -- its end for
+``euler`` -- and end velocity, by Newton's method, the stick/slip transitions and the touchdown
+instant decided within the step), and :func:`contact_substeps` splits a step during a contact
+transient. Contact is first order; docs/architecture.md gives the measured convergence.
 """
 
 from __future__ import annotations
