@@ -16,6 +16,10 @@ Three cases, each at dt = 1, 0.5, 0.25, 0.125 ms:
   1/32 ms (contact models differ between the two simulators: ours is the compliant Geyer-lab
   ground, MuJoCo's its soft constraint).
 
+``--long-swing``: instead, the swing above run for 10 s on our midpoint scheme at each dt (it
+tumbles: joints at 70-85 rad/s, kinetic energy above 1000 J): the energy drift (least-squares slope,
+relative, per second) and the largest deviation, sampled every 5 ms.
+
 Cost per step (us): wall time of the stepping over the steps taken (ours: Python; MuJoCo: its C
 step called from the same Python loop, `mj_step(m, d, nstep=n)` per 1 ms tick, the counterweight
 as a body).
@@ -191,10 +195,38 @@ def mj_drop(robot, dt, integrator, seconds=1.0):
     return None, np.array(z), wall / (n * seconds * 1000)
 
 
+def long_swing(robot, seconds=10.0) -> None:
+    """The swing start run for ``seconds`` on our midpoint scheme: drift and deviation per dt."""
+    print(f"swing start, {seconds:g} s, ours midpoint (energy sampled every 5 ms)")
+    print("| dt (ms) | drift (1/s) | max deviation | max joint speed (rad/s) | E0 (J) |")
+    print("|---|---|---|---|---|")
+    for dt in (1e-3, 5e-4, 2.5e-4, 1.25e-4):
+        plant = Plant(robot, _quiet(dt, "midpoint"), FlatTerrain(-10.0))
+        plant.stop_rows = np.zeros((0, plant.n))
+        plant.stop_lower = plant.stop_upper = np.zeros(0)
+        st = plant.initial_state(_swing_start(robot))
+        e0 = plant.energy(st)
+        every = int(round(5e-3 / dt))
+        t, e, speed = [], [], 0.0
+        for _ in range(int(round(seconds / dt / every))):
+            plant.step_n(st, Command(), every)
+            t.append(st.time)
+            e.append(plant.energy(st))
+            speed = max(speed, float(np.abs(st.v).max()))
+        e = np.array(e) - e0
+        drift = np.polyfit(np.array(t), e, 1)[0] / abs(e0)
+        print(f"| {dt * 1e3:.3f} | {drift:.2e} | {np.abs(e).max() / abs(e0):.2e} | {speed:.0f} | "
+              f"{e0:.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="dt 1 and 0.5 ms only, references at 1/8 ms")
+    ap.add_argument("--long-swing", action="store_true", help="the 10 s swing's energy drift only")
     args = ap.parse_args()
+    if args.long_swing:
+        long_swing(load_robot())
+        return
     robot, weightless = load_robot(), _weightless()
     dts = (1e-3, 5e-4) if args.quick else (1e-3, 5e-4, 2.5e-4, 1.25e-4)
     ref_dt = 1e-3 / (8 if args.quick else 32)
