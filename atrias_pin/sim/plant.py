@@ -69,7 +69,7 @@ SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
 #: Newton iterations of the contact solve at most, and its tolerance (relative change of a foot's
 #: force between the linearised prediction and the law at the new iterate)
 _NEWTON_ITERATIONS = 12
-_NEWTON_TOL = 1e-9
+_NEWTON_TOL = 1e-6
 
 #: Contact transients: a step is split so that a foot on the ground moves at most REFINE_LENGTH (m)
 #: per substep, into at most REFINE_MAX substeps (:func:`contact_substeps`)
