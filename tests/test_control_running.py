@@ -263,7 +263,8 @@ def _compare_ticks(got, want, atol):
 def compiled_tick_recordings(robot):
     """Measurements of four closed-loop runs with the compiled tick (the default when built) on
     the SEA plant at 300 N m: 4 s of running from the flying start, 3 s of ``hop`` dropped from
-    rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 6.3 s), and
+    rest, ``run`` from rest (hop, speed up) on flat ground until its fall (about 9.1 s since the
+    plant's contact converges in dt; 6.3 s before), and
     running from the flying start on random tiles (+-20 % of l0, seed 3) until its fall (about
     2.5 s), each with the compiled controller's commands and per-tick records."""
     from conftest import require_compiled_core
@@ -276,7 +277,7 @@ def compiled_tick_recordings(robot):
     cases = {"running start": (dict(mode="run", start="running"), 4.0,
                                dict(initial_configuration=start.q, initial_velocity=start.v)),
              "hop from a drop": (dict(mode="hop"), 3.0, dict(initial_configuration=drop_configuration(robot))),
-             "run from rest, falls": (dict(mode="run"), 8.0,
+             "run from rest, falls": (dict(mode="run"), 10.0,
                                       dict(initial_configuration=drop_configuration(robot))),
              "tiles, falls": (dict(mode="run", start="running"), 4.0,
                               dict(initial_configuration=start.q, initial_velocity=start.v))}
