@@ -46,10 +46,9 @@ def test_find_runs_and_is_run_directory(tmp_path):
     assert not is_run_directory(tmp_path / "sweep")
 
 
-def test_missing_pieces_are_read_as_empty(tmp_path):
+def test_a_run_without_rows_yet_reads_as_empty(tmp_path):
     run_dir = tmp_path / "run"
     writer = RunWriter(run_dir, metadata={}, columns={"time": "float64", "contact.left": "string"})
-    (run_dir / "events.parquet").unlink()
     run = read_run(run_dir)
     assert run.status == "running" and run.log_source is None
     assert list(run.log.columns) == ["time", "contact.left"] and len(run.log) == 0
@@ -115,3 +114,64 @@ def test_to_jsonable_rejects_unknown_objects_with_their_location():
     assert to_jsonable({"inner": Inner(np.float32(0.5)), "c": 1 + 2j, "p": Path("a/b"),
                         "nan": np.float64(math.nan), "arr": np.array([1, 2], dtype=np.int8)}) == \
         {"inner": {"value": 0.5}, "c": [1.0, 2.0], "p": "a/b", "nan": "nan", "arr": [1, 2]}
+
+
+def _closed_run(path, n=200):
+    with RunWriter(path, metadata={}, flush_every=50) as writer:
+        for i in range(n):
+            writer.append({"time": i * 1e-3, "com_z": 1.0})
+        writer.event(0.01, "apex", com_z=1.0)
+    return path
+
+
+def test_a_closed_run_without_its_log_is_a_named_error(tmp_path):
+    from atrias_pin.logs import CorruptRunError
+
+    run_dir = _closed_run(tmp_path / "run")
+    (run_dir / "log.parquet").unlink()
+    run = read_run(run_dir)  # the metadata still reads: status, parameters
+    assert run.status == "completed"
+    with pytest.raises(CorruptRunError, match=r"corrupted: it has no log.parquet.*status 'completed' "
+                                              r"with 200 ticks"):
+        run.log
+    assert issubclass(CorruptRunError, RunDirectoryError)
+
+
+def test_a_log_shorter_than_its_metadata_is_a_named_error(tmp_path):
+    from atrias_pin.logs import CorruptRunError
+
+    run_dir = _closed_run(tmp_path / "run")
+    short = _closed_run(tmp_path / "short", n=20)
+    (short / "log.parquet").replace(run_dir / "log.parquet")
+    with pytest.raises(CorruptRunError, match="log.parquet holds 20 rows but metadata.json says 200"):
+        read_run(run_dir).log
+    # a killed run whose part file was removed: fewer rows than the metadata counted
+    writer = RunWriter(tmp_path / "killed", metadata={}, flush_every=10)
+    for i in range(30):
+        writer.append({"time": i * 1e-3})
+    parts = sorted((tmp_path / "killed" / "log.parquet.parts").glob("part-*.parquet"))
+    assert len(parts) == 3
+    parts[1].unlink()
+    with pytest.raises(CorruptRunError, match=r"log.parquet.parts/ holds 20 rows.*30 ticks"):
+        read_run(tmp_path / "killed").log
+    writer.close()
+
+
+def test_a_run_without_its_events_file_is_a_named_error(tmp_path):
+    from atrias_pin.logs import CorruptRunError
+
+    run_dir = _closed_run(tmp_path / "run")
+    (run_dir / "events.parquet").unlink()
+    with pytest.raises(CorruptRunError, match=r"no events.parquet \(status 'completed', 1 events"):
+        read_run(run_dir).events
+
+
+def test_save_summary_of_a_run_without_its_log_says_so(tmp_path):
+    from atrias_pin.viz.errors import VizError
+    from atrias_pin.viz.plots import save_summary
+
+    run_dir = _closed_run(tmp_path / "run")
+    (run_dir / "log.parquet").unlink()
+    with pytest.raises(VizError, match="corrupted: it has no log.parquet"):
+        save_summary(run_dir, tmp_path / "s.png")
+    assert not (tmp_path / "s.png").exists()

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..logs import RunDirectory, read_run, summary_stats
 
-__all__ = ["METRIC_COLUMNS", "run_metrics", "empty_metrics"]
+__all__ = ["METRIC_COLUMNS", "run_metrics", "empty_metrics", "travelled_distance"]
 
 #: Metric names (and units), in table order:
 #:
@@ -27,7 +27,7 @@ __all__ = ["METRIC_COLUMNS", "run_metrics", "empty_metrics"]
 #: * ``fall_time``: time of the last log row of a run that fell (s), NaN if it did not fall;
 #: * ``sim_time``: time of the last log row (s): the simulated time reached;
 #: * ``distance``: forward COM travel from the first to the last row (m, arc length on the boom
-#:   circle);
+#:   circle, laps included: :func:`travelled_distance`);
 #: * ``com_height_mean``: mean COM height over the log (m);
 #: * ``n_touchdowns``: touchdown events (int).
 METRIC_COLUMNS = (
@@ -37,6 +37,30 @@ METRIC_COLUMNS = (
 )
 #: Integer-valued metrics (None in a record where unknown).
 INTEGER_METRICS = ("n_strides", "n_touchdowns")
+
+
+def travelled_distance(log, travel_radius: Any = None) -> float:
+    """Forward COM travel from the first to the last row (m, arc length on the boom circle).
+
+    ``com_x`` is the arc length in [-pi R, pi R): it jumps by -2 pi R each lap, so the laps are
+    added back with the run's ``travel_radius`` R (metadata.json). Without R, a jump (a step of
+    more than 1 m between two rows, which no robot makes in one tick) is replaced by the travel
+    ``com_vx`` dt over that step."""
+    if "com_x" not in log or len(log) == 0:
+        return math.nan
+    x = log["com_x"].to_numpy(dtype=float)
+    steps = np.diff(x)
+    radius = travel_radius if isinstance(travel_radius, (int, float)) and not isinstance(travel_radius, bool) \
+        and math.isfinite(travel_radius) and travel_radius > 0 else None
+    if radius is not None:
+        lap = 2.0 * math.pi * float(radius)
+        steps = steps - lap * np.round(steps / lap)
+    else:
+        jumps = np.abs(steps) > 1.0
+        if jumps.any() and "com_vx" in log:
+            vx, t = log["com_vx"].to_numpy(dtype=float), log["time"].to_numpy(dtype=float)
+            steps[jumps] = (0.5 * (vx[1:] + vx[:-1]) * np.diff(t))[jumps]
+    return float(np.sum(steps))
 
 
 def empty_metrics() -> dict[str, Any]:
@@ -66,7 +90,6 @@ def run_metrics(run: RunDirectory | str | os.PathLike, *, skip_steps: int = 0) -
     time = log["time"].to_numpy(dtype=float)
     out["sim_time"] = float(time[-1])
     out["fall_time"] = float(time[-1]) if run.status == "fell" else math.nan
-    com_x = log["com_x"].to_numpy(dtype=float) if "com_x" in log else np.array([math.nan])
-    out["distance"] = float(com_x[-1] - com_x[0])
+    out["distance"] = travelled_distance(log, run.metadata.get("travel_radius"))
     out["com_height_mean"] = float(np.mean(log["com_z"].to_numpy(dtype=float)))
     return out

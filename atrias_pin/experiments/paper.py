@@ -150,7 +150,9 @@ def steady_strides(run_dir: str | os.PathLike, steady_after: float, drop_before_
                    ) -> pd.DataFrame:
     """The apex table (:func:`atrias_pin.logs.apex_table`) of a run directory, strides whose apex
     comes at or after ``steady_after`` s; for a run that fell, strides in the last
-    ``drop_before_fall`` s before the fall are left out. Adds ``above_ground`` (apex COM height
+    ``drop_before_fall`` s before the fall are left out, and for a run that is ``failing`` (it
+    reached its end time but its last seconds fail the gait criterion, :mod:`atrias_pin.logs.gait`)
+    those in the last ``drop_before_fall`` s, or the criterion's window if longer. Adds ``above_ground`` (apex COM height
     minus the height of the ground that flight lands on, m)."""
     from ..logs import apex_table, read_run
 
@@ -162,6 +164,9 @@ def steady_strides(run_dir: str | os.PathLike, steady_after: float, drop_before_
     keep = table["time"] >= steady_after
     if run.status == "fell":
         keep &= table["time"] < end - drop_before_fall
+    elif run.status == "failing":
+        window = (run.metadata.get("gait_check") or {}).get("criterion", {}).get("window", 0.0)
+        keep &= table["time"] < end - max(drop_before_fall, float(window or 0.0))
     out = table[keep].copy()
     ground = out["ground_z"] if "ground_z" in out else 0.0
     out["above_ground"] = out["com_z"] - ground
@@ -179,7 +184,7 @@ def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, ste
     strides = []
     for row in table.itertuples():
         path = _run_path(sweep_dir, row.hash)
-        if row.status in ("completed", "fell") and path is not None:
+        if row.status in ("completed", "failing", "fell") and path is not None:
             strides.append(steady_strides(path, steady_after))
     pooled = pd.concat(strides, ignore_index=True) if strides else pd.DataFrame(
         columns=["com_z", "com_vx", "above_ground"])
@@ -187,6 +192,9 @@ def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, ste
     no_fall = int((table["status"] == "completed").sum())
     falls = table.loc[table["status"] == "fell", "fall_time"].to_numpy(dtype=float)
     fall_note = ("falls at " + ", ".join(f"{t:.1f}" for t in np.sort(falls)) + " s") if falls.size else "no fall"
+    failing = int((table["status"] == "failing").sum())
+    if failing:  # reached the end time, but not running (the gait criterion): not counted
+        fall_note += f"; {failing} failing at the end (gait criterion), not counted"
     ours = {
         "apex height (m)": (_pm(pooled["com_z"]), len(pooled)),
         "apex height above ground (m)": (_pm(pooled["above_ground"]), len(pooled)),

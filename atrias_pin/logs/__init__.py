@@ -15,6 +15,8 @@ Typical use::
             run.event(t, "touchdown", "left", com_x=x, com_z=z, com_vx=vx, com_vz=vz)
         run.set_status("fell", "torso pitch 1.2 rad > 1.0 rad")  # else "completed"
 
+    verdict = logs.gait_check(run.log, run.events)  # the last 1 s: still running?
+
     run = logs.read_run("runs/demo")
     stats = logs.summary_stats(run.log, run.events, skip_steps=3)
 
@@ -23,9 +25,10 @@ version when it is importable), except :func:`stances.stance_table`, which takes
 to find the feet and imports it when called.
 """
 
-from . import metrics, schema, stances
-from .errors import LogArgumentError, LogSchemaError, LogTypeError, RunClosedError, RunDirectoryError
+from . import gait, metrics, schema, stances
+from .errors import CorruptRunError, LogArgumentError, LogSchemaError, LogTypeError, RunClosedError, RunDirectoryError
 from .jsonable import to_jsonable
+from .gait import GaitCriterion, GaitVerdict, gait_check
 from .metrics import apex_table, flight_phases, summary_stats
 from .stances import compare_stances, stance_table
 from .reader import RunDirectory, find_runs, is_run_directory, read_run
@@ -33,8 +36,9 @@ from .writer import RESERVED_METADATA_KEYS, RunWriter, package_versions, platfor
 
 __all__ = [
     "RunWriter", "RunDirectory", "read_run", "is_run_directory", "find_runs",
-    "RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError",
+    "RunDirectoryError", "CorruptRunError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError",
     "RESERVED_METADATA_KEYS",
     "apex_table", "flight_phases", "summary_stats", "to_jsonable", "stance_table", "compare_stances",
     "package_versions", "platform_info", "schema", "metrics", "stances",
+    "gait", "gait_check", "GaitCriterion", "GaitVerdict",
 ]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ..errors import AtriasRuntimeError, AtriasTypeError, AtriasValueError
 
-__all__ = ["RunDirectoryError", "LogSchemaError", "LogArgumentError", "LogTypeError", "RunClosedError"]
+__all__ = ["RunDirectoryError", "CorruptRunError", "LogSchemaError", "LogArgumentError", "LogTypeError",
+           "RunClosedError"]
 
 
 class RunDirectoryError(AtriasValueError):
@@ -12,6 +13,13 @@ class RunDirectoryError(AtriasValueError):
 
     The message always names the path and says why (for example "is not writable",
     "exists and is not empty", "contains a previous run", "has no metadata.json").
+    """
+
+
+class CorruptRunError(RunDirectoryError):
+    """A run directory whose files contradict its metadata.json: a closed run without its
+    ``log.parquet`` (or with fewer rows than ``n_ticks`` says), or without ``events.parquet``
+    (which the writer always writes). The message names the file and what the metadata says.
     """
 
 

@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from . import schema
-from .errors import LogTypeError, RunDirectoryError
+from .errors import CorruptRunError, LogTypeError, RunDirectoryError
 
 __all__ = ["RunDirectory", "read_run", "is_run_directory", "find_runs"]
 
@@ -83,7 +83,10 @@ class RunDirectory:
 
     The log is read from ``log.parquet`` when it exists (written atomically on close);
     otherwise from the part files in ``log.parquet.parts/`` (a killed or running writer),
-    in write order; otherwise it is empty, with the columns recorded in the metadata.
+    in write order; otherwise it is empty, with the columns recorded in the metadata, if the
+    run has written no row yet. A run directory whose files contradict its metadata (a closed
+    run without ``log.parquet``, fewer rows than ``n_ticks``, no ``events.parquet``) raises
+    :class:`~atrias_pin.logs.CorruptRunError` when the log or the events are read.
     """
 
     def __init__(self, path: str | os.PathLike) -> None:
@@ -159,11 +162,15 @@ class RunDirectory:
         for attempt in range(2):
             try:
                 if merged.is_file():
-                    return pq.read_table(merged, columns=columns).to_pandas()
+                    table = pq.read_table(merged, columns=columns)
+                    self._check_rows(table.num_rows, schema.LOG_FILE)
+                    return table.to_pandas()
                 parts = self._part_files()
                 if parts:
                     tables = [pq.read_table(part, columns=columns) for part in parts]
-                    return pa.concat_tables(tables).to_pandas()
+                    table = pa.concat_tables(tables)
+                    self._check_rows(table.num_rows, schema.LOG_PARTS_DIR + "/")
+                    return table.to_pandas()
                 break
             except FileNotFoundError as exc:
                 # A live writer closed the run between listing and reading the parts: the
@@ -174,6 +181,7 @@ class RunDirectory:
             except (OSError, pa.ArrowException) as exc:
                 raise RunDirectoryError(
                     f"run directory {str(self.path)!r}: cannot read the log: {exc}") from exc
+        self._check_no_log()
         empty = self._recorded_schema().empty_table()
         if columns is not None:
             missing = [c for c in columns if c not in empty.column_names]
@@ -183,6 +191,31 @@ class RunDirectory:
                     f"it has {empty.column_names}")
             empty = empty.select(columns)
         return empty.to_pandas()
+
+    def _n_ticks(self) -> int:
+        n = self.metadata.get("n_ticks")
+        return n if isinstance(n, int) and not isinstance(n, bool) and n > 0 else 0
+
+    def _check_rows(self, n_rows: int, source: str) -> None:
+        """CorruptRunError if the log holds fewer rows than metadata.json's ``n_ticks`` (the
+        writer counts only rows already on disk, so a whole log never has fewer)."""
+        n_ticks = self._n_ticks()
+        if n_rows < n_ticks:
+            raise CorruptRunError(
+                f"run directory {str(self.path)!r} is corrupted: {source} holds {n_rows} rows but "
+                f"{schema.METADATA_FILE} says {n_ticks} ticks were written (status "
+                f"{self.status!r}); a file of the log was removed or replaced")
+
+    def _check_no_log(self) -> None:
+        """Neither log.parquet nor parts: fine for a run that wrote no row yet, else
+        CorruptRunError (a closed run always has log.parquet, or its parts if closing failed)."""
+        n_ticks = self._n_ticks()
+        closed_cleanly = self.complete and "closing the run failed" not in self.status_reason
+        if n_ticks or closed_cleanly:
+            raise CorruptRunError(
+                f"run directory {str(self.path)!r} is corrupted: it has no {schema.LOG_FILE} "
+                f"(and no {schema.LOG_PARTS_DIR}/), but {schema.METADATA_FILE} says status "
+                f"{self.status!r} with {n_ticks} ticks written; the log was removed")
 
     @property
     def log(self) -> pd.DataFrame:
@@ -217,9 +250,12 @@ class RunDirectory:
                 except (OSError, pa.ArrowException) as exc:
                     raise RunDirectoryError(f"{str(path)!r} cannot be read: {exc}") from exc
             else:
-                self._events = pa.schema([
-                    (schema.EVENT_TIME, pa.float64()), (schema.EVENT_NAME, pa.string()),
-                    (schema.EVENT_SIDE, pa.string())]).empty_table().to_pandas()
+                # the writer writes events.parquet before metadata.json: a run never lacks it
+                raise CorruptRunError(
+                    f"run directory {str(self.path)!r} is corrupted: it has no "
+                    f"{schema.EVENTS_FILE} (status {self.status!r}, "
+                    f"{self.metadata.get('n_events', 0)} events recorded in "
+                    f"{schema.METADATA_FILE}); the file was removed")
         return self._events
 
 

@@ -59,7 +59,7 @@ _CONTACT_ALLOWED = frozenset(schema.CONTACT_STATES) | {None}
 RESERVED_METADATA_KEYS = (
     "format", "format_version", "status", "status_reason", "created_utc", "finished_utc",
     "last_flush_utc", "wall_time_s", "sim_time_s", "n_ticks", "n_events", "columns",
-    "versions", "platform", "pid", "hostname", "files",
+    "versions", "platform", "pid", "hostname", "files", "gait_check",
 )
 
 _MERGE_ROW_GROUP = 65_536  # rows per row group in the merged log.parquet
@@ -528,8 +528,8 @@ class RunWriter:
         self._metadata.update(user_metadata)
         try:
             (self._path / schema.LOG_PARTS_DIR).mkdir(exist_ok=True)
+            self._write_events()  # before metadata.json, which makes the directory a run
             self._write_metadata()
-            self._write_events()
         except OSError as exc:
             raise RunDirectoryError(
                 f"run directory {str(self._path)!r}: cannot write the initial files: "
@@ -571,6 +571,11 @@ class RunWriter:
     def status(self) -> str:
         """"running" until closed, then the final status."""
         return self._metadata["status"]
+
+    @property
+    def status_reason(self) -> str:
+        """"" until closed, then the final status's reason."""
+        return str(self._metadata.get("status_reason") or "")
 
     def __repr__(self) -> str:
         return (f"RunWriter({str(self._path)!r}, status={self.status!r}, n_ticks={self.n_ticks}, "
@@ -848,7 +853,7 @@ class RunWriter:
 
     def set_status(self, status: str, reason: str = "") -> None:
         """Set the status the run will be closed with by a clean exit of the ``with`` block
-        (or by ``close()`` without a status): "completed", "fell", "diverged",
+        (or by ``close()`` without a status): "completed", "failing", "fell", "diverged",
         "interrupted", "terminated" or "error"; ``reason`` is free text (e.g. "torso pitch
         1.2 rad > 1.0 rad at t = 3.41 s")."""
         self._check_open("set_status")
@@ -906,10 +911,17 @@ class RunWriter:
         """Finish the run: flush, merge the parts into ``log.parquet``, write the final
         ``metadata.json`` (status, status_reason, wall_time_s, sim_time_s, n_ticks, ...).
 
-        ``status`` is one of "completed", "fell", "diverged", "interrupted", "terminated",
-        "error";
+        ``status`` is one of "completed", "failing", "fell", "diverged", "interrupted",
+        "terminated", "error";
         None uses the status given to :meth:`set_status`, or "completed". ``reason`` is free
         text (None: the one given to set_status, or ""). Closing twice does nothing.
+
+        A ``completed`` run whose metadata names a gait criterion (its ``controller`` is one of
+        :data:`atrias_pin.logs.gait.GAIT_CRITERIA`, or ``gait_criterion`` gives the thresholds)
+        is judged on its last seconds (:func:`atrias_pin.logs.gait.gait_check`) and closed
+        ``failing`` if the criterion fails (the failed checks prefixed to the reason); the
+        verdict is stored as metadata ``gait_check``. :attr:`status` / :attr:`status_reason`
+        give what the run was closed with.
         """
         if self._closed:
             return
@@ -933,6 +945,8 @@ class RunWriter:
                 self._flush()
             self._write_events()
             self._merge_parts()
+            if status == schema.STATUS_COMPLETED:
+                status, reason = self._judge_gait(status, reason)
         except BaseException as exc:
             # The parts (readable) stay on disk; record why the close failed.
             failed = (schema.STATUS_INTERRUPTED if isinstance(exc, KeyboardInterrupt)
@@ -946,6 +960,38 @@ class RunWriter:
         shutil.rmtree(self._path / schema.LOG_PARTS_DIR, ignore_errors=True)
         if schema_error is not None and raise_schema_errors:
             raise schema_error
+
+    def _judge_gait(self, status: str, reason: str) -> tuple[str, str]:
+        """``completed`` -> ``failing`` when the run's gait criterion (:func:`gait.criterion_for`
+        its metadata) fails on the merged log; the verdict goes to metadata ``gait_check``."""
+        from . import gait  # noqa: PLC0415 - gait imports metrics, which is heavier than the writer
+
+        try:
+            criterion = gait.criterion_for(self._metadata)
+        except (LogArgumentError, LogTypeError) as exc:
+            self._metadata["gait_check"] = {"judged": False, "why": str(exc)}
+            return status, reason
+        if criterion is None:
+            return status, reason
+        names = self._names or []
+        if any(c not in names for c in gait.GAIT_COLUMNS):
+            self._metadata["gait_check"] = {
+                "judged": False, "criterion": criterion.to_dict(),
+                "why": f"the log lacks some of the columns {list(gait.GAIT_COLUMNS)}"}
+            return status, reason
+        wanted = [c for c in names if c in gait.GAIT_COLUMNS or c.startswith(
+            (schema.TERRAIN_HEIGHT_PREFIX, schema.CONTACT_PREFIX))]
+        log = pq.read_table(self._path / schema.LOG_FILE, columns=wanted).to_pandas()
+        verdict = gait.gait_check(log, self._events_table().to_pandas(), criterion)
+        self._metadata["gait_check"] = {
+            "judged": True, "passed": verdict.passed, "criterion": criterion.to_dict(),
+            "window_s": [verdict.start, verdict.end], "n_apexes": verdict.n_apexes,
+            "min_apex_above_ground_m": _finite_or_none(verdict.min_apex_above_ground),
+            "max_abs_pitch_rad": _finite_or_none(verdict.max_abs_pitch),
+            "progress_m": _finite_or_none(verdict.progress)}
+        if verdict.passed:
+            return status, reason
+        return schema.STATUS_FAILING, verdict.reason + (f"; {reason}" if reason else "")
 
     def _finish_metadata(self, status: str, reason: str, *, merged: bool) -> None:
         self._closed = True
@@ -1012,6 +1058,10 @@ class RunWriter:
                 exc.add_note(f"RunWriter.close({status!r}) for {str(self._path)!r} also failed: "
                              f"{type(close_exc).__name__}: {close_exc}")
         return False
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def _check_status(status: Any, reason: Any) -> tuple[str, str]:

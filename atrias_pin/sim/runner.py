@@ -28,7 +28,7 @@ __all__ = ["RunResult", "SimulationInputError", "SimulationTypeError", "simulate
 
 @dataclass(frozen=True)
 class RunResult:
-    """Outcome of :func:`simulate`: run directory, status (completed / fell / diverged /
+    """Outcome of :func:`simulate`: run directory, status (completed / failing / fell / diverged /
     interrupted / terminated / error), reason, simulated and wall time (s), control ticks."""
 
     path: Path | None
@@ -98,6 +98,8 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
         meta["controller"] = getattr(controller, "name", type(controller).__name__)
         if getattr(controller, "backend", None) is not None:  # its model kernels' backend
             meta["controller_backend"] = controller.backend
+        if isinstance(getattr(controller, "mode", None), str):  # run / hop / stand: the gait judged
+            meta["controller_mode"] = controller.mode
         sim.record(out_dir, overwrite=overwrite, metadata=meta)
     status, reason = "completed", ""
     wall0 = _time.perf_counter()
@@ -128,7 +130,12 @@ def simulate(robot: Robot, controller: Controller | str, terrain: Terrain | str 
     finally:
         wall = _time.perf_counter() - wall0
         restore_sigterm()  # the previous handler is back (closing the writer is crash-safe anyway)
+    path = sim.close(status, reason)  # first: a progress callback that raises leaves a closed run
+    if path is not None and status == "completed":  # the writer may have judged it failing
+        from ..logs import read_run  # (its gait criterion, atrias_pin.logs.gait)
+
+        final = read_run(path)
+        status, reason = final.status, final.status_reason
     if progress is not None:
         progress(sim.time, wall)
-    path = sim.close(status, reason)
     return RunResult(path, status, reason, sim.time, wall, tick)
