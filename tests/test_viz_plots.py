@@ -192,3 +192,30 @@ def test_torque_limit_sources():
     legacy = {"parameters": {"robot": {"limits": {"sagittal_torque": 300.0, "abduction_torque": 86.0}}}}
     assert torque_limits(legacy) == torque_limits(legacy).__class__(300.0, 86.0, "robot.limits")
     assert torque_limits({}).sagittal == 300.0 and torque_limits({}).abduction is None
+
+
+def test_the_energy_panel_draws_the_running_controllers_target(tmp_path, robot):
+    """The running controller logs its energy target as ctrl.target_energy; the panel draws that
+    column (it once looked only for ctrl.energy_target / ctrl.energy_desired and drew none)."""
+    from atrias_pin.sim import simulate
+
+    result = simulate(robot, "run", "flat", duration=0.3, out_dir=tmp_path / "run")
+    run = open_run(result.path)
+    assert "ctrl.target_energy" in run.log.columns
+    axes = _axes(plot_run(run.log, run.events, run.metadata))
+    line = _line(axes["energy"], "ctrl.target_energy")
+    np.testing.assert_array_equal(line.get_ydata(), run.log["ctrl.target_energy"].to_numpy())
+    assert np.isfinite(line.get_ydata()).all() and line.get_ydata().min() > 0  # J
+    assert "target (ctrl.target_energy)" in [t.get_text() for t in axes["energy"].get_legend().get_texts()]
+    summary = _texts(axes["summary"])
+    for text in ("controller: run", "actuators: sea", "torque limit 300 N·m", "terrain: flat"):
+        assert text in summary, (text, summary)
+
+
+def test_step_axes_have_whole_number_ticks_and_legends_off_the_points(run):
+    axes = _axes(plot_run(run.log, run.events, run.metadata))
+    for panel in ("apex_height", "forward_speed"):
+        ticks = axes[panel].get_xticks()
+        assert np.all(ticks == np.round(ticks)), ticks
+        legend = axes[panel].get_legend()
+        assert legend.get_bbox_to_anchor().y0 >= axes[panel].bbox.y1  # above the axes

@@ -12,8 +12,10 @@
 ``grf_z``          vertical ground reaction force per foot, ``grf.<side>.z`` (N)
 ``motor_torque``   motor torques ``tau.<actuator>`` (N m) and the +-limit lines
 ``energy``         system energy E (J): ``ctrl.energy``, or m (vx^2 + vz^2)/2 + m g_eff z from the COM
-                   columns; and its target (``ctrl.energy_target`` or the metadata's)
-``summary``        text: status, duration, steps, apex height and speed mean +- std
+                   columns; and its target (``ctrl.target_energy``, the running controller's, or
+                   ``ctrl.energy_target`` / ``ctrl.energy_desired``, or the metadata's)
+``summary``        text: status, controller, actuators and torque limit, terrain, seed, duration,
+                   steps, apex height and speed mean +- std
 =================  =========================================================================
 
 A panel whose data are absent says so in its middle (e.g. "no swing-leg policy in this run").
@@ -51,6 +53,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from .runs import find_in_metadata, metadata_number, open_run
 
@@ -69,6 +72,8 @@ DEFAULT_SMM_MASS = 60.0
 DEFAULT_SMM_GRAVITY = 9.81
 
 _NO_POLICY = "no swing-leg policy in this run"
+#: The motor torque panel shows the last this many seconds of a longer run (s).
+_TORQUE_WINDOW_S = 2.0
 
 
 def _note(ax, text: str) -> None:
@@ -243,11 +248,14 @@ def _step_panel(ax, steps: pd.DataFrame, column: str, label: str, unit: str, gid
                 ax.axhspan(mean - std, mean + std, color="C1", alpha=0.2, lw=0, label="± 1 std")
         text = f"{mean:.3f} ± {std:.3f} {unit}" if math.isfinite(std) else f"{mean:.3f} {unit}"
         ax.set_title(f"{label}: {text}", fontsize=10)
-        ax.legend(fontsize=7, loc="lower right")
+        # the legend above the axes, where it covers no point
+        ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.08), ncol=3, frameon=False,
+                  borderaxespad=0.0)
     else:
         ax.set_title(label, fontsize=10)
         _note(ax, "no flight phase (apex) found in this run")
     ax.set_xlabel("step")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # steps are whole numbers
     ax.set_ylabel(f"{label} ({unit})")
     return mean, std
 
@@ -368,11 +376,18 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
                 "abduction_limit" if sign > 0 else "-abduction_limit")
     if not limits.limited:
         ax.plot([], [], ls="none", label=f"no limit ({limits.source})")[0].set_gid("no_limit")
+    torque_title = "motor torques against their limits"
     if cols:
-        ax.legend(fontsize=6, ncol=2, loc="upper right")
+        ax.legend(fontsize=6, ncol=3, loc="lower left", bbox_to_anchor=(0.0, 1.08), frameon=False,
+                  borderaxespad=0.0)
+        if len(t) and t[-1] - t[0] > 2 * _TORQUE_WINDOW_S:
+            # 20 s of torques at the control rate are a solid band: show the last strides
+            # (the lines hold the whole run; the summary gives its peak)
+            ax.set_xlim(t[-1] - _TORQUE_WINDOW_S, t[-1])
+            torque_title += f" (last {_TORQUE_WINDOW_S:g} s)"
     else:
         _note(ax, "no tau.<actuator> columns in this log")
-    ax.set_title("motor torques against their limits", fontsize=10)
+    ax.set_title(torque_title, fontsize=10)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("torque (N·m)")
 
@@ -381,8 +396,9 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
     if energy is not None:
         (line,) = ax.plot(t, energy, color="k", lw=1, label=label)
         line.set_gid("energy")
-        target_col = next((c for c in ("ctrl.energy_target", "ctrl.energy_desired")
-                           if c in log.columns), None)
+        # the running controller logs ctrl.target_energy (the others: older or custom logs)
+        target_col = next((c for c in ("ctrl.target_energy", "ctrl.energy_target",
+                                       "ctrl.energy_desired") if c in log.columns), None)
         if target_col is not None:
             (line,) = ax.plot(t, _column(log, target_col), color="C1", ls="--", lw=1.2,
                               label=f"target ({target_col})")
@@ -404,16 +420,24 @@ def plot_run(log: pd.DataFrame, events: pd.DataFrame | None = None,
     ax.axis("off")
     status = metadata.get("status", "?")
     reason = str(metadata.get("status_reason") or "")
-    if len(reason) > 48:
-        reason = reason[:47] + "…"
-    lines = [f"status: {status}" + (f" ({reason})" if reason else ""),
+    if len(reason) > 60:
+        reason = reason[:59] + "…"
+    amplitude = terrain_md.get("amplitude") if isinstance(terrain_md, dict) else None
+    terrain_text = kind + (f", amplitude {float(amplitude):g} l0"
+                           if isinstance(amplitude, (int, float)) and not isinstance(amplitude, bool)
+                           else "")
+    limit_text = (f"{limit:.4g} N·m ({limits.source})" if limit is not None
+                  else f"no limit ({limits.source})")
+    lines = [f"status: {status}"] + ([f"  {reason}"] if reason else []) + [
+             f"controller: {metadata.get('controller', '?')}, start: {metadata.get('start', '?')}",
+             f"actuators: {metadata.get('actuators', '?')}, torque limit {limit_text}",
+             f"terrain: {terrain_text}, seed: {metadata.get('seed', '?')}",
              f"time: {t[0]:.2f} - {t[-1]:.2f} s, {len(log)} ticks" if len(t) else "empty log",
              f"steps (flight phases): {len(steps)}",
              f"apex height: {_pm(height, 'm')}",
              f"forward speed: {_pm(speed, 'm/s')}",
              f"peak sagittal torque: {'n/a' if math.isnan(peak) else f'{peak:.0f}'} / "
-             + (f"{limit:.4g} N·m" if limit is not None else f"no limit ({limits.source})"),
-             f"terrain: {kind}", f"seed: {metadata.get('seed', '?')}"]
+             + (f"{limit:.4g} N·m" if limit is not None else f"no limit ({limits.source})")]
     ax.text(0.02, 0.95, "\n".join(lines), transform=ax.transAxes, va="top", family="monospace",
             fontsize=9)
     if title:
