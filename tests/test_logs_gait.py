@@ -139,6 +139,13 @@ def test_the_writer_closes_a_failing_gait_failing_and_records_the_verdict(tmp_pa
         assert run.status == status and run.metadata["gait_check"]["passed"] == (status == "completed")
         json.dumps(run.metadata["gait_check"], allow_nan=False)  # strict JSON
     assert read_run(tmp_path / "bad").status_reason.startswith("gait criterion failed over t = ")
+    # a log shorter than the window is not judged
+    with RunWriter(tmp_path / "short", metadata={"controller_mode": "run"}) as writer:
+        writer.append({"time": 0.0, "com_z": 1.0, "com_vx": 0.0, "torso_pitch": 2.0})
+        writer.append({"time": 0.2, "com_z": 1.0, "com_vx": 0.0, "torso_pitch": 2.0})
+    short = read_run(tmp_path / "short")
+    assert short.status == "completed" and not short.metadata["gait_check"]["judged"]
+    assert "spans 0.200 s, less than the criterion's window (1.5 s)" in short.metadata["gait_check"]["why"]
     # a writer without a gait to judge (no controller mode) keeps "completed"
     with RunWriter(tmp_path / "plain", metadata={}) as writer:
         writer.append({"time": 0.0, "torso_pitch": 2.0})

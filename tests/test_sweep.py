@@ -51,7 +51,7 @@ def _sorted(table: pd.DataFrame) -> pd.DataFrame:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """An uninterrupted sweep on a LocalCluster with 2 workers, through the Python API."""
+    """An uninterrupted sweep on the process pool with 2 workers, through the Python API."""
     root = tmp_path_factory.mktemp("reference")
     spec = load_sweep_spec(_write_spec(root))
     table = run_sweep(spec, root / "out", workers=2, progress=False)
@@ -108,7 +108,7 @@ def test_sigkill_midway_then_the_same_command_gives_the_same_table(reference, tm
     proc.communicate(timeout=60)
     before = {p.name: json.loads(p.read_text()) for p in points.glob("*.json")}
     assert 2 <= len(before) < N_POINTS, f"the kill did not land midway ({len(before)} points done)"
-    assert len(workers) >= 2  # the LocalCluster's worker processes ...
+    assert len(workers) >= 2  # the pool's worker processes ...
     _, alive = psutil.wait_procs(workers, timeout=30)
     assert alive == []  # ... die with the sweep
     assert not list(points.glob(".*"))  # no temporary file left half-written under points/

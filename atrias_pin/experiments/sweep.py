@@ -30,6 +30,7 @@ import math
 import multiprocessing
 import os
 import shutil
+import signal
 import socket
 import sys
 import tempfile
@@ -45,7 +46,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import AtriasValueError
-from ..interrupts import install_sigterm_handler
+from ..interrupts import Terminated, install_sigterm_handler
 from ..resolve import RUN_OPTIONS, normalise_run_options
 from .metrics import INTEGER_METRICS, METRIC_COLUMNS, empty_metrics, run_metrics
 from .spec import SweepSpec, load_sweep_spec
@@ -55,7 +56,15 @@ __all__ = ["run_sweep", "run_point", "point_hash", "hash_material", "SweepError"
 
 #: Statuses of a finished point (it has a record and is not run again). A point stopped by Ctrl-C
 #: or SIGTERM inside its worker (``interrupted`` / ``terminated``) is unfinished: it runs again.
-FINISHED_STATUSES = ("completed", "fell", "diverged", "error")
+FINISHED_STATUSES = ("completed", "failing", "fell", "diverged", "error")
+#: ``scheduler`` value that starts a Dask LocalCluster on this machine (ports on 127.0.0.1).
+LOCAL_DASK = "local"
+#: The file the sweep creates in DIR when it is stopped: workers poll it, end their point's run
+#: (status interrupted / terminated) and start no other point. Removed when the sweep returns.
+STOP_FILE = ".stop"
+#: After a stop, how long the sweep waits for the points in progress to close their runs (s).
+_STOP_GRACE_S = 1.2
+_CONNECT_TIMEOUT_S = 5.0  # connecting to a --scheduler address
 #: Columns of results.parquet, in order.
 RESULT_COLUMNS = ("hash", *RUN_OPTIONS, "status", "reason", *METRIC_COLUMNS, "wall_time")
 
@@ -129,7 +138,27 @@ def point_hash(inputs: Mapping[str, Any], *, _digests: dict | None = None) -> st
 
 # --------------------------------------------------------------------------- one point
 
-def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = None) -> dict[str, Any]:
+def _stop_signal(stop_file: str | None) -> str | None:
+    """The signal name written in the sweep's stop file ("SIGINT" / "SIGTERM"), None if absent."""
+    if stop_file is None:
+        return None
+    try:
+        with open(stop_file, encoding="ascii") as fh:
+            return fh.read().strip() or "SIGINT"
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return "SIGINT"
+
+
+def _raise_stop(name: str) -> None:
+    if name == "SIGTERM":
+        raise Terminated(int(signal.SIGTERM))
+    raise KeyboardInterrupt("the sweep was stopped (Ctrl-C)")
+
+
+def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = None, *,
+              stop_file: str | os.PathLike | None = None) -> dict[str, Any]:
     """Run one point: resolve the names, :func:`~atrias_pin.sim.simulate`, read the metrics.
 
     ``inputs``: run options (:data:`atrias_pin.resolve.RUN_OPTIONS`; missing ones take their
@@ -140,6 +169,9 @@ def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = Non
     :data:`~atrias_pin.experiments.metrics.METRIC_COLUMNS` (unknown ones NaN / None),
     ``wall_time`` (s, the whole call) and ``traceback`` (text, or None). Never raises an
     ``Exception``; Ctrl-C and SIGTERM during the simulation give status interrupted / terminated.
+    ``stop_file``: a path polled during the simulation (about every 0.1 s of simulated time); once
+    it exists the run stops as after Ctrl-C (``interrupted``), or SIGTERM (``terminated``) if the
+    file says ``SIGTERM`` -- how a sweep stops points running in other processes.
     """
     from ..resolve import build_run
     from ..sim import simulate
@@ -148,6 +180,18 @@ def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = Non
     out: dict[str, Any] = {"status": "error", "reason": "", **empty_metrics(), "wall_time": math.nan,
                            "traceback": None}
     tmp = None
+    stop_path = None if stop_file is None else os.fspath(stop_file)
+
+    stopped: list[str] = []
+
+    def check_stop(sim_t=None, wall_t=None):  # noqa: ARG001 - simulate's progress(sim_t, wall_t)
+        if stopped:  # once: simulate() calls progress once more after closing the run
+            return
+        name = _stop_signal(stop_path)
+        if name is not None:
+            stopped.append(name)
+            _raise_stop(name)
+
     try:
         options, _ = normalise_run_options(inputs)
         setup = build_run(options, normalised=True)
@@ -156,14 +200,27 @@ def run_point(inputs: Mapping[str, Any], run_dir: str | os.PathLike | None = Non
             target = Path(tmp) / "run"
         else:
             target = Path(run_dir)
+        if _stop_signal(stop_path) is not None:  # stopped while resolving: do not start the run
+            out.update(status=_NOT_STARTED, reason="the sweep was stopped before this point started",
+                       wall_time=time.perf_counter() - t0)
+            return out
         result = simulate(setup.robot, setup.controller, setup.terrain, duration=setup.duration,
                           seed=setup.seed, out_dir=target, params=setup.sim_params,
                           actuators=setup.actuators, overwrite=True,
                           initial_configuration=setup.initial_configuration,
                           initial_velocity=setup.initial_velocity,
+                          progress=None if stop_path is None else check_stop,
                           metadata={"scenario": "sweep point", "sweep_inputs": options})
-        out.update(run_metrics(result.path))
+        if result.status in FINISHED_STATUSES:  # a stopped point is run again: no metrics needed
+            out.update(run_metrics(result.path))
         out["status"], out["reason"] = result.status, result.reason
+    except KeyboardInterrupt as exc:
+        if not stopped:  # a real Ctrl-C / SIGTERM outside the simulation: the caller's
+            raise
+        # the stop came in simulate()'s last progress call, after the run was closed: the point
+        # is stopped all the same (not finished: it runs again)
+        out["status"] = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        out["reason"] = f"the sweep was stopped ({stopped[0]})"
     except Exception as exc:  # noqa: BLE001 - a point that raises is a result, not a crash
         out.update(empty_metrics())
         out["status"], out["reason"] = "error", f"{type(exc).__name__}: {exc}"
@@ -188,10 +245,19 @@ def _registrations(points: Iterable[Mapping[str, Any]]) -> list[tuple]:
     return regs
 
 
-def _point_task(inputs: dict, run_dir: str | None, registrations: list[tuple]) -> dict:
-    """What a worker runs: apply the shipped registry entries, then :func:`run_point`."""
+#: Status of a point a worker did not start because the sweep had been stopped.
+_NOT_STARTED = "not started"
+
+
+def _point_task(inputs: dict, run_dir: str | None, registrations: list[tuple],
+                stop_file: str | None = None) -> dict:
+    """What a worker runs: apply the shipped registry entries, then :func:`run_point`; nothing
+    (status "not started") once the sweep's stop file exists."""
     from .. import resolve
 
+    if _stop_signal(stop_file) is not None:
+        return {"status": _NOT_STARTED, "reason": "the sweep was stopped before this point started",
+                **empty_metrics(), "wall_time": 0.0, "traceback": None}
     try:
         for kind, name, factory, options in registrations:
             if kind == "controller" and resolve.CONTROLLERS.get(name) is not factory:
@@ -201,7 +267,7 @@ def _point_task(inputs: dict, run_dir: str | None, registrations: list[tuple]) -
     except Exception as exc:  # noqa: BLE001
         return {"status": "error", "reason": f"{type(exc).__name__}: {exc}", **empty_metrics(),
                 "wall_time": 0.0, "traceback": traceback.format_exc()}
-    result = run_point(inputs, run_dir)
+    result = run_point(inputs, run_dir, stop_file=stop_file)
     result["worker"] = {"host": socket.gethostname(), "pid": os.getpid()}
     return result
 
@@ -383,6 +449,47 @@ def _single_threaded_numerics():
                 os.environ[n] = v
 
 
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _signals_blocked():
+    """Block SIGINT and SIGTERM in this thread while worker processes are started: the children
+    inherit the mask, so a Ctrl-C (sent to the whole process group) or a SIGTERM cannot hit them
+    half-started (a traceback); in the parent the signal stays pending and arrives on exit."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """Ignore SIGINT and SIGTERM in this process while the block runs (main thread only; the
+    handlers are put back after): child processes started meanwhile inherit the ignoring."""
+    previous = _ignore_stop_signals()
+    try:
+        yield
+    finally:
+        _restore_signals(previous)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Pool workers: ignore SIGINT and SIGTERM (the sweep process stops them through its stop
+    file, so a Ctrl-C to the process group cannot kill an idle worker with a traceback; a SIGTERM
+    during a simulation still ends it, simulate() installs its own handler), and exit at once
+    when the sweep process is gone (e.g. kill -9)."""
+    for signum in _STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # pending ones are dropped
+    _watch_parent(parent_pid)
+
+
 def _watch_parent(parent_pid: int) -> None:
     """Pool workers: exit at once when the sweep process is gone (e.g. kill -9), as Dask's do."""
     def watch():
@@ -400,23 +507,36 @@ class _DaskBackend:
         self.cluster = None
         if scheduler is not None:
             try:
-                self.client = distributed.Client(scheduler, set_as_default=False, timeout="20s")
+                self.client = distributed.Client(scheduler, set_as_default=False,
+                                                 timeout=f"{_CONNECT_TIMEOUT_S:g}s")
             except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address
                 raise SweepError(f"scheduler = {scheduler!r}: cannot connect: {exc}") from None
             n = len(self.client.scheduler_info().get("workers", {}))
             self.description = f"Dask cluster at {scheduler} ({n} workers now)"
         else:
-            self.cluster = distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                host="127.0.0.1", silence_logs=logging.ERROR)
-            self.client = distributed.Client(self.cluster, set_as_default=False)
-            self.description = f"Dask LocalCluster, {workers} worker processes x 1 thread"
+            # The scheduler always starts an HTTP server (health and metrics routes), on
+            # dashboard_address or else on 8787 -- so dashboard_address=None still took 8787 and
+            # two sweeps printed "Port 8787 is already in use". A free port of 127.0.0.1, with
+            # the dashboard itself off (dashboard=False), is the closest Dask allows to none.
+            # Its worker processes start with SIGINT and SIGTERM ignored (an ignored signal stays
+            # ignored across exec, and Python and asyncio then install no handler): a Ctrl-C to
+            # the process group cannot kill them with a traceback; the stop file stops them.
+            # While the cluster starts (a few seconds), a Ctrl-C or SIGTERM to this process is
+            # ignored too: press it again once the points run.
+            with _signals_ignored():
+                self.cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                    host="127.0.0.1", silence_logs=logging.CRITICAL)
+                self.client = distributed.Client(self.cluster, set_as_default=False)
+            self.description = f"Dask LocalCluster on 127.0.0.1, {workers} worker processes x 1 thread"
         self.futures: list = []
 
     def run(self, tasks: list[tuple]) -> Iterator[tuple[str, dict | None, BaseException | None]]:
         keys = {}
-        for key, inputs, run_dir, regs in tasks:
-            fut = self.client.submit(_point_task, inputs, run_dir, regs, key=f"atrias-point-{key}", pure=False)
+        for key, inputs, run_dir, regs, stop in tasks:
+            fut = self.client.submit(_point_task, inputs, run_dir, regs, stop, key=f"atrias-point-{key}",
+                                     pure=False)
             keys[fut.key] = key
             self.futures.append(fut)
         done = self.distributed.as_completed(self.futures, loop=self.client.loop)
@@ -431,31 +551,37 @@ class _DaskBackend:
                     yield keys[fut.key], None, exc
 
     def close(self, stopped: bool = False) -> None:
+        if stopped:  # the stop file is there: the points in progress close their runs and return
+            deadline = time.monotonic() + _STOP_GRACE_S
+            while time.monotonic() < deadline and any(f.status == "pending" for f in self.futures):
+                time.sleep(0.02)
         with contextlib.suppress(Exception):
             self.client.cancel(self.futures, force=True)
+        timeout = 2 if stopped else 10
         with contextlib.suppress(Exception):
-            self.client.close(timeout=10)
+            self.client.close(timeout=timeout)
         if self.cluster is not None:
             with contextlib.suppress(Exception):
-                self.cluster.close(timeout=10)
+                self.cluster.close(timeout=timeout)
 
 
 class _PoolBackend:
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, why: str = ""):
         from concurrent.futures import ProcessPoolExecutor
 
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_watch_parent, initargs=(os.getpid(),))
-        self.description = f"process pool (Dask not installed), {workers} worker processes"
+                                        initializer=_worker_init, initargs=(os.getpid(),))
+        self.description = f"process pool{why}, {workers} worker processes"
         self.futures: list = []
 
     def run(self, tasks: list[tuple]) -> Iterator[tuple[str, dict | None, BaseException | None]]:
         from concurrent.futures import FIRST_COMPLETED, wait
 
         keys = {}
-        with _single_threaded_numerics():  # the processes start with the first submissions
-            for key, inputs, run_dir, regs in tasks:
-                fut = self.pool.submit(_point_task, inputs, run_dir, regs)
+        # the processes start with the first submissions, with SIGINT / SIGTERM blocked
+        with _single_threaded_numerics(), _signals_blocked():
+            for key, inputs, run_dir, regs, stop in tasks:
+                fut = self.pool.submit(_point_task, inputs, run_dir, regs, stop)
                 keys[fut] = key
                 self.futures.append(fut)
         pending = set(self.futures)
@@ -472,11 +598,19 @@ class _PoolBackend:
         # the worker processes, before shutdown() forgets them (a private attribute: guarded)
         processes = list((getattr(self.pool, "_processes", None) or {}).values())
         self.pool.shutdown(wait=False, cancel_futures=True)
-        if stopped:  # points still running: ask their workers to stop (a SIGTERM ends simulate())
+        if stopped:
+            # The stop file is there: a point in progress ends its run (interrupted / terminated)
+            # at its next progress check, and a queued one returns at once. Once none is running
+            # (or after the grace time), the workers hold nothing worth waiting for: their
+            # interpreter teardown alone takes about a second, so they are killed.
+            from concurrent.futures import wait
+
+            running = [f for f in self.futures if f.running()]
+            wait(running, timeout=_STOP_GRACE_S)
             for proc in processes:
                 with contextlib.suppress(Exception):
                     if proc.is_alive():
-                        proc.terminate()
+                        proc.kill()
         for proc in processes:
             with contextlib.suppress(Exception):
                 proc.join(timeout=10)
@@ -486,12 +620,14 @@ def _check_workers(workers: Any, scheduler: Any) -> int | None:
     if scheduler is not None:
         if not isinstance(scheduler, str) or not scheduler.strip():
             raise SweepError(f"scheduler = {scheduler!r}: must be a Dask scheduler address "
-                             "(e.g. 'tcp://10.0.0.5:8786')")
-        if workers is not None:
+                             f"(e.g. 'tcp://10.0.0.5:8786') or {LOCAL_DASK!r} (a Dask LocalCluster "
+                             "on this machine)")
+        if workers is not None and scheduler != LOCAL_DASK:
             raise SweepError(f"workers = {workers!r} does not apply with scheduler = {scheduler!r}: the "
                              "cluster's own workers run the points; give one or the other")
-        return None
-    if workers is None:
+        if workers is None:
+            return None
+    elif workers is None:
         return None
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise SweepError(f"workers = {workers!r}: must be a whole number >= 1 (worker processes)")
@@ -499,20 +635,41 @@ def _check_workers(workers: Any, scheduler: Any) -> int | None:
 
 
 def _make_backend(workers: int | None, scheduler: str | None, n_tasks: int):
-    distributed = _import_distributed()
-    if scheduler is not None:
-        if distributed is None:
-            raise SweepError(f"scheduler = {scheduler!r}: needs Dask distributed, which is not installed; "
-                             "pip install \"atrias-pin[dask]\" (without it, sweeps run on a local "
-                             "process pool: give --workers only)")
-        return _DaskBackend(distributed, None, scheduler)
+    """A process pool on this machine (default: no port, no server), a Dask LocalCluster for
+    ``scheduler="local"``, or the Dask cluster at the address ``scheduler``."""
     n = max(1, min(workers or _default_workers(), n_tasks))
-    if distributed is not None:
+    if scheduler is None:
+        return _PoolBackend(n)
+    distributed = _import_distributed()
+    if distributed is None:
+        raise SweepError(f"scheduler = {scheduler!r}: needs Dask distributed, which is not installed; "
+                         "pip install \"atrias-pin[dask]\" (without it, sweeps run on a local "
+                         "process pool: give --workers only)")
+    if scheduler == LOCAL_DASK:
         return _DaskBackend(distributed, n, None)
-    return _PoolBackend(n)
+    return _DaskBackend(distributed, None, scheduler)
 
 
 # --------------------------------------------------------------------------- the sweep
+
+def _ignore_stop_signals() -> dict | None:
+    """Ignore SIGINT and SIGTERM while the stopped sweep cleans up (main thread only); returns the
+    handlers to put back."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = {}
+    for signum in _STOP_SIGNALS:
+        handler = signal.getsignal(signum)
+        if handler is not None:
+            previous[signum] = handler
+            signal.signal(signum, signal.SIG_IGN)
+    return previous
+
+
+def _restore_signals(previous: dict | None) -> None:
+    for signum, handler in (previous or {}).items():
+        signal.signal(signum, handler)
+
 
 class _Progress:
     def __init__(self, total: int, done: int, failed: int, show: bool):
@@ -551,18 +708,22 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
     no record of, in parallel, and return the results table (one row per finished point, columns
     :data:`RESULT_COLUMNS`, also written to ``out_dir/results.parquet``).
 
-    ``workers``: worker processes on this machine (default: its cores; a Dask ``LocalCluster``
-    of ``workers`` processes x 1 thread, or a process pool without Dask). ``scheduler``: the
-    address of an existing Dask cluster instead (then ``workers`` does not apply; with
-    ``keep_runs`` the workers write ``out_dir/runs/`` so it must be on a file system they share).
-    ``progress``: a tqdm bar on stderr when it is a terminal.
+    ``workers``: worker processes on this machine (default: its cores), a process pool (spawned
+    processes; no port, no server). ``scheduler``: ``"local"`` for a Dask ``LocalCluster`` of
+    ``workers`` processes x 1 thread instead (it listens on ports of 127.0.0.1; no dashboard), or
+    the address of an existing Dask cluster (then ``workers`` does not apply; the workers write
+    ``out_dir/runs/`` and poll ``out_dir/.stop``, so ``out_dir`` must be on a file system they
+    share). ``progress``: a tqdm bar on stderr when it is a terminal.
 
     A point that raises is recorded with status ``error`` and the exception text and the sweep
     goes on. A point lost with its worker (or stopped by Ctrl-C / SIGTERM in its worker) gets no
     record and runs again next time; the table's ``attrs["unfinished"]`` maps their hashes to why.
-    Ctrl-C or SIGTERM (in the main thread) stops the sweep: finished points are kept, the table
-    is written, and the KeyboardInterrupt (:class:`~atrias_pin.interrupts.Terminated` for
-    SIGTERM) propagates.
+    Ctrl-C or SIGTERM (in the main thread; to this process alone or to its process group) stops
+    the sweep: it writes ``out_dir/.stop`` (:data:`STOP_FILE`), which the workers poll, so the
+    points in progress end their runs with status ``interrupted`` / ``terminated`` within about a
+    control period and no point starts after the signal; finished points are kept, the table is
+    written, the stop file removed, and the KeyboardInterrupt
+    (:class:`~atrias_pin.interrupts.Terminated` for SIGTERM) propagates.
     """
     if not isinstance(spec, SweepSpec):
         spec = load_sweep_spec(spec)
@@ -572,7 +733,19 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
     if not isinstance(out_dir, (str, os.PathLike)) or not os.fspath(out_dir):
         raise SweepError(f"out_dir = {out_dir!r}: must be a directory path")
     out = Path(out_dir).resolve()
-    _prepare_directory(out, spec)
+    remote = None
+    if scheduler is not None and scheduler != LOCAL_DASK:
+        # connect before writing anything: a wrong address leaves no sweep directory behind
+        remote = _make_backend(workers, scheduler, 1)
+    try:
+        _prepare_directory(out, spec)
+    except BaseException:
+        if remote is not None:
+            remote.close()
+        raise
+    stop_file = out / STOP_FILE
+    with contextlib.suppress(FileNotFoundError):
+        stop_file.unlink()  # of a sweep that was killed while stopping
     points = spec.points()
     digests: dict = {}
     keys = [point_hash(p, _digests=digests) for p in points]
@@ -583,14 +756,18 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
     interrupted: BaseException | None = None
     if todo:
         restore = install_sigterm_handler()
-        backend = None
+        backend = remote
         try:
-            backend = _make_backend(workers, scheduler, len(todo))
+            if backend is None:
+                backend = _make_backend(workers, scheduler, len(todo))
             regs = _registrations(points)
             inputs_of = dict(todo)
-            tasks = [(k, p, str(out / "runs" / k) if spec.keep_runs else None, regs) for k, p in todo]
+            tasks = [(k, p, str(out / "runs" / k) if spec.keep_runs else None, regs, str(stop_file))
+                     for k, p in todo]
             last_write = time.monotonic()
             for key, result, exc in backend.run(tasks):
+                if exc is None and result["status"] == _NOT_STARTED:
+                    continue  # counted below as not run
                 if exc is not None or result["status"] not in FINISHED_STATUSES:
                     unfinished[key] = (f"{type(exc).__name__}: {exc}" if exc is not None
                                        else f"{result['status']}: {result['reason']}")
@@ -607,13 +784,26 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out_dir: str | os.PathLike, w
                     last_write = time.monotonic()
         except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
             interrupted = exc
+            # tell the workers first: the points in progress end their runs, no other one starts
+            name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+            with contextlib.suppress(OSError):
+                _atomic_write(stop_file, name.encode("ascii"))
         finally:
             restore()
             bar.close()
             if backend is not None:
-                backend.close(stopped=interrupted is not None)
+                # a second Ctrl-C does not cut the clean-up short
+                previous_int = _ignore_stop_signals() if interrupted is not None else None
+                try:
+                    backend.close(stopped=interrupted is not None)
+                finally:
+                    _restore_signals(previous_int)
+            with contextlib.suppress(OSError):
+                stop_file.unlink()
     else:
         bar.close()
+        if remote is not None:
+            remote.close()
     for k, _ in todo:
         if k not in records and k not in unfinished:
             unfinished[k] = "not run (the sweep was stopped)"

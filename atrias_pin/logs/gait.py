@@ -16,7 +16,7 @@ judges the last ``window`` seconds of the log against :class:`GaitCriterion`:
    from +pi R to -pi R once per lap; None: not judged, e.g. hopping in place).
 
 A run directory whose writer closes it ``completed`` while the criterion fails is closed
-``failing`` instead, with the failed checks as its reason (:meth:`RunWriter.close
+``failing`` instead (if its log spans at least the window), with the failed checks as its reason (:meth:`RunWriter.close
 <atrias_pin.logs.RunWriter.close>`); this is done for the running controller's modes of
 :data:`GAIT_CRITERIA` (``run``, ``hop``; see :func:`criterion_for`) or when the metadata's
 ``gait_criterion`` gives the thresholds. The experiments

@@ -982,6 +982,13 @@ class RunWriter:
         wanted = [c for c in names if c in gait.GAIT_COLUMNS or c.startswith(
             (schema.TERRAIN_HEIGHT_PREFIX, schema.CONTACT_PREFIX))]
         log = pq.read_table(self._path / schema.LOG_FILE, columns=wanted).to_pandas()
+        span = float(log[schema.TIME].iloc[-1] - log[schema.TIME].iloc[0]) if len(log) else 0.0
+        if span < criterion.window:  # too short to tell a gait (e.g. a 0.2 s smoke test)
+            self._metadata["gait_check"] = {
+                "judged": False, "criterion": criterion.to_dict(),
+                "why": f"the log spans {span:.3f} s, less than the criterion's window "
+                       f"({criterion.window:g} s)"}
+            return status, reason
         verdict = gait.gait_check(log, self._events_table().to_pandas(), criterion)
         self._metadata["gait_check"] = {
             "judged": True, "passed": verdict.passed, "criterion": criterion.to_dict(),
