@@ -42,7 +42,7 @@ def main(debug: bool) -> None:
     Examples:
       atrias model                 # DOF, masses, closures, parameter sources
       atrias run --duration 10     # simulate, write runs/<timestamp>/
-      atrias sweep sweep.toml --out sweeps/demo   # a grid of runs on Dask
+      atrias sweep sweep.toml --out sweeps/demo   # a grid of runs in parallel
       atrias reproduce fig9-flat-300 --quick      # a paper claim, ours beside the paper's
       atrias view runs/<run> --html out.html
       atrias stances runs/<run>    # each stance beside the spring-mass model's
@@ -122,7 +122,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, sta
         "preset": preset, "seed": seed, "start": start})
     setup = build_run(inputs, normalised=True)
     if out_dir is None:
-        out_dir = Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out_dir = _new_run_directory(Path("runs"))
     bar = None
     if not quiet and sys.stderr.isatty():  # a bar only on a terminal; logs stay clean
         from tqdm import tqdm
@@ -151,7 +151,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, sta
         raise RunDirectoryError(_cli_wording(str(exc))) from None
     if bar is not None:
         bar.close()
-    click.echo(f"status: {result.status}" + (f" ({result.reason})" if result.reason else ""))
+    click.echo(_status_line(result.status, result.reason))
     click.echo(f"simulated {result.sim_time:.3f} s in {result.wall_time:.2f} s wall "
                f"(real-time factor {result.sim_time / max(result.wall_time, 1e-9):.2f})")
     from .logs import read_run
@@ -196,10 +196,12 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, sta
 @click.option("--workers", default=None, type=int,
               help="Worker processes on this machine (default: its cores).")
 @click.option("--scheduler", default=None,
-              help="Address of an existing Dask cluster's scheduler (e.g. tcp://10.0.0.5:8786).")
+              help="Address of an existing Dask cluster's scheduler (e.g. tcp://10.0.0.5:8786), or "
+                   "'local' for a Dask LocalCluster on this machine (default: a process pool, no "
+                   "port opened).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sweep_command(spec_path, out_dir, workers, scheduler, quiet):
-    """Run the grid of SPEC.toml in parallel (Dask) and tabulate the points in results.parquet.
+    """Run the grid of SPEC.toml in parallel and tabulate the points in results.parquet.
 
     Each finished point is written at once under DIR/points/, keyed by a hash of its inputs, so the
     same command started again after a stop (Ctrl-C, SIGTERM, kill -9, a lost worker) runs only
@@ -241,7 +243,7 @@ def sweep_command(spec_path, out_dir, workers, scheduler, quiet):
             done = 0
         what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted (Ctrl-C)"
         click.echo(f"{what}: {done} of {len(spec)} points finished; the same command resumes", err=True)
-        sys.exit(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
+        _exit_at_once(EXIT_SIGTERM if isinstance(exc, Terminated) else EXIT_SIGINT)
     counts = table["status"].value_counts().to_dict() if len(table) else {}
     click.echo("points: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) if counts else "points: none")
     unfinished = table.attrs.get("unfinished", {})
@@ -328,7 +330,7 @@ def stances_command(run: Path, preset: str, csv_path: Path | None) -> None:
     table = stance_table(data.log, data.events, load_robot(preset))
     if csv_path is not None:
         table.to_csv(csv_path, index=False)
-    click.echo(f"{len(table)} stances in {run} (status {data.status})")
+    click.echo(f"{len(table)} stances in {run} ({_status_line(data.status, data.status_reason)})")
     if len(table) == 0:
         return
     click.echo(f"{'side':>5} {'td (s)':>7} {'ground':>7} {'alpha':>6} {'td vx':>6} {'td vz':>6} | "
@@ -346,6 +348,47 @@ def stances_command(run: Path, preset: str, csv_path: Path | None) -> None:
                    f"+- {ok.d_vx.std():.3f} m/s, d vz {ok.d_vz.mean():+.3f} +- {ok.d_vz.std():.3f} m/s, "
                    f"dE {ok.energy_change.mean():+.1f} +- {ok.energy_change.std():.1f} J, stance "
                    f"{ok.duration.mean():.3f} s (SMM {ok.smm_duration.mean():.3f} s)")
+
+
+def _exit_at_once(code: int) -> None:
+    """Exit with ``code`` now, after a stopped sweep has written everything (records, results
+    table, run directories closed by their workers): flush the output and skip the interpreter's
+    teardown of pandas, scipy, Pinocchio..., which alone takes 0.3-0.8 s on a busy two-core
+    machine, so that the command is gone within 2 s of the signal. With stdout / stderr
+    redirected inside the process (click's CliRunner) it raises SystemExit instead."""
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if sys.stdout is sys.__stdout__ and sys.stderr is sys.__stderr__:  # not redirected in-process
+        os._exit(code)
+    sys.exit(code)
+
+
+def _status_line(status: str, reason: str) -> str:
+    """``status: fell (hip 0.41 m ...)``; a reason that starts with the status word is not
+    repeated (``status: terminated (SIGTERM) at t = 3.100 s``)."""
+    if not reason:
+        return f"status: {status}"
+    if reason.startswith(status):
+        return f"status: {reason}"
+    return f"status: {status} ({reason})"
+
+
+def _new_run_directory(root: Path) -> Path:
+    """A new, empty ``root/<YYYYmmdd-HHMMSS>`` (``-2``, ``-3``, ... when that name is taken, e.g. by
+    a second ``atrias run`` started in the same second): created with ``mkdir``, which only one
+    process can win."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    root.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 1000):
+        path = root / (stamp if n == 1 else f"{stamp}-{n}")
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{str(root)!r}: no free run directory name {stamp}-N (N < 1000); give --out")
 
 
 def _cli_wording(message: str) -> str:

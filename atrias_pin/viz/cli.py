@@ -2,7 +2,7 @@
 
 ``view_command`` and ``plot_command`` are click commands, registered in the ``atrias`` group by
 :mod:`atrias_pin.cli`. Errors (missing run directory, a directory that is not a run, an unwritable
-output, a port in use, bad values) print one ``Error: ...`` line and exit with code 2.
+output, a port in use, bad values) print one ``atrias: error: ...`` line and exit with code 2.
 """
 
 from __future__ import annotations
@@ -18,9 +18,13 @@ __all__ = ["view_command", "plot_command", "ViewerCommandError"]
 
 
 class ViewerCommandError(click.ClickException):
-    """A one-line error of the viewer commands; exit code 2."""
+    """A one-line error of the viewer commands; exit code 2. Printed as ``atrias: error: ...``,
+    as the other commands print theirs."""
 
     exit_code = 2
+
+    def show(self, file=None) -> None:
+        click.echo(f"atrias: error: {self.format_message()}", err=True, file=file)
 
 
 _OPTION_NAMES = (("html_path ", "--html "), ("png_path ", "--out "))
