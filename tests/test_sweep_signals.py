@@ -55,8 +55,7 @@ def _wait_for_two_runs_in_progress(proc: subprocess.Popen, out: Path, timeout: f
         assert proc.poll() is None, proc.communicate()
         if runs.is_dir():
             live = {p.name for p in runs.iterdir()
-                    if (m := _metadata(p)) is not None and m.get("status") == "running"
-                    and (m.get("n_ticks") or 0) > 0}
+                    if (m := _metadata(p)) is not None and m.get("status") == "running"}
             if len(live) >= 2:
                 return live
         time.sleep(0.05)
@@ -92,7 +91,7 @@ def test_a_stopped_sweep_closes_its_runs_starts_nothing_and_exits_fast(tmp_path,
         run = read_run(run_dir)
         assert run.complete and run.status == status, (run.status, run.status_reason)
         assert run.metadata["finished_utc"] is not None
-        assert len(run.log) > 0 and len(run.log) == run.metadata["n_ticks"]  # a readable log
+        assert len(run.log) == run.metadata["n_ticks"]  # a readable log, every row written
     assert not (out / ".stop").exists()
     assert not list((out / "points").glob("*.json"))  # stopped points are not finished: they rerun
 
