@@ -50,7 +50,7 @@ class GaitCriterion:
 
     Defaults (ours, not the paper's, which judges a run by eye from its plots): the last 1.5 s
     (the running gait's strides take 0.5-0.67 s, so two to three apexes); at least 2 apexes in it;
-    apexes at least 0.85 m above the ground they land on (the healthy gait's sit at 1.02-1.09 m;
+    apexes at least 0.85 m above the ground they land on (the healthy gait's sit at 0.97-1.09 m;
     the legs' rest length is 1.037 m); trunk pitch within 0.35 rad (20 deg; healthy runs stay
     within 0.23 rad on +-8 % tiles; the fall rule is 60 deg); at least 0.45 m of forward travel (0.3
     m/s; the gait runs at about 1.5 m/s). docs/run_directory.md ("Statuses") gives the runs they
