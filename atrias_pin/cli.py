@@ -333,9 +333,12 @@ def stances_command(run: Path, preset: str, csv_path: Path | None) -> None:
     click.echo(f"{len(table)} stances in {run} ({_status_line(data.status, data.status_reason)})")
     if len(table) == 0:
         return
-    click.echo(f"{'side':>5} {'td (s)':>7} {'ground':>7} {'alpha':>6} {'td vx':>6} {'td vz':>6} | "
+    click.echo(f"{'side':>5} {'td':>7} {'ground':>7} {'alpha':>6} {'td vx':>6} {'td vz':>6} | "
                f"{'to vx':>6} {'to vz':>6} | {'SMM vx':>6} {'SMM vz':>6} | {'d vx':>6} {'d vz':>6} "
-               f"{'dE (J)':>7} | {'T (s)':>6} {'SMM T':>6}")
+               f"{'dE':>7} | {'T':>6} {'SMM T':>6}")
+    click.echo(f"{'':>5} {'(s)':>7} {'(m)':>7} {'(rad)':>6} {'(m/s)':>6} {'(m/s)':>6} | "
+               f"{'(m/s)':>6} {'(m/s)':>6} | {'(m/s)':>6} {'(m/s)':>6} | {'(m/s)':>6} {'(m/s)':>6} "
+               f"{'(J)':>7} | {'(s)':>6} {'(s)':>6}")
     for r in table.itertuples(index=False):
         ground = f"{r.ground_z:+7.3f}" if math.isfinite(r.ground_z) else f"{'-':>7}"
         click.echo(f"{r.side:>5} {r.touchdown_time:7.3f} {ground} {r.td_alpha:6.3f} {r.td_vx:+6.2f} "

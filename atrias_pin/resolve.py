@@ -25,6 +25,7 @@ takes none, an option the controller's factory does not accept. Errors derive fr
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import math
@@ -369,7 +370,8 @@ def resolve_torque_limit(torque_limit: Any, preset: str | Path = "paper") -> str
 def _torque_limits(preset: str, mtime_ns: int, size: int) -> list[str]:  # noqa: ARG001 - cache keys
     from .sim.actuator_params import available_torque_limits
 
-    return available_torque_limits(preset)
+    with _naming_preset(preset):
+        return available_torque_limits(preset)
 
 
 def resolve_actuators(actuators: Any = "sea", robot=None, *, torque_limit: str | None = None,
@@ -390,7 +392,8 @@ def resolve_actuators(actuators: Any = "sea", robot=None, *, torque_limit: str |
         if robot is None:
             raise ResolveTypeError(f"robot = None: actuators {actuators!r} need the robot")
         limit = resolve_torque_limit(DEFAULT_TORQUE_LIMIT if torque_limit is None else torque_limit, preset)
-        return make_actuators(robot, actuators, torque_limit=limit, preset=preset)
+        with _naming_preset(preset):
+            return make_actuators(robot, actuators, torque_limit=limit, preset=preset)
     if hasattr(actuators, "forces") and hasattr(actuators, "initial_state"):
         if torque_limit is not None:
             raise NotApplicableError(f"torque_limit = {torque_limit!r} does not apply to an actuator "
@@ -478,18 +481,36 @@ def _preset_key(preset: Any) -> tuple[str, int, int]:
     return (preset, *_mtime_key(Path(preset))) if preset.endswith(".toml") else (preset, 0, 0)
 
 
+@contextlib.contextmanager
+def _naming_preset(preset: Any):
+    """The loaders say "preset has no [ground] table" without saying which preset: add it."""
+    try:
+        yield
+    except AtriasValueError as exc:
+        text = str(exc)
+        if not text.startswith("preset has no ") or not isinstance(preset, (str, os.PathLike)):
+            raise
+        try:
+            named = type(exc)(f"preset {os.fspath(preset)!r}: {text[len('preset '):]}")
+        except TypeError:  # an error class with another constructor: keep it as it is
+            raise exc from None
+        raise named from None
+
+
 @functools.lru_cache(maxsize=8)
 def _robot(preset: str, mtime_ns: int, size: int):  # noqa: ARG001 - cache keys
     from .model import load_robot
 
-    return load_robot(preset)
+    with _naming_preset(preset):
+        return load_robot(preset)
 
 
 @functools.lru_cache(maxsize=8)
 def _sim_params(preset: str, mtime_ns: int, size: int):  # noqa: ARG001 - cache keys
     from .sim.params import load_sim_params
 
-    return load_sim_params(preset)
+    with _naming_preset(preset):
+        return load_sim_params(preset)
 
 
 def load_robot_cached(preset: str | Path = "paper"):

@@ -86,3 +86,26 @@ def test_citation_and_license_match_pyproject():
     license_text = (ROOT / "LICENSE").read_text()
     assert license_text.startswith("BSD 3-Clause License")
     assert "Neither the name of the copyright holder" in license_text
+
+
+def test_the_extending_doc_lists_every_preset_table_and_its_controller_example_runs(tmp_path, monkeypatch):
+    text = (ROOT / "docs" / "extending.md").read_text(encoding="utf-8")
+    preset = (ROOT / "atrias_pin" / "presets" / "paper.toml").read_text()
+    tables = re.findall(r"^\[([^\]]+)\]", preset, flags=re.M)
+    generic = [t for t in tables if not t.startswith("actuators.torque_limits.")]
+    missing = [t for t in generic if f"`[{t}]`" not in text]
+    assert not missing, missing
+    assert "`[actuators.torque_limits.<name>]`" in text
+    example = next(b for b in _python_blocks(text, "## A controller") if "register_controller" in b)
+    monkeypatch.chdir(tmp_path)
+    from atrias_pin import resolve
+
+    try:
+        exec(compile(example, "docs/extending.md", "exec"), {"__name__": "extending_example"})
+    finally:
+        resolve.CONTROLLERS.pop("hold-pose", None)
+    from atrias_pin.logs import read_run
+
+    run = read_run(tmp_path / "runs" / "hold")
+    assert run.status == "completed" and "ctrl.max_error" in run.log.columns
+    assert read_run(tmp_path / "runs" / "hold-sea").metadata["controller"] == "hold-pose"

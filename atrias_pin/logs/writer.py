@@ -902,7 +902,8 @@ class RunWriter:
         self._metadata["n_events"] = self._events_written
         if self._first_time is not None and self._last_time is not None:
             duration = self._last_time - self._first_time
-            self._metadata["sim_time_s"] = duration if math.isfinite(duration) else None
+            # rounded to 1 ns: a difference of sums of 1 ms steps is 19.998999999998738, not 19.999
+            self._metadata["sim_time_s"] = round(duration, 9) if math.isfinite(duration) else None
         self._metadata["wall_time_s"] = _time.monotonic() - self._t0_wall
 
     # ------------------------------------------------------------------ closing
