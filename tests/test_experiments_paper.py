@@ -85,6 +85,7 @@ def test_quick_version_runs(name, tmp_path):
     assert r.exit_code == 0, r.output
     table = (tmp_path / name / "claims.md").read_text()
     assert "| claim | paper | ours |" in table
+    assert "quick version, not comparable to the paper's number" in table  # said in the table itself
     import pandas as pd
 
     claims = pd.read_csv(tmp_path / name / "claims.csv")

@@ -479,8 +479,15 @@ def _write_claims(result: ExperimentResult, exp: Experiment, quick: bool) -> Non
     result.claims.to_csv(out / "claims.csv", index=False)
     lines = [f"# {exp.name}{' (quick)' if quick else ''}", "", exp.description, "",
              "| claim | paper | ours | n | note |", "|---|---|---|---|---|"]
+    # a quick table is a smoke test of the pipeline: its numbers are not comparable to the paper's
+    # (a seed or two, runs of a few seconds), and the table itself says so, row by row
+    caveat = "quick version, not comparable to the paper's number; " if quick else ""
+    if quick:
+        lines[3:3] = ["**Quick version**: a few seeds and short runs, to check that the pipeline "
+                      "works; the numbers below are not a reproduction (run without --quick for "
+                      "that).", ""]
     for r in result.claims.itertuples():
-        lines.append(f"| {r.claim} | {r.paper} | {r.ours} | {r.n} | {r.note} |")
+        lines.append(f"| {r.claim} | {r.paper} | {r.ours} | {r.n} | {caveat}{r.note} |")
     lines += ["", "figures: " + ", ".join(Path(f).name for f in result.figures)]
     (out / "claims.md").write_text("\n".join(lines) + "\n")
     (out / "experiment.json").write_text(json.dumps({"name": exp.name, "quick": quick,
