@@ -70,6 +70,8 @@ def _hand_loop(robot, make_controller, out_dir, **options):
         meta = {**metadata, "controller": controller.name}
         if getattr(controller, "backend", None) is not None:  # as simulate() records it
             meta["controller_backend"] = controller.backend
+        if isinstance(getattr(controller, "mode", None), str):  # as simulate() records it
+            meta["controller_mode"] = controller.mode
         sim.record(out_dir, metadata=meta)
         controller.reset(sim.measurement())
         while not sim.done:

@@ -152,11 +152,13 @@ def sample_frames(log: pd.DataFrame, robot, fps: float = 30.0, speed: float = 1.
     t1 = float(time[-1]) if end is None else float(end)
     if not (math.isfinite(t0) and math.isfinite(t1)):
         raise VizError(f"start = {start!r}, end = {end!r}: must be finite (s, simulation time)")
-    if t1 < t0:  # before the span check: a reversed window is the mistake to name
+    if start is not None and end is not None and t1 < t0:  # a reversed window is the mistake to name
         raise VizError(f"start = {start!r}, end = {end!r}: need start <= end (s, simulation time)")
     if t1 < time[0] or t0 > time[-1]:
         raise VizError(f"start = {start!r}, end = {end!r}: outside the log's time span "
                        f"[{time[0]:g}, {time[-1]:g}] s")
+    if t1 < t0:
+        raise VizError(f"start = {start!r}, end = {end!r}: need start <= end (s, simulation time)")
     t0, t1 = max(t0, float(time[0])), min(t1, float(time[-1]))
     n = int(math.floor((t1 - t0) * fps / speed + 1e-9)) + 1
     if n > max_frames:
