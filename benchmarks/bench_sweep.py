@@ -1,5 +1,5 @@
 """Benchmark of the sweep engine (atrias_pin.experiments): points per second with 1 and 2 workers
-on the same sweep, on Dask's LocalCluster and on the process-pool fallback. Prints a table.
+on the same sweep, on the process pool (the default) and on Dask's LocalCluster (scheduler="local"). Prints a table.
 
 Each point is a standing run on flat ground with the default preset (SEA actuators, dt 0.5 ms),
 written to its run directory (keep_runs). "wall" is the whole run_sweep call: cluster or pool
@@ -21,21 +21,17 @@ from datetime import datetime
 from pathlib import Path
 
 from atrias_pin.experiments import run_sweep, sweep_spec_from_dict
-from atrias_pin.experiments import sweep as sweep_module
 
 
 def bench(backend: str, workers: int, n_points: int, duration: float, root: Path) -> dict:
     spec = sweep_spec_from_dict({"base": {"terrain": "flat", "duration": duration},
                                  "grid": {"seed": list(range(n_points))}})
-    original = sweep_module._import_distributed
-    if backend == "pool":
-        sweep_module._import_distributed = lambda: None
-    try:
-        t0 = time.perf_counter()
-        table = run_sweep(spec, root / f"{backend}-{workers}", workers=workers, progress=False)
-        wall = time.perf_counter() - t0
-    finally:
-        sweep_module._import_distributed = original
+    # the process pool is the default; Dask's LocalCluster is scheduler="local"
+    scheduler = "local" if backend == "dask" else None
+    t0 = time.perf_counter()
+    table = run_sweep(spec, root / f"{backend}-{workers}", workers=workers, scheduler=scheduler,
+                      progress=False)
+    wall = time.perf_counter() - t0
     assert (table["status"] == "completed").all() and len(table) == n_points
     # steady state: points finished after the first one, over the time since the first finished
     finished = sorted(datetime.fromisoformat(json.loads(p.read_text())["finished_utc"]).timestamp()

@@ -1,4 +1,4 @@
-"""Experiments: sweeps of runs over a grid of options on Dask (and, later, the paper's scenarios).
+"""Experiments: sweeps of runs over a grid of options, in parallel (and the paper's scenarios).
 
 Typical use::
 

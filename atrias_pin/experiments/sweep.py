@@ -1,6 +1,7 @@
-"""The sweep engine: run the points of a :class:`~atrias_pin.experiments.SweepSpec` in parallel on
-Dask ``distributed`` (a ``LocalCluster`` by default, or an existing cluster by its scheduler
-address; a ``concurrent.futures.ProcessPoolExecutor`` when Dask is not installed), write each
+"""The sweep engine: run the points of a :class:`~atrias_pin.experiments.SweepSpec` in parallel
+(a ``concurrent.futures.ProcessPoolExecutor`` of spawned processes by default, which opens no port;
+a Dask ``LocalCluster`` with ``scheduler="local"``, or an existing Dask cluster by its scheduler
+address), write each
 finished point at once, and tabulate them. See docs/sweeps.md.
 
 Sweep directory::
