@@ -601,7 +601,7 @@ def test_a_policy_family_picks_the_member_of_each_predicted_apex(tmp_path):
                      initial_configuration=setup.initial_configuration, initial_velocity=setup.initial_velocity)
     finally:
         del fam.for_apex
-    assert len(asked) >= 5
+    assert len(asked) >= 4  # the flying start and three take-offs in 3 s (strides of about 0.7 s)
     assert asked[0] == pytest.approx(1.146, abs=0.02)
     assert all(abs(y - 1.146) < 0.25 for y in asked)
     assert isinstance(ctrl._stride_policy, SplinePolicy) and ctrl._stride_policy is not fam

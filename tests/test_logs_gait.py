@@ -61,15 +61,16 @@ def test_the_tiles_run_at_700_that_stumbles_at_the_end_fails(healthy):
 
 
 def test_a_run_whose_clock_runs_out_as_it_pitches_back_off_a_step_is_failing(tmp_path, robot):
-    """The 0.5 m step: the riser throws the robot back; at 2.63 s its trunk pitches -0.83 rad and
-    it moves backwards (the fall rule, 60 deg or hip < 0.5 m, has not fired yet)."""
+    """The 0.5 m step: the riser throws the robot back; at 3.2 s its trunk pitches -0.84 rad and
+    it moves backwards at 1.6 m/s (the fall rule, 60 deg or hip < 0.5 m, fires at 3.43 s; measured
+    with the contact that converges in dt; before it the same happened at 2.63 s)."""
     from atrias_pin.sim import simulate
 
     step = tmp_path / "step.csv"
     step.write_text("x_start,height\n0,0\n2.5,0.5\n")
-    result = simulate(robot, "run", str(step), duration=2.63, out_dir=tmp_path / "run")
+    result = simulate(robot, "run", str(step), duration=3.2, out_dir=tmp_path / "run")
     run = read_run(result.path)
-    assert result.sim_time == pytest.approx(2.63)  # the clock ran out: no fall, no divergence
+    assert result.sim_time == pytest.approx(3.2)  # the clock ran out: no fall, no divergence
     assert result.status == run.status == "failing", (result.status, result.reason)
     assert run.status_reason == result.reason
     assert "|trunk pitch| up to 0.8" in result.reason and "(> 0.35 rad)" in result.reason

@@ -99,7 +99,7 @@ def test_normalised_inputs_are_complete_and_canonical():
     assert dropped == [] and list(inputs) == list(resolve.RUN_OPTIONS)
     assert inputs == {"controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
                       "amplitude": None, "duration": 1.0, "actuators": "sea", "torque_limit": "paper-300",
-                      "dt": 0.001, "preset": "paper", "seed": 0, "start": "running"}
+                      "dt": 0.001, "preset": "paper", "seed": 0, "start": "running", "gait": None}
     stand, _ = normalise_run_options({"controller": "stand"})
     assert stand["start"] == "standing" and stand["policy"] is None
     assert normalise_run_options({"controller": "hop"})[0]["start"] == "drop"
@@ -202,11 +202,13 @@ def test_gait_option_sets_the_controllers_targets_and_policy():
     assert (p.stance.stiffness, p.stance.rest_length) == (8820.0, g.params.rest_length)
     assert (p.start.running_apex_height, p.start.running_speed) == (1.146, 2.467)
     assert isinstance(setup.controller.policy, DeadbeatFamily)
-    import pinocchio as pin
+    from atrias_pin.model import running_start
 
-    data = setup.robot.model.createData()
-    com = pin.centerOfMass(setup.robot.model, data, setup.initial_configuration)
-    assert com[2] == pytest.approx(1.146, abs=0.02)  # the flying start's COM at the gait's apex (z up)
+    # the flying start at the gait's apex and speed, the leg at its member's alpha*(0)
+    q_fig10 = running_start(setup.robot, apex_height=1.146, speed=2.467,
+                            alpha=float(setup.controller.policy.for_apex(1.146)(0.0)))
+    assert np.allclose(setup.initial_configuration, q_fig10.q) and np.allclose(setup.initial_velocity, q_fig10.v)
+    assert not np.allclose(setup.initial_configuration, running_start(setup.robot).q)
     with pytest.raises(ResolveError, match="gait = 'fig12': unknown"):
         normalise_run_options({"gait": "fig12"})
     with pytest.raises(NotApplicableError, match="does not apply to controller 'stand'"):

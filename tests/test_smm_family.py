@@ -54,6 +54,17 @@ def test_the_papers_polynomial_is_stable_on_flat_ground():
     assert abs(slope) < 0.1
 
 
+def test_the_registry_deadbeat_policy_is_a_stable_family():
+    """``--policy deadbeat`` (atrias_pin.resolve) is the deadbeat family of the paper's target: its
+    flat-ground multiplier is below 1 in magnitude (measured +0.005; bound 0.05 as for fig10), where
+    the single ground-deadbeat alpha(t) it replaced had +1.46."""
+    from atrias_pin.resolve import _deadbeat_policy
+
+    fam = _deadbeat_policy()
+    assert isinstance(fam, DeadbeatFamily)
+    assert abs(fam.multiplier()) < 0.05
+
+
 def test_family_runs_1000_flat_strides(fig10):
     """1000 flat strides from the target apex: none falls and the apex stays at the target (the
     round-off does not grow: 1e-6 m is a thousand times the batched integrator's error)."""

@@ -231,7 +231,7 @@ def test_run_point_returns_an_error_record_instead_of_raising():
     ("[grid]\ncontroller = ['stand', 'sprint']\n", r"controller = 'sprint': unknown; available: 'hop', 'run', 'stand'"),
     ("[base]\nseed = 0\n[grid]\nseed = [1]\n", r"grid\.seed: also given in \[base\]"),
     ("[base]\nterrain = 'flat'\namplitude = 0.1\n[grid]\nseed = [0, 1]\n",
-     r"amplitude = 0\.1 applies to none of the 2 points \(amplitude applies to terrain 'tiles' only\)"),
+     r"amplitude = 0\.1 applies to none of the 2 points \(amplitude applies to the tile terrains \('tiles', 'symmetric-tiles'\) only\)"),
     ("[grid]\nterrain = ['missing.csv']\n", r"missing\.csv'?: no such file"),
     ("keep_runs = 'yes'\n[grid]\nseed = [0]\n", r"keep_runs = 'yes': must be true or false"),
     ("[grid\nseed = [0]\n", r"not valid TOML"),

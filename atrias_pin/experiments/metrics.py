@@ -88,7 +88,7 @@ def run_metrics(run: RunDirectory | str | os.PathLike, *, skip_steps: int = 0) -
         out[key] = float(stats[key])
     out["n_strides"] = int(stats["n_steps"])
     time = log["time"].to_numpy(dtype=float)
-    out["sim_time"] = float(time[-1])
+    out["sim_time"] = round(float(time[-1]), 9)  # to 1 ns, as metadata.json's sim_time_s (summed steps)
     out["fall_time"] = float(time[-1]) if run.status == "fell" else math.nan
     out["distance"] = travelled_distance(log, run.metadata.get("travel_radius"))
     out["com_height_mean"] = float(np.mean(log["com_z"].to_numpy(dtype=float)))

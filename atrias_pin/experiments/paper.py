@@ -17,8 +17,8 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
 * ``terrain-4pct-300``: the paper's tiles (:func:`atrias_pin.sim.random_tiles`, SIM-2015's
   definition: heights in [0, A x 0.96 m]) at A = 0.04, ``paper-300``: the fraction of runs without a
   fall;
-* ``fig10-tiles-20pct-700``: the paper's tiles at A = 0.20, ``upgrade-700``: speed, apex height above
-  the ground, fall rate;
+* ``fig10-tiles-20pct-700``: the paper's tiles at A = 0.20, ``upgrade-700``, the controller on the
+  ``fig10`` gait (``--gait fig10``): speed, apex height above the ground, fall rate;
 * ``terrain-4pct-300-symmetric``, ``fig10-tiles-20pct-700-symmetric``: the same on this project's
   earlier tiles (``symmetric-tiles``: heights in [-A, +A] x l0), kept so their rows stay reproducible;
 * ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start);
@@ -90,9 +90,9 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                paper={"runs without a fall": "robust to +-4 % (all runs)",
                       "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700", "the paper's tiles at 20 % (heights in [0, 0.192 m]), SEA, "
-               "upgrade-700 (Fig. 10)",
+               "upgrade-700, the fig10 gait (Fig. 10)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.2, "actuators": "sea",
-                "torque_limit": "upgrade-700"},
+                "torque_limit": "upgrade-700", "gait": "fig10"},
                seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "2.467 +- 0.145",
                       "apex height above ground (m)": "1.146 +- 0.102",

@@ -27,7 +27,8 @@ __all__ = ["SweepSpec", "SweepSpecError", "load_sweep_spec", "sweep_spec_from_di
 
 #: Top-level keys of a spec file.
 SPEC_KEYS = ("description", "keep_runs", "base", "grid")
-_APPLIES = {"amplitude": "amplitude applies to terrain 'tiles' only",
+_APPLIES = {"amplitude": "amplitude applies to the tile terrains ('tiles', 'symmetric-tiles') only",
+            "gait": "gait applies to controller 'run' only",
             "torque_limit": "torque_limit applies to actuators 'sea' only",
             "policy": "policy applies only to controllers that take a swing-leg policy"}
 

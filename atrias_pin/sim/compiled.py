@@ -44,7 +44,7 @@ from .. import compiled_core
 from ..compiled_core import INSTALL_HINT, CompiledCoreUnavailable, available, unavailable_reason
 from ..interface import ACTUATORS
 from ..model.urdf import SIDES
-from .ground import NONE, SLIP, STICK, ContactForce
+from .ground import _NEWTON_ITERATIONS, _NEWTON_TOL, NONE, REFINE_LENGTH, REFINE_MAX, SLIP, STICK, ContactForce
 from .plant_errors import PlantError, PlantInputError
 from .terrain import FlatTerrain, PiecewiseTerrain
 
@@ -209,10 +209,7 @@ class CompiledCore:
         g = plant.params.ground
         c.configure_ground(g.normal_stiffness, g.normal_vmax, g.tangential_stiffness,
                            g.tangential_vmax, g.mu_stick, g.mu_slide, g.v_limit)
-        from . import plant as plant_module
-
-        c.configure_contact_solve(plant_module.REFINE_LENGTH, plant_module.REFINE_MAX,
-                                  plant_module._NEWTON_ITERATIONS, plant_module._NEWTON_TOL)
+        c.configure_contact_solve(REFINE_LENGTH, REFINE_MAX, _NEWTON_ITERATIONS, _NEWTON_TOL)
         hs = plant.params.hard_stops
         rows = np.asarray(plant.stop_rows, dtype=float).reshape(-1, plant.n)
         c.configure_stops(rows, np.asarray(plant.stop_lower, dtype=float),

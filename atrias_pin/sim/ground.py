@@ -30,6 +30,18 @@ import numpy as np
 
 from .params import GroundParams
 
+
+#: Newton iterations of the plant's contact solve at most, and its tolerance (relative change of a
+#: foot's force between the linearised prediction and the law at the new iterate); used by the
+#: Python plant (:mod:`atrias_pin.sim.plant`) and sent to its compiled port
+_NEWTON_ITERATIONS = 12
+_NEWTON_TOL = 1e-6
+
+#: Contact transients: a step is split so that a foot on the ground moves at most REFINE_LENGTH (m)
+#: per substep, into at most REFINE_MAX substeps (:func:`atrias_pin.sim.plant.contact_substeps`)
+REFINE_LENGTH = 2e-5
+REFINE_MAX = 64
+
 NONE, STICK, SLIP = "none", "stick", "slip"
 
 

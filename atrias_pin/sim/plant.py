@@ -66,15 +66,9 @@ from .terrain import FlatTerrain, Terrain
 #: The rotor joints of the four series-elastic actuators.
 SEA_JOINTS: tuple[str, ...] = tuple(j for j, _ in SEA_ACTUATORS.values())
 
-#: Newton iterations of the contact solve at most, and its tolerance (relative change of a foot's
-#: force between the linearised prediction and the law at the new iterate)
-_NEWTON_ITERATIONS = 12
-_NEWTON_TOL = 1e-6
-
-#: Contact transients: a step is split so that a foot on the ground moves at most REFINE_LENGTH (m)
-#: per substep, into at most REFINE_MAX substeps (:func:`contact_substeps`)
-REFINE_LENGTH = 2e-5
-REFINE_MAX = 64
+# the contact solve's constants live with the ground law (sim.ground), which the compiled backend
+# reads too: Newton iterations and tolerance, and the contact transients' substeps
+from .ground import _NEWTON_ITERATIONS, _NEWTON_TOL, REFINE_LENGTH, REFINE_MAX  # noqa: E402
 
 
 @dataclass

@@ -157,7 +157,7 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
         raise TerrainError(f"tile_angle_deg = {tile_angle_deg}: the paper's tiles must divide the lap "
                            "(360 deg) into whole tiles, e.g. 30 (12 tiles)")
     scale = np.random.default_rng((seed, TERRAIN_STREAM)).uniform(0.0, 1.0, size=n_tiles)
-    tiles = amplitude * leg_length * scale / np.max(np.abs(scale))  # the highest exactly A * leg_length
+    tiles = amplitude * leg_length * (scale / np.max(scale))  # the highest exactly A * leg_length
     tile = travel_radius * math.radians(tile_angle_deg)
     behind = 1.0  # level floor behind x = 0 (m), where a standing or starting robot's rear foot is
     starts = np.concatenate([[-behind], flat_start + tile * np.arange(laps * n_tiles)])
