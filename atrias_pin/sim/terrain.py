@@ -110,6 +110,21 @@ class PiecewiseTerrain(Terrain):
                 "source": self.source}
 
 
+def _check_tiles(travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps):
+    """The tile functions' inputs, validated (a :class:`TerrainError` names the bad one)."""
+    return (finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False, unit="m",
+                          error=TerrainError),
+            finite_number("leg_length", leg_length, minimum=0.0, min_inclusive=False, unit="m",
+                          error=TerrainError),
+            finite_number("amplitude", amplitude, minimum=0.0, maximum=1.0, max_inclusive=False,
+                          unit="fraction of the leg length", error=TerrainError),
+            integer("seed", seed, minimum=0, error=TerrainError),
+            finite_number("tile_angle_deg", tile_angle_deg, minimum=0.0, min_inclusive=False, maximum=360.0,
+                          unit="deg", error=TerrainError),
+            finite_number("flat_start", flat_start, minimum=0.0, unit="m", error=TerrainError),
+            integer("laps", laps, minimum=1, error=TerrainError))
+
+
 #: The second entropy word of the paper's tiles' random stream, ``default_rng((seed, TERRAIN_STREAM))``:
 #: the tiles of a seed are independent of the sensor noise of the same seed (``default_rng(seed)``).
 TERRAIN_STREAM = 1
@@ -141,17 +156,8 @@ def random_tiles(travel_radius: float, leg_length: float = PAPER_TILE_LEG_LENGTH
     ``laps`` laps, after which the whole profile (level start included) repeats. The heights are
     non-negative, so the tiles are never below the level start.
     """
-    travel_radius = finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False,
-                                  unit="m", error=TerrainError)
-    leg_length = finite_number("leg_length", leg_length, minimum=0.0, min_inclusive=False, unit="m",
-                               error=TerrainError)
-    tile_angle_deg = finite_number("tile_angle_deg", tile_angle_deg, minimum=0.0, min_inclusive=False,
-                                   maximum=360.0, unit="deg", error=TerrainError)
-    amplitude = finite_number("amplitude", amplitude, minimum=0.0, maximum=1.0, max_inclusive=False,
-                              unit="fraction of the leg length", error=TerrainError)
-    flat_start = finite_number("flat_start", flat_start, minimum=0.0, unit="m", error=TerrainError)
-    laps = integer("laps", laps, minimum=1, error=TerrainError)
-    seed = integer("seed", seed, minimum=0, error=TerrainError)
+    travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps = _check_tiles(
+        travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps)
     n_tiles = int(round(360.0 / tile_angle_deg))
     if not math.isclose(n_tiles * tile_angle_deg, 360.0, rel_tol=1e-9):
         raise TerrainError(f"tile_angle_deg = {tile_angle_deg}: the paper's tiles must divide the lap "
@@ -183,17 +189,8 @@ def symmetric_tiles(travel_radius: float, leg_length: float, amplitude: float = 
     so a run can start on flat ground with its feet on either side of x = 0. The profile repeats
     every lap (``laps`` laps of independent tiles).
     """
-    travel_radius = finite_number("travel_radius", travel_radius, minimum=0.0, min_inclusive=False,
-                                  unit="m", error=TerrainError)
-    leg_length = finite_number("leg_length", leg_length, minimum=0.0, min_inclusive=False, unit="m",
-                               error=TerrainError)
-    tile_angle_deg = finite_number("tile_angle_deg", tile_angle_deg, minimum=0.0, min_inclusive=False,
-                                   maximum=360.0, unit="deg", error=TerrainError)
-    amplitude = finite_number("amplitude", amplitude, minimum=0.0, maximum=1.0, max_inclusive=False,
-                              unit="fraction of the leg length", error=TerrainError)
-    flat_start = finite_number("flat_start", flat_start, minimum=0.0, unit="m", error=TerrainError)
-    laps = integer("laps", laps, minimum=1, error=TerrainError)
-    seed = integer("seed", seed, minimum=0, error=TerrainError)
+    travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps = _check_tiles(
+        travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps)
     rng = np.random.default_rng(seed)
     tile = travel_radius * math.radians(tile_angle_deg)
     lap = 2 * math.pi * travel_radius
