@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from atrias_pin.smm import (PAPER_PARAMS, PAPER_POLICY, DeadbeatFamily, GaitError, SMMParams,
+from atrias_pin.smm import (PAPER_PARAMS, PAPER_POLICY, DeadbeatFamily, GaitError,
                             deadbeat_family, deadbeat_policy, gait, profile_run, return_map, stride,
                             terrain_run, tolerated_profile_amplitude)
 from atrias_pin.smm.gaits import GAIT_DIR, _load

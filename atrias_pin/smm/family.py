@@ -145,15 +145,10 @@ class DeadbeatFamily:
         ground, at E_sys] onto ``ground_heights`` [m], each with its own member (NaN where it fails)."""
         ys = np.atleast_1d(np.asarray(apex_heights, dtype=float))
         hs = np.broadcast_to(np.asarray(ground_heights, dtype=float), ys.shape)
-        m, g = self.params.mass, self.params.gravity
-        out = np.full(ys.shape, np.nan)
-        for i, (y, h) in enumerate(zip(ys, hs)):
-            v = math.sqrt(max(2.0 * (self.system_energy / m - g * y), 0.0))
-            r = stride_batch(self.params, y, v, h, self.for_apex(y), energy_reference="ground",
-                             system_energy=self.system_energy)
-            if r.outcome[0] == APEX:
-                out[i] = r.apex_height[0] - h
-        return out
+        vs = np.sqrt(np.maximum(2.0 * (self.system_energy / self.params.mass - self.params.gravity * ys), 0.0))
+        # stride_batch runs each apex with its own member (one batch per distinct apex height)
+        r = stride_batch(self.params, ys, vs, hs, self, energy_reference="ground", system_energy=self.system_energy)
+        return np.where(r.outcome == APEX, r.apex_height - hs, np.nan)
 
     def multiplier(self, step: float = 1e-3) -> float:
         """The flat-ground apex return map's slope d y_next / d y at the target (its eigenvalue).

@@ -103,31 +103,34 @@ class Gait:
         return self.params.apex_energy(self.apex_height, self.apex_speed)
 
 
+_KIND_TEXT = {float: "finite number", str: "string", "pair": "[low, high] pair of numbers",
+              "list": "list of numbers"}
+
+
 def _get(table: dict, key: str, where: str, kind=float):
+    """``table[key]`` as a finite float, a string, a (low, high) pair or a list of floats."""
     if key not in table:
         raise GaitError(f"{where}: missing '{key}'")
     value = table[key]
     try:
-        if kind is float:
-            if isinstance(value, bool):
-                raise TypeError
-            out = float(value)
-            if not math.isfinite(out):
-                raise ValueError
-            return out
         if kind is str:
             if not isinstance(value, str):
                 raise TypeError
             return value
+        if isinstance(value, bool):
+            raise TypeError
+        if kind is float:
+            out = float(value)
+            if not math.isfinite(out):
+                raise ValueError
+            return out
+        numbers = [float(v) for v in value]
         if kind == "pair":
-            lo, hi = (float(v) for v in value)
+            lo, hi = numbers
             return (lo, hi)
-        if kind == "list":
-            return [float(v) for v in value]
+        return numbers
     except (TypeError, ValueError):
-        raise GaitError(f"{where}: '{key}' = {value!r} is not a valid "
-                        f"{ {float: 'finite number', str: 'string', 'pair': '[low, high] pair of numbers', 'list': 'list of numbers'}[kind]}") from None
-    raise AssertionError(kind)  # pragma: no cover
+        raise GaitError(f"{where}: '{key}' = {value!r} is not a valid {_KIND_TEXT[kind]}") from None
 
 
 def _policy(spec: dict, params: SMMParams, y: float, v: float, reference: str, where: str, base: Path):
