@@ -77,3 +77,16 @@ def backend(request, monkeypatch):
         require_compiled_core()
     monkeypatch.setenv("ATRIAS_PLANT_BACKEND", request.param)
     return request.param
+
+
+def frozen_symmetric_tiles(travel_radius, leg_length, amplitude, seed):
+    """``symmetric_tiles`` as drawn before 2026-12-21 (heights from ``default_rng(seed)``, the stream
+    the sensor noise uses; now the terrain draws from ``default_rng((seed, 1))``): the fixed
+    terrains of regression tests whose outcomes were recorded on them."""
+    import dataclasses
+
+    from atrias_pin.sim.terrain import symmetric_tiles
+
+    t = symmetric_tiles(travel_radius, leg_length, amplitude=amplitude, seed=seed)
+    inner = np.random.default_rng(seed).uniform(-amplitude, amplitude, size=len(t.heights) - 2) * leg_length
+    return dataclasses.replace(t, heights=(t.heights[0], *inner.tolist(), t.heights[-1]))

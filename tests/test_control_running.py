@@ -264,9 +264,8 @@ def compiled_tick_recordings(robot):
     plant's contact converges in dt; 6.3 s before), and
     running from the flying start on random tiles (+-20 % of l0, seed 3) until its fall (about
     2.5 s), each with the compiled controller's commands and per-tick records."""
-    from conftest import require_compiled_core
+    from conftest import frozen_symmetric_tiles, require_compiled_core
     from atrias_pin.model import drop_configuration, running_start
-    from atrias_pin.sim.terrain import symmetric_tiles
 
     require_compiled_core()
     start = running_start(robot)
@@ -278,7 +277,7 @@ def compiled_tick_recordings(robot):
                                       dict(initial_configuration=drop_configuration(robot))),
              "tiles, falls": (dict(mode="run", start="running"), 4.0,
                               dict(initial_configuration=start.q, initial_velocity=start.v))}
-    tiles = symmetric_tiles(robot.travel_radius, 0.9, amplitude=0.2, seed=3)  # falls at 2.5 s
+    tiles = frozen_symmetric_tiles(robot.travel_radius, 0.9, amplitude=0.2, seed=3)  # falls at 2.5 s
     out = {}
     for name, (kw, duration, init) in cases.items():
         rec = _SignalRecorder(RunningController(robot, actuators="sea", torque_limit=300.0, **kw))
@@ -516,8 +515,9 @@ def test_short_stances_switch_no_roles(robot, tmp_path, min_time, impact):
     switches roles after such a bounce (measured: at 4.31 s, 0.09 s after the touchdown; it then
     falls at 4.87 s). With the preset's impact rest length (0.02 m) the springs keep the load of the
     touchdown and the same run has no bounce to switch on, even with 0."""
+    from conftest import frozen_symmetric_tiles
     from atrias_pin.model import running_start
-    from atrias_pin.sim.terrain import PAPER_REST_LENGTH, symmetric_tiles
+    from atrias_pin.sim.terrain import PAPER_REST_LENGTH
 
     changes = {"contact": {"min_stance_time": min_time}}
     if impact is not None:
@@ -526,7 +526,7 @@ def test_short_stances_switch_no_roles(robot, tmp_path, min_time, impact):
     start = running_start(robot)
     ctrl = RunningController(robot, params=params, mode="run", actuators="sea", torque_limit=300.0,
                              start="running")
-    tiles = symmetric_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.04, seed=4)
+    tiles = frozen_symmetric_tiles(robot.travel_radius, PAPER_REST_LENGTH, amplitude=0.04, seed=4)
     r = simulate(robot, ctrl, tiles, duration=6.0, seed=4, out_dir=tmp_path / "run",
                  actuators=make_actuators(robot, "sea", "paper-300"), initial_configuration=start.q,
                  initial_velocity=start.v)

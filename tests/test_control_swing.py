@@ -302,3 +302,64 @@ def test_swing_pd_rejects_inputs_that_are_not_four_seas(monkeypatch):
             pd.step(np.zeros(3), z, z, z, z)
         with pytest.raises(ControlInputError, match="expected 4"):
             pd.step(z, z, z, z, z, [True, True])
+
+
+def test_clearance_length_puts_the_foot_at_the_clearance():
+    """clearance_length: at the returned length the foot (hip + L (sin g, cos g)) is exactly the
+    clearance above the ground (1e-12 m); its rate is the finite difference of the length along a
+    moving hip and a turning leg (central difference, h = 1e-6 s: error O(h^2) ~ 1e-11, bound 1e-7);
+    a leg at or above the horizontal is not capped."""
+    import math
+
+    from atrias_pin.control.swing import clearance_length
+
+    for H, g, c in ((0.8, math.pi, 0.2), (0.95, math.pi - 0.4, 0.1), (0.7, math.pi + 0.6, 0.0)):
+        L, _ = clearance_length(H, g, c)
+        assert abs((H + L * math.cos(g)) - c) < 1e-12  # foot height above the ground
+        Hd, gd, h = -1.3, 2.1, 1e-6
+
+        def at(s):
+            return clearance_length(H + Hd * s, g + gd * s, c)[0]
+
+        _, rate = clearance_length(H, g, c, Hd, gd)
+        assert abs(rate - (at(h) - at(-h)) / (2 * h)) < 1e-7
+    assert clearance_length(0.8, math.pi / 2, 0.2) == (math.inf, 0.0)
+
+
+def test_ground_clearance_rule_keeps_the_secondary_foot_off_the_ground(robot, tmp_path):
+    """Closed loop, the fig10 gait on flat ground at 700 N m from its flying start (3 s, SEA): with
+    ``clearance_rule = "none"`` the secondary's foot, swinging under the hip during the primary's
+    deep stance, comes within 1 cm of the ground (it scuffs); with ``"ground"`` and a 0.15 m
+    clearance it stays above 0.10 m while the primary is on the ground (the rule's 0.15 m less the
+    swing PD's tracking lag; measured values in the assertion messages)."""
+    import pandas as pd
+
+    from atrias_pin.control import RunningController
+    from atrias_pin.control.gaits import gait_control_params
+    from atrias_pin.logs.configurations import log_configurations
+    from atrias_pin.model.wholebody import foot_bottom_heights
+    from atrias_pin.resolve import start_state
+    from atrias_pin.sim import make_actuators, simulate
+    from atrias_pin.smm import gait as smm_gait
+
+    g = smm_gait("fig10")
+    low = {}
+    for rule, c in (("none", 0.0), ("ground", 0.15)):
+        params = gait_control_params(load_control_params(), g).with_(swing={"clearance_rule": rule,
+                                                                            "foot_clearance": c})
+        ctrl = RunningController(robot, params=params, policy=g.policy, mode="run", actuators="sea",
+                                 torque_limit=700.0, start="running", compiled_tick=False)
+        q0, v0 = start_state(robot, "running", 0.0, g)
+        simulate(robot, ctrl, "flat", duration=3.0, actuators=make_actuators(robot, "sea", "upgrade-700"),
+                 initial_configuration=q0, initial_velocity=v0, out_dir=tmp_path / rule)
+        log = pd.read_parquet(tmp_path / rule / "log.parquet").iloc[::5]
+        _, Q = log_configurations(log, robot)
+        heights = []
+        for q, (_, row) in zip(Q, log.iterrows()):
+            prim = "left" if row["ctrl.primary"] == 0.0 else "right"
+            sec = "right" if prim == "left" else "left"
+            if row[f"contact.{prim}"] != "none" and row["time"] > 0.2:
+                heights.append(foot_bottom_heights(robot, q)[sec])
+        low[rule] = min(heights)
+    assert low["none"] < 0.01, low  # measured values: see the message on failure
+    assert low["ground"] > 0.10, low

@@ -224,9 +224,11 @@ def test_papers_tiles_follow_the_sim2015_definition():
 
 
 def test_symmetric_tiles_keep_the_old_definition():
+    """Heights uniform in [-A, A] l0, drawn from the terrain's own stream default_rng((seed, 1)),
+    apart from the sensor noise's default_rng(seed)."""
     from atrias_pin.sim.terrain import PAPER_REST_LENGTH, symmetric_tiles
 
     t = symmetric_tiles(2.0235, PAPER_REST_LENGTH, amplitude=0.2, seed=0)
-    u = np.random.default_rng(0).uniform(-0.2, 0.2, size=len(t.heights) - 2) * PAPER_REST_LENGTH
+    u = np.random.default_rng((0, 1)).uniform(-0.2, 0.2, size=len(t.heights) - 2) * PAPER_REST_LENGTH
     assert np.allclose(t.heights[1:-1], u)
     assert min(t.heights) < 0.0 and t.kind == "symmetric-tiles"

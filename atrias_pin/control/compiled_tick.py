@@ -81,6 +81,8 @@ def unsupported_reason(ctrl) -> str | None:
         return f"distribution solver {p.distribution.solver!r} (it runs 'kkt')"
     if p.stance.dynamics != "full":
         return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
+    if p.swing.clearance_rule != "none":
+        return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
     if polynomial_coefficients(ctrl.policy) is None:
         return f"policy {type(ctrl.policy).__name__} (it runs PolynomialPolicy)"
     return None

@@ -428,6 +428,11 @@ class SwingParams(_Table):
     at least as long as the stance leg minus ``prepare_clearance`` (m), up to ``prepare_max_length``
     (m), so that it lengthens as the stance leg extends in rebound and starts its swing nearer its
     apex length; ``"none"``: ``prepare_length`` throughout (CTRL-0315).
+    ``foot_clearance`` (m) and ``clearance_rule``: ``"none"`` (the paper: the lengths above only);
+    ``"ground"`` (ours): the secondary's length is capped so that its foot, at its target angle,
+    stays at least ``foot_clearance`` above the ground of the reference foot -- the stance foot while
+    the primary is in stance, the last take-off foot in flight -- the highest rise the gait is built
+    for (the robot does not see the ground ahead; :func:`~atrias_pin.control.swing.clearance_length`).
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
     the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
     (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
@@ -453,6 +458,8 @@ class SwingParams(_Table):
     prepare_follow: str = _choice("stance_leg", "none")
     prepare_clearance: float = _nonneg()
     prepare_max_length: float = _in(0.0, 1.0, lo_open=True)
+    clearance_rule: str = _choice("none", "ground")
+    foot_clearance: float = _nonneg()
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

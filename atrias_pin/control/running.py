@@ -57,7 +57,7 @@ from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, 
                      polynomial_coefficients, stage_energy)
 from .stance import StanceController
 from .standing import StandingController
-from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, mirror_leg_angle,
+from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, clearance_length, mirror_leg_angle,
                     secondary_leg_length, segment_trajectory)
 
 MODES = ("stand", "hop", "run")
@@ -267,6 +267,8 @@ class RunningController:
         if self.standing is not None:
             self.standing.reset(measurement)
         self._stride_policy = self.policy
+        # the ground of the last take-off (clearance_rule "ground"): before one, the lower foot's
+        self._takeoff_ground = min(float(e.legs[s].foot_contact[1]) for s in SIDES)
         if self.start == "running":
             self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
             self.apex_time = float(t)
@@ -381,6 +383,7 @@ class RunningController:
                 continue  # too short to be a stance (ringing springs): no switch, no energy sample
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
+                self._takeoff_ground = float(e.legs[prim].foot_contact[1])
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
                 self._integrate_energy_offset()
@@ -416,6 +419,7 @@ class RunningController:
                 follow = min(pl.leg_length - sw.prepare_clearance, sw.prepare_max_length)
                 if follow > L:
                     L, Ld, Ldd = follow, (pl.leg_length_rate if follow < sw.prepare_max_length else 0.0), 0.0
+            L, Ld, Ldd = self._clearance_cap(e, sec, e.legs[prim].foot_contact[1], (L, Ld, Ldd), phi, phid)
             self._set_targets(targets, mask, sec, (L, Ld, Ldd), (phi, phid, phidd))
         else:
             pl = e.legs[prim]
@@ -424,7 +428,20 @@ class RunningController:
             phi_s = mirror_leg_angle(phi_p, e.torso_pitch, sw.mirror)
             Ls = secondary_leg_length(pl.leg_length, sw)
             rate = -pl.leg_angle_rate if sw.mirror == "trunk" else 0.0
-            self._set_targets(targets, mask, sec, (Ls, 0.0, 0.0), (phi_s, rate, 0.0))
+            Ls3 = self._clearance_cap(e, sec, self._takeoff_ground, (Ls, 0.0, 0.0), phi_s, rate)
+            self._set_targets(targets, mask, sec, Ls3, (phi_s, rate, 0.0))
+
+    def _clearance_cap(self, e, side: str, ground: float, L3, phi: float, phid: float):
+        """``clearance_rule = "ground"``: (L, Ld, Ldd) of ``side`` capped so that its foot at the
+        target angle phi (relative to the trunk) stays ``foot_clearance`` above ``ground`` (m, world
+        height; :func:`~atrias_pin.control.swing.clearance_length`); unchanged with ``"none"``."""
+        sw = self.params.swing
+        if sw.clearance_rule == "none":
+            return L3
+        hip = float(e.com[1]) - float(e.legs[side].com_offset[1])
+        cap, cap_rate = clearance_length(hip - float(ground), phi + e.torso_pitch, sw.foot_clearance,
+                                         float(e.com_velocity[1]), phid + e.torso_pitch_rate)
+        return (cap, cap_rate, 0.0) if cap < L3[0] else L3
 
     def _record_signals(self, e, t: float, prim: str, E: float, dE: float, alpha_star: float, out,
                         tau, stance_mask) -> None:

@@ -19,7 +19,11 @@ the secondary leg's mirroring and retraction, and the position PD of Fig. 6 (pap
   ``"code"`` is CTRL-0315's wiring, phi_s = 2 pi - (theta + phi_p), the global mirror sent as a
   relative angle, which is neither mirror unless theta = 0 (it puts the secondary's global angle at
   2 pi - gamma_p + theta). Length (:func:`secondary_leg_length`): the paper's constant 0.7 m, or
-  the code's L_p - 0.15 m clamped to [0.65, 0.80] m.
+  the code's L_p - 0.15 m clamped to [0.65, 0.80] m. With ``clearance_rule = "ground"`` (ours) its
+  length is then capped by :func:`clearance_length`, so that its foot stays ``foot_clearance`` above
+  the stance foot's ground (while the primary is in stance) or the last take-off's (in flight): on
+  ground that may rise by up to that much under a foot passing below the hip, and behind a down-step
+  where the rear foot is still over the higher tile.
 * Position PD per segment (:class:`SwingPD`): tau = kp (theta* - theta) + kd (thetadot* - thetadot)
   + I_r thetadd* + a sign(thetadot*) + b, then the 27 Hz notch and the torque limit; kp = 3000 N m/rad,
   kd = 120 N m s/rad, I_r = 3.75 kg m^2, a and b per actuator (COMMON-0315). With the compiled core
@@ -180,6 +184,20 @@ def secondary_leg_length(primary_leg_length: float, params: SwingParams) -> floa
     return min(max(primary_leg_length - params.retraction_delta, lo), hi)
 
 
+def clearance_length(hip_height: float, leg_angle_global: float, clearance: float,
+                     hip_rate: float = 0.0, angle_rate: float = 0.0) -> tuple[float, float]:
+    """The longest leg (m) whose foot, at global leg angle gamma (rad; pi: straight down; the foot at
+    hip + L (sin gamma, cos gamma)), stays ``clearance`` (m) above a ground ``hip_height`` (m) below
+    the hip: L = (H - c) / (-cos gamma), and its rate (m/s) for the hip's vertical rate and gamma's
+    rate. A leg at or above the horizontal (-cos gamma <= 0.001) is not capped: (inf, 0). The
+    secondary leg's cap of ``clearance_rule = "ground"`` (module docstring)."""
+    down = -math.cos(leg_angle_global)
+    if down <= 1e-3:
+        return math.inf, 0.0
+    h = float(hip_height) - float(clearance)
+    return h / down, hip_rate / down - h * math.sin(leg_angle_global) * angle_rate / down**2
+
+
 # --------------------------------------------------------------------------------- cubics
 class CubicTrajectory:
     """p(t) = a t^3 + b t^2 + c t + d on [0, T] with p(0) = p0, p'(0) = v0, p(T) = p1, p'(T) = v1
@@ -336,5 +354,5 @@ class SwingPD:
         return x.copy(), xd.copy(), xdd
 
 
-__all__ = ["apply_leg_limits", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
+__all__ = ["apply_leg_limits", "clearance_length", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
            "mirror_leg_angle", "secondary_leg_length", "CubicTrajectory", "SwingPD"]

@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import AtriasValueError
+from .seeds import evaluation_seeds
 
 __all__ = ["EXPERIMENTS", "Experiment", "ExperimentResult", "ExperimentError", "run_experiment",
            "peak_torque_map", "best_clearance", "steady_strides", "tolerated_on_grid", "LAYER_AMPLITUDES"]
@@ -65,10 +66,10 @@ class Experiment:
     name: str
     description: str
     base: dict = field(default_factory=dict)
-    seeds: tuple = (0,)
+    seeds: tuple = evaluation_seeds(1)
     duration: float = 30.0
     steady_after: float = 10.0
-    quick_seeds: tuple = (0,)
+    quick_seeds: tuple = evaluation_seeds(1)
     quick_duration: float = 6.0
     quick_steady_after: float = 2.0
     paper: dict = field(default_factory=dict)
@@ -79,21 +80,21 @@ class Experiment:
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("fig9-flat-300", "running on flat ground, SEA, paper-300 (Fig. 9)",
                {"controller": "run", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300"},
-               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=10.0,
+               seeds=evaluation_seeds(5), duration=30.0, steady_after=10.0,
                paper={"apex height (m)": "1.061 +- 0.005", "forward speed (m/s)": "2.091 +- 0.017",
                       "runs without a fall": "(one 30 s run shown)"}),
     Experiment("terrain-4pct-300", "the paper's tiles at 4 % (heights in [0, 0.04 x 0.96 m]), SEA, paper-300 "
                "(the terrain claim at 300 N m)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
-               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
                paper={"runs without a fall": "robust to +-4 % (all runs)",
                       "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700", "the paper's tiles at 20 % (heights in [0, 0.192 m]), SEA, "
                "upgrade-700, the fig10 gait (Fig. 10)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.2, "actuators": "sea",
                 "torque_limit": "upgrade-700", "gait": "fig10"},
-               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0, gait="fig10",
+               seeds=evaluation_seeds(8), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "2.467 +- 0.145",
                       "apex height above ground (m)": "1.146 +- 0.102",
                       "runs without a fall": "(one run shown, no fall)"}),
@@ -101,38 +102,38 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "definition), SEA, paper-300",
                {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
-               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
                paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700-symmetric", "symmetric tiles +-20 % of l0 (ours before the paper's "
                "definition), SEA, upgrade-700",
                {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.2, "actuators": "sea",
                 "torque_limit": "upgrade-700"},
-               seeds=(0, 1, 2, 3, 4), duration=30.0, steady_after=5.0, gait="fig10",
+               seeds=evaluation_seeds(5), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "-", "apex height above ground (m)": "-",
                       "runs without a fall": "-"}),
     Experiment("fig11-hopping", "the hopping stage on flat ground, SEA, paper-300 (Fig. 11)",
                {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
                 "start": "drop"},
-               seeds=(0, 1, 2), duration=15.0, steady_after=3.0, quick_duration=5.0,
+               seeds=evaluation_seeds(3), duration=15.0, steady_after=3.0, quick_duration=5.0,
                quick_steady_after=2.0,
                paper={"apex height (m)": "1.091 +- 0.009 (hardware)",
                       "forward speed (m/s)": "0.444 +- 0.088 (hardware)",
                       "runs without a fall": "-"}),
     Experiment("ideal-flat", "running on flat ground on ideal torque sources (the paper's layer 2)",
                {"controller": "run", "terrain": "flat", "actuators": "ideal"},
-               seeds=tuple(range(10)), duration=30.0, steady_after=10.0,
+               seeds=evaluation_seeds(10), duration=30.0, steady_after=10.0,
                paper={"apex height (m)": "-", "forward speed (m/s)": "-", "runs without a fall": "-"}),
     Experiment("ideal-tiles-4pct", "the paper's tiles at 4 % on ideal torque sources (layer 2 on the terrain claim)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "ideal"},
-               seeds=tuple(range(16)), duration=30.0, steady_after=10.0, quick_seeds=(0, 1),
+               seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
                paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig4-stiffness-clearance", "peak motor torque of vertical hopping over virtual "
                "stiffness and ground clearance (Fig. 4; reduced model)", kind="fig4",
                paper={"k0 maximising clearance on the 80 % line (N/m)": "8820",
                       "clearance there (m)": "0.047"}),
     Experiment("layers", "largest tolerated tile amplitude: SMM, ideal biped, ATRIAS 300 and 700 N m",
-               {"controller": "run", "terrain": "tiles"}, kind="layers", seeds=(0, 1, 2),
-               duration=20.0, quick_seeds=(0,), quick_duration=4.0,
+               {"controller": "run", "terrain": "tiles"}, kind="layers", seeds=evaluation_seeds(3),
+               duration=20.0, quick_seeds=evaluation_seeds(1), quick_duration=4.0,
                paper={"ATRIAS within 80 % of the SMM and the ideal biped": "yes"}),
 )}
 

@@ -187,11 +187,13 @@ def symmetric_tiles(travel_radius: float, leg_length: float, amplitude: float = 
     ``tile_angle_deg`` of boom yaw per tile (30 deg: 12 tiles a lap) at ``travel_radius`` (m);
     the first ``flat_start`` metres and the last metre before the lap closes are level (height 0),
     so a run can start on flat ground with its feet on either side of x = 0. The profile repeats
-    every lap (``laps`` laps of independent tiles).
+    every lap (``laps`` laps of independent tiles). The heights are drawn from
+    ``numpy.random.default_rng((seed, TERRAIN_STREAM))``, the terrain's own stream, as the paper's
+    tiles are (before 2026-12-21 they shared ``default_rng(seed)`` with the sensor noise).
     """
     travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps = _check_tiles(
         travel_radius, leg_length, amplitude, seed, tile_angle_deg, flat_start, laps)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng((seed, TERRAIN_STREAM))
     tile = travel_radius * math.radians(tile_angle_deg)
     lap = 2 * math.pi * travel_radius
     end = laps * lap - 1.0  # level run-out before the profile wraps to x = 0
