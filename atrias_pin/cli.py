@@ -102,8 +102,11 @@ def model_command(preset: str) -> None:
 @click.option("--torque-limit", "torque_limit", default=None,
               help="Torque-limit preset of the sea actuators: paper-300 (default), upgrade-700 (or "
                    "code-60A, code-140A, sim-200A); sea only.")
+@click.option("--control", "control_entries", multiple=True, metavar="TABLE.KEY=VALUE",
+              help="Set a [control.*] entry of the run / hop controller on top of the preset and the gait "
+                   "(repeatable; VALUE in TOML syntax), e.g. --control hop.desired_speed=0.444.")
 def run_command(duration, seed, terrain_spec, amplitude, controller, policy, gait, start, out_dir, overwrite, dt,
-                preset, no_html, no_plot, quiet, actuator_mode, torque_limit):
+                preset, no_html, no_plot, quiet, actuator_mode, torque_limit, control_entries):
     """Simulate ATRIAS under the paper's running controller (or its hopping or standing modes) and
     write a run.
 
@@ -118,6 +121,7 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, gai
       atrias run --terrain tiles --amplitude 0.2 --torque-limit upgrade-700 --gait fig10
       atrias run --controller hop             # hopping from the authors' drop start
       atrias run --controller run --start drop   # drop, hop, speed up, then the policy
+      atrias run --controller hop --control hop.desired_speed=0.444   # hop forward
     """
     from .interrupts import EXIT_SIGINT, EXIT_SIGTERM
     from .logs import RunDirectoryError
@@ -127,7 +131,8 @@ def run_command(duration, seed, terrain_spec, amplitude, controller, policy, gai
     inputs, _ = normalise_run_options({
         "controller": controller, "policy": policy, "terrain": terrain_spec, "amplitude": amplitude,
         "duration": duration, "actuators": actuator_mode, "torque_limit": torque_limit, "dt": dt,
-        "preset": preset, "seed": seed, "start": start, "gait": gait})
+        "preset": preset, "seed": seed, "start": start, "gait": gait,
+        "control": _control_entries(control_entries)})
     setup = build_run(inputs, normalised=True)
     if out_dir is None:
         out_dir = _new_run_directory(Path("runs"))
@@ -359,6 +364,28 @@ def stances_command(run: Path, preset: str, csv_path: Path | None) -> None:
                    f"+- {ok.d_vx.std():.3f} m/s, d vz {ok.d_vz.mean():+.3f} +- {ok.d_vz.std():.3f} m/s, "
                    f"dE {ok.energy_change.mean():+.1f} +- {ok.energy_change.std():.1f} J, stance "
                    f"{ok.duration.mean():.3f} s (SMM {ok.smm_duration.mean():.3f} s)")
+
+
+def _control_entries(entries) -> dict:
+    """``--control TABLE.KEY=VALUE`` options as the ``control`` run option {table: {key: value}}
+    (VALUE parsed as a TOML value; a bad entry is a click.BadParameter naming it)."""
+    import tomllib
+
+    out: dict = {}
+    for text in entries:
+        name, sep, value = text.partition("=")
+        table, dot, key = name.strip().partition(".")
+        if not sep or not dot or not table or not key:
+            raise click.BadParameter(f"{text!r}: must be TABLE.KEY=VALUE, e.g. hop.desired_speed=0.444",
+                                     param_hint="--control")
+        try:
+            parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise click.BadParameter(f"{text!r}: the value {value.strip()!r} is not a TOML value "
+                                     "(a number, true/false, a \"string\" or a [list])",
+                                     param_hint="--control") from None
+        out.setdefault(table, {})[key.strip()] = parsed
+    return out
 
 
 def _exit_at_once(code: int) -> None:

@@ -51,7 +51,7 @@ __all__ = [
     "check_seed", "check_duration", "check_amplitude", "terrain_kind",
     "resolve_terrain", "resolve_torque_limit", "resolve_actuators", "resolve_policy", "resolve_gait",
     "resolve_controller", "resolve_preset", "resolve_sim_params", "load_robot_cached",
-    "normalise_run_options", "RunSetup", "build_run",
+    "normalise_run_options", "check_control_overrides", "RunSetup", "build_run",
 ]
 
 
@@ -566,13 +566,13 @@ def resolve_preset(preset: str | Path = "paper", dt: float | None = None):
 
 #: The options of a run, as ``atrias run`` and sweep specs name them.
 RUN_OPTIONS = ("controller", "controller_options", "policy", "terrain", "amplitude", "duration",
-               "actuators", "torque_limit", "dt", "preset", "seed", "start", "gait")
+               "actuators", "torque_limit", "dt", "preset", "seed", "start", "gait", "control")
 #: Their defaults (those of ``atrias run``); ``amplitude`` 0.2 applies to tiles only and
 #: ``torque_limit`` ``paper-300`` to sea actuators only; ``dt`` None is the preset's plant step.
 RUN_DEFAULTS: dict[str, Any] = {
     "controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
     "amplitude": 0.2, "duration": 10.0, "actuators": "sea", "torque_limit": "paper-300", "dt": None,
-    "preset": "paper", "seed": 0, "start": None, "gait": None,
+    "preset": "paper", "seed": 0, "start": None, "gait": None, "control": {},
 }
 
 #: How a run starts: ``standing`` (both feet on the ground, at rest), ``drop`` (the authors'
@@ -705,6 +705,12 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
         elif out["policy"] is not None:
             not_applicable("policy", f"policy = {out['policy']!r} does not apply with gait = {gait_name!r}: "
                            "the gait sets the policy")
+    out["control"] = check_control_overrides(controller, out["control"], preset)
+    if out["control"] == {} or out["control"] is None:
+        out["control"] = {}
+    elif "control" in given and "params" not in (controller_options(controller) or ()):
+        not_applicable("control", f"control = {given['control']!r} does not apply to controller "
+                       f"{controller!r}: only controllers with [control.*] parameters (run, hop) take it")
     start = out["start"]
     if start is None:
         out["start"] = default_start(controller)
@@ -714,6 +720,45 @@ def normalise_run_options(options: Mapping[str, Any], *, base_dir: str | Path | 
         not_applicable("start", f"start = 'running' does not apply to controller {controller!r}: only "
                        "'run' can start in flight at the policy's apex")
     return out, dropped
+
+
+def check_control_overrides(controller: str, control: Any, preset: str = "paper") -> dict:
+    """Check the ``control`` run option: a table of [control.*] entries, {table: {key: value}}
+    (e.g. ``{"hop": {"desired_speed": 0.444}}``), set on top of the preset's (and a gait's)
+    controller parameters; returned as a plain dict of dicts. A bad table, key or value raises
+    :class:`ResolveError` naming it and what is allowed."""
+    if control is None:
+        return {}
+    if not isinstance(control, Mapping):
+        raise ResolveTypeError(f"control = {control!r}: must be a table of [control.*] tables, e.g. "
+                               "{'hop': {'desired_speed': 0.444}}")
+    out: dict[str, dict] = {}
+    for table, entries in control.items():
+        if not isinstance(table, str) or not isinstance(entries, Mapping):
+            raise ResolveTypeError(f"control.{table} = {entries!r}: must be a table of {{key: value}} "
+                                   "entries of [control." f"{table}]")
+        out[table] = dict(entries)
+    if not out:
+        return out
+    import dataclasses
+
+    from .control.params import ControlParameterError, load_control_params
+
+    base = load_control_params(preset)
+    tables = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+    for table, entries in out.items():
+        if table not in tables or not dataclasses.is_dataclass(tables[table]):
+            raise ResolveError(f"control.{table}: unknown table; allowed: "
+                               f"{sorted(k for k, v in tables.items() if dataclasses.is_dataclass(v))}")
+        known = [f.name for f in dataclasses.fields(tables[table])]
+        unknown = sorted(set(entries) - set(known))
+        if unknown:
+            raise ResolveError(f"control.{table}: unknown keys {unknown}; allowed: {sorted(known)}")
+    try:
+        base.with_(**out)
+    except ControlParameterError as exc:
+        raise ResolveError(str(exc)) from None
+    return out
 
 
 @dataclass(frozen=True)
@@ -746,12 +791,18 @@ def build_run(inputs: Mapping[str, Any], *, normalised: bool = False) -> RunSetu
     options = {**start_options(inputs["controller"], start), **(inputs["controller_options"] or {})}
     gait = resolve_gait(inputs["gait"]) if inputs.get("gait") is not None else None
     policy = inputs["policy"]
-    if gait is not None:  # the controller's E_sys, k0, l0 and policy follow the gait
-        from .control.gaits import gait_control_params
+    accepts_params = "params" in (controller_options(inputs["controller"]) or ())
+    if accepts_params and options.get("params") is None:  # the run's preset's [control.*] tables
         from .control.params import load_control_params
 
-        options["params"] = gait_control_params(options.get("params") or load_control_params(), gait)
+        options["params"] = load_control_params(inputs["preset"])
+    if gait is not None:  # the controller's E_sys, k0, l0 and policy follow the gait
+        from .control.gaits import gait_control_params
+
+        options["params"] = gait_control_params(options["params"], gait)
         policy = gait.policy
+    if inputs.get("control"):  # the run's own [control.*] entries, on top of preset and gait
+        options["params"] = options["params"].with_(**inputs["control"])
     controller = resolve_controller(inputs["controller"], robot, params, actuators,
                                     policy=policy, options=options)
     q0, v0 = start_state(robot, start, float(terrain.height(0.0)), gait)

@@ -125,7 +125,7 @@ def test_tile_experiments_report_the_smm_alone_on_their_tiles():
 
     row = _smm_on_tiles(EXPERIMENTS["terrain-4pct-300"], (0, 1), 10.0).iloc[0]
     assert row["claim"] == "the SMM alone on the same tiles: runs without a fall"
-    assert row["ours"] == "2 of 2" and row["note"].endswith("no fall") and "gait 'fig9'" in row["note"]
+    assert row["ours"].startswith("2 of 2 (95 % interval") and row["note"].endswith("no fall") and "gait 'fig9'" in row["note"]
     old = replace(EXPERIMENTS["fig10-tiles-20pct-700-symmetric"], gait="fig9")
     row = _smm_on_tiles(old, (0, 1, 2), 10.0).iloc[0]
-    assert row["ours"] == "0 of 3" and "fails at" in row["note"]
+    assert row["ours"].startswith("0 of 3") and "fails at" in row["note"]

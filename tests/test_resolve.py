@@ -99,7 +99,8 @@ def test_normalised_inputs_are_complete_and_canonical():
     assert dropped == [] and list(inputs) == list(resolve.RUN_OPTIONS)
     assert inputs == {"controller": "run", "controller_options": {}, "policy": None, "terrain": "flat",
                       "amplitude": None, "duration": 1.0, "actuators": "sea", "torque_limit": "paper-300",
-                      "dt": 0.001, "preset": "paper", "seed": 0, "start": "running", "gait": None}
+                      "dt": 0.001, "preset": "paper", "seed": 0, "start": "running", "gait": None,
+                      "control": {}}
     stand, _ = normalise_run_options({"controller": "stand"})
     assert stand["start"] == "standing" and stand["policy"] is None
     assert normalise_run_options({"controller": "hop"})[0]["start"] == "drop"
@@ -215,3 +216,43 @@ def test_gait_option_sets_the_controllers_targets_and_policy():
         normalise_run_options({"gait": "fig10", "controller": "stand"})
     with pytest.raises(NotApplicableError, match="the gait sets the policy"):
         normalise_run_options({"gait": "fig10", "policy": "paper"})
+
+
+def test_a_custom_preset_sets_the_running_controllers_parameters(tmp_path):
+    """build_run: the run's preset gives the run / hop controllers their [control.*] tables (a copy
+    of the paper preset with [control.hop] desired_speed = 0.444 and control.swing.kp = 2500), and a
+    gait sets its entries on top of them."""
+    from importlib.resources import files
+
+    from atrias_pin.resolve import build_run
+
+    text = (files("atrias_pin") / "presets" / "paper.toml").read_text()
+    assert "desired_speed = 0.0 " in text and "kp = 3000.0 " in text
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text.replace("desired_speed = 0.0 ", "desired_speed = 0.444 ")
+                    .replace("kp = 3000.0 ", "kp = 2500.0 "))
+    setup = build_run({"controller": "hop", "preset": str(mine), "duration": 1.0})
+    assert setup.controller.params.hop.desired_speed == 0.444
+    setup = build_run({"controller": "run", "preset": str(mine), "duration": 1.0, "gait": "fig10"})
+    assert setup.controller.params.swing.kp == 2500.0
+    assert setup.controller.params.stance.stiffness == 8820.0  # the gait's k0 on top
+    assert build_run({"controller": "run", "duration": 1.0}).controller.params.swing.kp == 3000.0
+
+
+def test_the_control_option_sets_controller_entries_and_names_bad_ones():
+    """The ``control`` run option: [control.*] entries on top of the preset and the gait; a bad
+    table, key or value raises naming it; a controller without [control.*] parameters refuses it."""
+    from atrias_pin.resolve import NotApplicableError, ResolveError, build_run
+
+    setup = build_run({"controller": "hop", "duration": 1.0, "control": {"hop": {"desired_speed": 0.444}}})
+    assert setup.controller.params.hop.desired_speed == 0.444
+    setup = build_run({"controller": "run", "duration": 1.0, "gait": "fig10",
+                       "control": {"stance": {"stiffness": 9000.0}}})
+    assert setup.controller.params.stance.stiffness == 9000.0  # over the gait's 8820
+    for bad, match in (({"hopp": {}}, "control.hopp: unknown table"),
+                       ({"hop": {"nope": 1}}, r"control.hop: unknown keys \['nope'\]"),
+                       ({"hop": {"desired_speed": "x"}}, "control.hop.desired_speed = 'x'")):
+        with pytest.raises(ResolveError, match=match):
+            normalise_run_options({"controller": "hop", "control": bad})
+    with pytest.raises(NotApplicableError, match="does not apply to controller 'stand'"):
+        normalise_run_options({"controller": "stand", "control": {"hop": {"desired_speed": 0.4}}})

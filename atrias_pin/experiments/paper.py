@@ -15,13 +15,15 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
 * ``fig9-flat-300``: running on flat ground, SEA at ``paper-300``; apex height and forward speed
   over the steady part (strides after ``steady_after`` s), pooled over seeds;
 * ``terrain-4pct-300``: the paper's tiles (:func:`atrias_pin.sim.random_tiles`, SIM-2015's
-  definition: heights in [0, A x 0.96 m]) at A = 0.04, ``paper-300``: the fraction of runs without a
-  fall;
+  definition: heights in [0, A x 0.96 m]) at A = 0.04, ``paper-300``: the fraction of robust runs
+  (:mod:`~atrias_pin.experiments.seeds`: completed, the last 5 s a gait);
 * ``fig10-tiles-20pct-700``: the paper's tiles at A = 0.20, ``upgrade-700``, the controller on the
   ``fig10`` gait (``--gait fig10``): speed, apex height above the ground, fall rate;
 * ``terrain-4pct-300-symmetric``, ``fig10-tiles-20pct-700-symmetric``: the same on this project's
   earlier tiles (``symmetric-tiles``: heights in [-A, +A] x l0), kept so their rows stay reproducible;
-* ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start);
+* ``fig11-hopping``: the hopping stage on flat ground (dropped from the authors' start), Raibert
+  placement to 0 m/s (``[control.hop] desired_speed``); ``fig11-hopping-forward`` the same to the
+  hardware's 0.444 m/s (the run option ``control``);
 * ``ideal-flat``, ``ideal-tiles-4pct``: the same controller on ideal torque sources (layer 2), flat
   and on tiles +-4 % of l0;
 * ``fig4-stiffness-clearance``: the reduced model of vertical hopping (:func:`peak_torque_map`);
@@ -47,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import AtriasValueError
-from .seeds import evaluation_seeds
+from .seeds import count_text, evaluation_seeds, robust
 
 __all__ = ["EXPERIMENTS", "Experiment", "ExperimentResult", "ExperimentError", "run_experiment",
            "peak_torque_map", "best_clearance", "steady_strides", "tolerated_on_grid", "LAYER_AMPLITUDES"]
@@ -82,13 +84,13 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                {"controller": "run", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300"},
                seeds=evaluation_seeds(5), duration=30.0, steady_after=10.0,
                paper={"apex height (m)": "1.061 +- 0.005", "forward speed (m/s)": "2.091 +- 0.017",
-                      "runs without a fall": "(one 30 s run shown)"}),
+                      "robust runs": "(one 30 s run shown)"}),
     Experiment("terrain-4pct-300", "the paper's tiles at 4 % (heights in [0, 0.04 x 0.96 m]), SEA, paper-300 "
                "(the terrain claim at 300 N m)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
                seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
-               paper={"runs without a fall": "robust to +-4 % (all runs)",
+               paper={"robust runs": "robust to +-4 % (all runs)",
                       "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700", "the paper's tiles at 20 % (heights in [0, 0.192 m]), SEA, "
                "upgrade-700, the fig10 gait (Fig. 10)",
@@ -97,20 +99,20 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                seeds=evaluation_seeds(8), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "2.467 +- 0.145",
                       "apex height above ground (m)": "1.146 +- 0.102",
-                      "runs without a fall": "(one run shown, no fall)"}),
+                      "robust runs": "(one run shown, no fall)"}),
     Experiment("terrain-4pct-300-symmetric", "symmetric tiles +-4 % of l0 (ours before the paper's "
                "definition), SEA, paper-300",
                {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.04, "actuators": "sea",
                 "torque_limit": "paper-300"},
                seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
-               paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
+               paper={"robust runs": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig10-tiles-20pct-700-symmetric", "symmetric tiles +-20 % of l0 (ours before the paper's "
                "definition), SEA, upgrade-700",
                {"controller": "run", "terrain": "symmetric-tiles", "amplitude": 0.2, "actuators": "sea",
                 "torque_limit": "upgrade-700"},
                seeds=evaluation_seeds(5), duration=30.0, steady_after=5.0, gait="fig10",
                paper={"forward speed (m/s)": "-", "apex height above ground (m)": "-",
-                      "runs without a fall": "-"}),
+                      "robust runs": "-"}),
     Experiment("fig11-hopping", "the hopping stage on flat ground, SEA, paper-300 (Fig. 11)",
                {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
                 "start": "drop"},
@@ -118,15 +120,25 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                quick_steady_after=2.0,
                paper={"apex height (m)": "1.091 +- 0.009 (hardware)",
                       "forward speed (m/s)": "0.444 +- 0.088 (hardware)",
-                      "runs without a fall": "-"}),
+                      "robust runs": "-"}),
+    Experiment("fig11-hopping-forward", "the hopping stage on flat ground with Raibert placement to "
+               "0.444 m/s forward (the hardware's speed; the code's target speed is not known), SEA, "
+               "paper-300 (Fig. 11)",
+               {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
+                "start": "drop", "control": {"hop": {"desired_speed": 0.444}}},
+               seeds=evaluation_seeds(3), duration=15.0, steady_after=3.0, quick_duration=5.0,
+               quick_steady_after=2.0,
+               paper={"apex height (m)": "1.091 +- 0.009 (hardware)",
+                      "forward speed (m/s)": "0.444 +- 0.088 (hardware)",
+                      "robust runs": "-"}),
     Experiment("ideal-flat", "running on flat ground on ideal torque sources (the paper's layer 2)",
                {"controller": "run", "terrain": "flat", "actuators": "ideal"},
                seeds=evaluation_seeds(10), duration=30.0, steady_after=10.0,
-               paper={"apex height (m)": "-", "forward speed (m/s)": "-", "runs without a fall": "-"}),
+               paper={"apex height (m)": "-", "forward speed (m/s)": "-", "robust runs": "-"}),
     Experiment("ideal-tiles-4pct", "the paper's tiles at 4 % on ideal torque sources (layer 2 on the terrain claim)",
                {"controller": "run", "terrain": "tiles", "amplitude": 0.04, "actuators": "ideal"},
                seeds=evaluation_seeds(16), duration=30.0, steady_after=10.0, quick_seeds=evaluation_seeds(2),
-               paper={"runs without a fall": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
+               paper={"robust runs": "-", "apex height (m)": "-", "forward speed (m/s)": "-"}),
     Experiment("fig4-stiffness-clearance", "peak motor torque of vertical hopping over virtual "
                "stiffness and ground clearance (Fig. 4; reduced model)", kind="fig4",
                paper={"k0 maximising clearance on the 80 % line (N/m)": "8820",
@@ -211,24 +223,35 @@ def _claims_from_runs(exp: Experiment, sweep_dir: Path, table: pd.DataFrame, ste
     pooled = pd.concat(strides, ignore_index=True) if strides else pd.DataFrame(
         columns=["com_z", "com_vx", "above_ground"])
     n_runs = len(table)
-    no_fall = int((table["status"] == "completed").sum())
+    robust_runs, not_robust = 0, []
+    for row in table.itertuples():  # the protocol's rule (experiments.seeds.robust)
+        path = _run_path(sweep_dir, row.hash)
+        ok, why = robust(path) if path is not None else (row.status == "completed", f"status {row.status}")
+        robust_runs += ok
+        if not ok and row.status == "completed":
+            not_robust.append(f"seed {row.seed}: {why}")
     falls = table.loc[table["status"] == "fell", "fall_time"].to_numpy(dtype=float)
     fall_note = ("falls at " + ", ".join(f"{t:.1f}" for t in np.sort(falls)) + " s") if falls.size else "no fall"
     failing = int((table["status"] == "failing").sum())
     if failing:  # reached the end time, but not running (the gait criterion): not counted
         fall_note += f"; {failing} failing at the end (gait criterion), not counted"
+    if not_robust:
+        fall_note += "; completed but not robust (the last 5 s): " + "; ".join(not_robust)
+    seeds = sorted(int(x) for x in table["seed"]) if "seed" in table else []
+    if seeds:
+        fall_note += f"; seeds {seeds[0]}-{seeds[-1]}"
     ours = {
         "apex height (m)": (_pm(pooled["com_z"]), len(pooled)),
         "apex height above ground (m)": (_pm(pooled["above_ground"]), len(pooled)),
         "forward speed (m/s)": (_pm(pooled["com_vx"]), len(pooled)),
-        "runs without a fall": (f"{no_fall} of {n_runs}", n_runs),
+        "robust runs": (count_text(robust_runs, n_runs) if n_runs else "-", n_runs),
     }
     rows = []
     for claim, (value, n) in ours.items():
         if claim not in exp.paper:
             continue
         note = (f"strides with apex after {steady_after:g} s, pooled over {n_runs} runs (mean +- sd)"
-                if claim != "runs without a fall" else fall_note)
+                if claim != "robust runs" else fall_note)
         rows.append({"claim": claim, "paper": exp.paper[claim], "ours": value, "n": n, "note": note})
     return pd.DataFrame(rows, columns=["claim", "paper", "ours", "n", "note"])
 
@@ -255,7 +278,7 @@ def _smm_on_tiles(exp: Experiment, seeds, duration: float) -> pd.DataFrame:
             f"{strides} strides met a riser below its top); "
             + ("fails at " + ", ".join(f"{t:.1f}" for t in fails) + " s" if fails else "no fall"))
     return pd.DataFrame([{"claim": "the SMM alone on the same tiles: runs without a fall",
-                          "paper": "-", "ours": f"{done} of {len(runs)}", "n": len(runs),
+                          "paper": "-", "ours": count_text(done, len(runs)), "n": len(runs),
                           "note": note}])
 
 

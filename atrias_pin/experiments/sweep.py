@@ -381,13 +381,13 @@ def _canonical(value: Any) -> str:
 
 def results_table(records: Iterable[Mapping[str, Any]]) -> pa.Table:
     """The results table (Arrow, columns :data:`RESULT_COLUMNS`) of point records, in the given
-    order; ``controller_options`` as canonical JSON text."""
+    order; ``controller_options`` and ``control`` as canonical JSON text."""
     rows = []
     for r in records:
         row = {"hash": r["hash"]}
         for k in RUN_OPTIONS:
             v = r["inputs"].get(k)
-            row[k] = _canonical(v) if k == "controller_options" else v
+            row[k] = _canonical(v) if k in ("controller_options", "control") else v
         row["status"], row["reason"] = r["status"], r.get("reason") or ""
         metrics = r.get("metrics") or {}
         for k in METRIC_COLUMNS:
