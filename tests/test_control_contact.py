@@ -1,6 +1,7 @@
 """The contact state machine of Fig. 8 (sheet table 7b) on synthetic GRF / leg-length traces."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -127,3 +128,21 @@ def test_thresholds_are_strict():
     assert m.update(0.0, 0.2 * W, 0.9, 0.0) is P.FLIGHT  # not above 0.2 W
     assert m.update(0.001, 0.2 * W + 1e-6, 0.9, 0.0) is P.TOUCHDOWN
     assert m.update(0.002, 0.2 * W, 0.9, 0.0) is P.TOUCHDOWN  # not below 0.2 W either
+
+
+def test_paper_takeoff_rule_takes_off_at_the_50_percent_drop():
+    """``takeoff_rule = "paper"``: the same spring stance goes rebound -> take-off on the first tick
+    below 0.5 W (no unloading), earlier than the chart's take-off below 0.2 W; the sinusoid puts
+    the two crossings at the times computed here from Fy = k d directly."""
+    t, fy, L, Ld = _spring_stance()
+    params = load_control_params().contact
+    paper = ContactStateMachine(replace(params, takeoff_rule="paper"), side="left")
+    phases, events, _ = _run(paper, t, fy, L, Ld)
+    assert _visited(phases) == [P.FLIGHT, P.TOUCHDOWN, P.LOCKED, P.REBOUND, P.TAKEOFF, P.FLIGHT]
+    ev = {e.kind: e.time for e in events}
+    assert ev["takeoff"] == t[np.argmax((t > 0.175) & (fy < 0.5 * W))]
+    code = ContactStateMachine(params, side="left")
+    _, events, _ = _run(code, t, fy, L, Ld)
+    assert {e.kind: e.time for e in events}["takeoff"] == t[np.argmax((t > 0.175) & (fy < 0.2 * W))]
+    with pytest.raises(Exception, match="takeoff_rule"):
+        replace(params, takeoff_rule="early")

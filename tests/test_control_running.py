@@ -605,3 +605,35 @@ def test_a_policy_family_picks_the_member_of_each_predicted_apex(tmp_path):
     assert asked[0] == pytest.approx(1.146, abs=0.02)
     assert all(abs(y - 1.146) < 0.25 for y in asked)
     assert isinstance(ctrl._stride_policy, SplinePolicy) and ctrl._stride_policy is not fam
+
+
+def test_stance_entry_ramp_takes_the_desired_torque_from_the_measured_one_to_tau_star(robot):
+    """``sea.stance_entry_ramp``: the torques the SEA loop is asked for, per tick after a leg enters
+    stance, are tau_m + w (tau* - tau_m) with w = elapsed / ramp (1 ms ticks, ramp 10 ms: 0, 0.1,
+    ..., then tau* from 10 ms on), the other leg's swing channels keep tau_m, and a leg that leaves
+    stance and enters again starts a new ramp; with 0 (the preset) tau* at once."""
+    from types import SimpleNamespace
+
+    asked = []
+    for ramp in (0.01, 0.0):
+        params = load_control_params().with_(sea={"stance_entry_ramp": ramp})
+        ctrl = RunningController(robot, params=params, mode="run", actuators="sea", compiled_tick=False)
+        ctrl._stance_entry = {"left": None, "right": None}
+        ctrl.sea.step = lambda des, *a, **k: asked.append(np.array(des)) or np.zeros(4)
+        meas = np.array([10.0, -20.0, 5.0, 7.0])
+        star = np.array([110.0, 80.0, 0.0, 0.0])
+        mask = np.array([True, True, False, False])  # left in stance
+        asked.clear()
+        times = [0.1 + 1e-3 * k for k in range(14)] + [0.2, 0.3, 0.301]
+        masks = [mask] * 14 + [np.zeros(4, dtype=bool), mask, mask]
+        for t, m in zip(times, masks):
+            e = SimpleNamespace(time=t, spring_torques=meas, velocities=np.zeros(13))
+            ctrl._sea_command(star, e, m)
+        got = np.array(asked)
+        if ramp > 0:
+            w = np.minimum(np.arange(14) * 1e-3 / ramp, 1.0)
+            assert np.allclose(got[:14, :2], meas[:2] + w[:, None] * (star[:2] - meas[:2]), atol=1e-9)
+            assert np.allclose(got[15, :2], meas[:2]) and np.allclose(got[16, :2], meas[:2] + 0.1 * (star[:2] - meas[:2]))
+        else:
+            assert np.allclose(got[:14, :2], star[:2])
+        assert np.allclose(got[:, 2:], meas[2:])

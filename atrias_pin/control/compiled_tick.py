@@ -81,6 +81,10 @@ def unsupported_reason(ctrl) -> str | None:
         return f"distribution solver {p.distribution.solver!r} (it runs 'kkt')"
     if p.stance.dynamics != "full":
         return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
+    if p.contact.takeoff_rule != "code":
+        return f"contact takeoff_rule {p.contact.takeoff_rule!r} (it runs 'code')"
+    if p.sea.stance_entry_ramp != 0.0:
+        return f"sea stance_entry_ramp {p.sea.stance_entry_ramp!r} (it runs 0)"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
     if polynomial_coefficients(ctrl.policy) is None:

@@ -21,6 +21,10 @@ takeoff        ``escape_time`` (25 ms) after entering takeoff              fligh
 At most one transition per tick (the Stateflow chart's semantics); where two leave the same state,
 the order of the table is the priority (take-off by length before unloading).
 
+The table is CTRL-0315's chart (``takeoff_rule = "code"``, the default). The paper's text says "a
+drop of GRF_y below the 50 % threshold triggers take-off": with ``takeoff_rule = "paper"`` rebound
+goes to take-off when Fy < F_th2 (no unloading state). Effects measured in docs/control.md.
+
 Stance or swing control (``in_stance``): the paper says the leg "switches from swing to stance
 control" when Fy exceeds F_th1 and "remains locked in stance control only if" F_th2 is passed. So
 stance control is on in touchdown, locked, rebound and unloading, and off (swing control) in
@@ -138,8 +142,8 @@ class ContactStateMachine(ContactPhaseQueries):
         elif ph is P.REBOUND:
             if L > self.params.max_leg_length:
                 new = P.TAKEOFF
-            elif fy < self.f_loaded:
-                new = P.UNLOADING
+            elif fy < self.f_loaded:  # the paper's text: this drop is the take-off
+                new = P.TAKEOFF if self.params.takeoff_rule == "paper" else P.UNLOADING
         elif ph is P.UNLOADING:
             if L > self.params.max_leg_length or fy < self.f_touchdown:
                 new = P.TAKEOFF

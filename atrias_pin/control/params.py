@@ -212,6 +212,10 @@ class ContactParams(_Table):
     ``min_stance_time`` (s): a stance shorter than this (touchdown to take-off) does not switch the
     leg roles nor sample the take-off energy (ours: the springs of a leg swung hard ring, and their
     torques can read as a short false stance; 0 = every take-off counts, as Fig. 8).
+    ``takeoff_rule``: ``"code"`` (CTRL-0315's chart, the default: the 50 % drop in rebound enters
+    unloading, take-off follows below 20 % or beyond ``max_leg_length``) or ``"paper"`` (the paper's
+    text, III-D1: "a drop of GRF_y below the 50 % threshold triggers take-off", so rebound goes to
+    take-off at once; the length rule is kept).
     """
 
     body_weight: float = _pos()
@@ -220,6 +224,7 @@ class ContactParams(_Table):
     max_leg_length: float = _in(0.0, 1.0, lo_open=True)
     escape_time: float = _nonneg()
     min_stance_time: float = 0.0
+    takeoff_rule: str = _choice("code", "paper", default="code")
     _table = "control.contact"
 
     def _check(self) -> None:
@@ -366,6 +371,10 @@ class SeaControlParams(_Table):
     acceleration of the stance SEAs' feed-forward, ``"desired"`` (Fig. 5: eq. (4)'s segment
     accelerations, :func:`atrias_pin.control.stance.segment_accelerations`) or ``"none"`` (CTRL-0315's
     active loop, which has no such term).
+    ``stance_entry_ramp`` (s): when a leg enters stance control its SEAs' desired torque goes from
+    the measured spring torque to tau* linearly over this time instead of in one tick (ours; 0, the
+    default, is the step of Fig. 5 as printed, whose filtered difference kicks the loop's derivative
+    term: a 40 N m step reads as about 300 N m for 8 ticks; docs/control.md).
     """
 
     kp_max: float = _nonneg()
@@ -384,6 +393,7 @@ class SeaControlParams(_Table):
     notch_when_unloaded: bool = True
     schedule_on: str = _choice("measured", "desired")
     stance_feedforward: str = _choice("desired", "none")
+    stance_entry_ramp: float = _nonneg(default=0.0)
     _table = "control.sea"
 
     def _check(self) -> None:
@@ -458,8 +468,8 @@ class SwingParams(_Table):
     prepare_follow: str = _choice("stance_leg", "none")
     prepare_clearance: float = _nonneg()
     prepare_max_length: float = _in(0.0, 1.0, lo_open=True)
-    clearance_rule: str = _choice("none", "ground")
-    foot_clearance: float = _nonneg()
+    clearance_rule: str = _choice("none", "ground", default="none")
+    foot_clearance: float = _nonneg(default=0.0)
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

@@ -262,6 +262,7 @@ class RunningController:
         self.prepare_plan: CubicTrajectory | None = None
         self.primary_filter.reset(e.legs[self.primary].leg_angle)
         self.sea.reset(e.spring_torques, e.spring_torques)
+        self._stance_entry = {s: None for s in SIDES}  # stance_entry_ramp: when each leg entered stance
         self.swing_pd.reset()
         self.events = []
         if self.standing is not None:
@@ -501,6 +502,19 @@ class RunningController:
         if self.actuators == "ideal":
             return np.clip(desired, -self.torque_limit, self.torque_limit)
         des = np.where(mask, desired, e.spring_torques)
+        ramp = self.params.sea.stance_entry_ramp
+        if ramp > 0.0:  # a leg entering stance control: from the measured torque to tau* over the ramp
+            t = float(e.time)
+            for side, (i, j) in _SEA.items():
+                if not mask[i]:
+                    self._stance_entry[side] = None
+                    continue
+                if self._stance_entry.get(side) is None:
+                    self._stance_entry[side] = t
+                w = min((t - self._stance_entry[side]) / ramp, 1.0)
+                if w < 1.0:
+                    for n in (i, j):
+                        des[n] = e.spring_torques[n] + w * (des[n] - e.spring_torques[n])
         return self.sea.step(des, e.spring_torques, e.velocities[self.estimator.motor_ch],
                              load_acceleration=load_acceleration)
 
