@@ -637,3 +637,22 @@ def test_stance_entry_ramp_takes_the_desired_torque_from_the_measured_one_to_tau
         else:
             assert np.allclose(got[:14, :2], star[:2])
         assert np.allclose(got[:, 2:], meas[2:])
+
+
+def test_height_sample_average_takes_the_100_ms_mean_of_the_com_height(robot):
+    """``energy.height_sample = "average"``: the take-off energy's y is the moving average of the COM
+    height over ``filters.com_average_s`` (100 ticks), fed every tick: a COM rising at 1 m/s reads
+    50 ms (half the window, less half a tick) below its take-off height, against the take-off tick's
+    own height with ``"takeoff"``."""
+    from types import SimpleNamespace
+
+    params = load_control_params().with_(energy={"height_sample": "average"})
+    ctrl = RunningController(robot, params=params, mode="run", actuators="sea", compiled_tick=False)
+    assert ctrl.compiled_tick_support() is not None  # the compiled tick reports it unsupported
+    from atrias_pin.control.filters import MovingAverage
+
+    ctrl._height_average = MovingAverage(100)
+    ctrl._height_average.reset(1.0)
+    for k in range(200):  # y = 1 + 0.001 k (1 m/s at 1 kHz)
+        ctrl._height_now = float(ctrl._height_average(1.0 + 0.001 * k))
+    assert abs(ctrl._height_now - (1.0 + 0.001 * (199 - 49.5))) < 1e-12

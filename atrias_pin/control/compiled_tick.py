@@ -81,6 +81,8 @@ def unsupported_reason(ctrl) -> str | None:
         return f"distribution solver {p.distribution.solver!r} (it runs 'kkt')"
     if p.stance.dynamics != "full":
         return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
+    if p.energy.height_sample != "takeoff":
+        return f"energy height_sample {p.energy.height_sample!r} (it runs 'takeoff')"
     if p.contact.takeoff_rule != "code":
         return f"contact takeoff_rule {p.contact.takeoff_rule!r} (it runs 'code')"
     if p.sea.stance_entry_ramp != 0.0:

@@ -262,7 +262,13 @@ class EnergyParams(_Table):
     height measure); ``"takeoff_foot"``: the contact point of the foot that takes off, measured by
     the leg kinematics at the take-off event (the terrain stays unobserved: only the ground the
     robot stood on is used), so that E_sys holds the apex relative to the ground of the last
-    stance, as the paper reports its rough-terrain apex (IV-A)."""
+    stance, as the paper reports its rough-terrain apex (IV-A).
+
+    ``height_sample``: the take-off height y in E. ``"takeoff"`` (the default): the COM height at
+    the take-off tick; ``"average"``: its moving average over ``filters.com_average_s`` (100 ms), as
+    the paper says of all three of x_dot, y_dot and y ("estimated ... at the take off event ... using
+    100ms moving average filters"); the velocities are averaged either way. The average lags the
+    rising COM, so E reads lower and the controller injects more (docs/results.md, Fig. 9's speed)."""
 
     target_energy: float = _pos()
     mass: float = _pos()
@@ -271,6 +277,7 @@ class EnergyParams(_Table):
     integral_gain: float = _in(0.0, 1.0)
     integral_limit: float = _nonneg()
     height_reference: str = _choice("world", "takeoff_foot")
+    height_sample: str = _choice("takeoff", "average", default="takeoff")
     _table = "control.energy"
 
 

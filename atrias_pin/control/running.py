@@ -50,7 +50,7 @@ from ..smm.policies import PAPER_POLICY, policy_for_apex
 from . import compiled_tick as _ct
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
-from .filters import LowPass
+from .filters import LowPass, MovingAverage
 from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
 from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, policy_angle,
@@ -263,6 +263,12 @@ class RunningController:
         self.primary_filter.reset(e.legs[self.primary].leg_angle)
         self.sea.reset(e.spring_torques, e.spring_torques)
         self._stance_entry = {s: None for s in SIDES}  # stance_entry_ramp: when each leg entered stance
+        self._height_average = None  # energy.height_sample "average": the COM height's moving average
+        if self.params.energy.height_sample == "average":
+            f = self.params.filters
+            self._height_average = MovingAverage(max(1, int(round(f.com_average_s / self.params.timing.control_dt))))
+            self._height_average.reset(float(e.com[1]))
+            self._height_now = float(e.com[1])
         self.swing_pd.reset()
         self.events = []
         if self.standing is not None:
@@ -286,6 +292,8 @@ class RunningController:
             c = self.standing.step(measurement)
             tau = self._sea_command(c.torques[:4].copy(), e, np.ones(4, dtype=bool))
             return Command(np.concatenate([tau, c.torques[4:]]))
+        if self._height_average is not None:
+            self._height_now = float(self._height_average(float(e.com[1])))
         prim, sec = self._update_contacts_and_roles(e, t)
         if self.mode == "run" and self.stage != "run":
             self.target_energy = self._stage_energy(t)
@@ -386,7 +394,8 @@ class RunningController:
                 vx, vy = e.com_velocity_average
                 self._takeoff_ground = float(e.legs[prim].foot_contact[1])
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
-                self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
+                y = self._height_now if self._height_average is not None else float(e.com[1])
+                self.energy.sample(t, float(vx), float(vy), float(y - ground))
                 self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
                 # a policy family: the member of the predicted apex above the take-off foot's ground
