@@ -331,7 +331,7 @@ def test_ground_clearance_rule_keeps_the_secondary_foot_off_the_ground(robot, tm
     ``clearance_rule = "none"`` the secondary's foot, swinging under the hip during the primary's
     deep stance, comes within 1 cm of the ground (it scuffs); with ``"ground"`` and a 0.15 m
     clearance it stays above 0.10 m while the primary is on the ground (the rule's 0.15 m less the
-    swing PD's tracking lag; measured values in the assertion messages)."""
+    swing PD's tracking lag; measured -0.003 m and 0.113 m)."""
     import pandas as pd
 
     from atrias_pin.control import RunningController
@@ -361,5 +361,5 @@ def test_ground_clearance_rule_keeps_the_secondary_foot_off_the_ground(robot, tm
             if row[f"contact.{prim}"] != "none" and row["time"] > 0.2:
                 heights.append(foot_bottom_heights(robot, q)[sec])
         low[rule] = min(heights)
-    assert low["none"] < 0.01, low  # measured values: see the message on failure
-    assert low["ground"] > 0.10, low
+    assert low["none"] < 0.01, low  # measured -0.003 m (in the ground: it scuffs)
+    assert low["ground"] > 0.10, low  # measured 0.113 m
