@@ -83,6 +83,8 @@ def unsupported_reason(ctrl) -> str | None:
         return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
+    if p.energy.takeoff_sample != "event":
+        return f"energy takeoff_sample {p.energy.takeoff_sample!r} (it runs 'event')"
     if polynomial_coefficients(ctrl.policy) is None:
         return f"policy {type(ctrl.policy).__name__} (it runs PolynomialPolicy)"
     return None

@@ -509,5 +509,22 @@ class TakeoffEnergy:
         return self.energy
 
 
+def velocity_lag(samples: int, dt: float, cutoff_hz: float, zeta: float) -> float:
+    """The delay (s) of the estimator's averaged COM velocity behind the true one for a velocity
+    changing at a constant rate (a ballistic flight): the ``samples``-sample moving average lags by
+    (samples - 1) dt / 2, the backward difference by dt / 2 and the two-pole low-pass by its ramp
+    delay 2 zeta / omega_c."""
+    return (int(samples) - 1) * dt / 2.0 + dt / 2.0 + 2.0 * zeta / (2.0 * math.pi * cutoff_hz)
+
+
+def flight_velocity(average, lag: float, gravity: float) -> tuple[float, float]:
+    """The COM velocity now (m/s) in a ballistic flight from its delayed estimate ``average``
+    (vx, vy; e.g. the 100 ms moving average, all of its window in the flight) and that estimate's
+    delay ``lag`` (s, :func:`velocity_lag`): vx is constant, vy falls at ``gravity`` (m/s^2), so
+    (vx, vy - g lag)."""
+    vx, vy = (float(v) for v in average)
+    return vx, vy - float(gravity) * float(lag)
+
+
 __all__ = ["LegEstimate", "Estimate", "StateEstimator", "TakeoffEnergy", "leg_line_grf", "statics_grf",
-           "default_spring_stiffness"]
+           "default_spring_stiffness", "velocity_lag", "flight_velocity"]

@@ -257,7 +257,16 @@ class EnergyParams(_Table):
     height measure); ``"takeoff_foot"``: the contact point of the foot that takes off, measured by
     the leg kinematics at the take-off event (the terrain stays unobserved: only the ground the
     robot stood on is used), so that E_sys holds the apex relative to the ground of the last
-    stance, as the paper reports its rough-terrain apex (IV-A)."""
+    stance, as the paper reports its rough-terrain apex (IV-A).
+
+    ``takeoff_sample``: when the take-off state (energy, apex time, predicted apex height) is
+    taken. ``"event"`` (the paper): at the take-off event, with the 100 ms moving average of the
+    COM velocity as it is, which lags the push-off (its vertical velocity by ~0.3-0.5 m/s at the
+    fig10 gait: E then reads 16-80 J low, the apex time 30-90 ms early). ``"flight"`` (ours):
+    again ``flight_sample_delay`` s after the take-off event, when the average holds flight only,
+    with its lag removed by the ballistic flight (vy = avg(vy) - g (N - 1) dt / 2, vx = avg(vx)):
+    the energy, the apex time, the family member and the swing plan to the apex are re-taken then,
+    and eq. (2)'s integral waits for that sample (docs/control.md)."""
 
     target_energy: float = _pos()
     mass: float = _pos()
@@ -266,6 +275,8 @@ class EnergyParams(_Table):
     integral_gain: float = _in(0.0, 1.0)
     integral_limit: float = _nonneg()
     height_reference: str = _choice("world", "takeoff_foot")
+    takeoff_sample: str = _choice("event", "flight")
+    flight_sample_delay: float = _in(0.0, 1.0)
     _table = "control.energy"
 
 

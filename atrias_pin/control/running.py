@@ -49,7 +49,7 @@ from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY, policy_for_apex
 from . import compiled_tick as _ct
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
-from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
+from .estimation import LoadObserver, StateEstimator, TakeoffEnergy, flight_velocity, velocity_lag
 from .filters import LowPass
 from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
@@ -254,6 +254,8 @@ class RunningController:
         self.target_energy = self._stage_energy(t) if self.mode == "run" else self.hop_energy
         self.apex_time = float("nan")
         self.energy_offset = 0.0
+        self._flight_sample_at = None  # energy.takeoff_sample "flight": when to re-take the take-off state
+        self._energy_ground = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
         self._rebounds = 0
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
@@ -286,6 +288,12 @@ class RunningController:
             tau = self._sea_command(c.torques[:4].copy(), e, np.ones(4, dtype=bool))
             return Command(np.concatenate([tau, c.torques[4:]]))
         prim, sec = self._update_contacts_and_roles(e, t)
+        if self._flight_sample_at is not None:
+            if self.contacts[prim].in_stance:  # landed before the flight sample: keep the event's
+                self._flight_sample_at = None
+                self._integrate_energy_offset()
+            elif t >= self._flight_sample_at - 1e-9:
+                self._sample_in_flight(e, t, prim)
         if self.mode == "run" and self.stage != "run":
             self.target_energy = self._stage_energy(t)
         # --- energy error: take-off energy (or, before the first take-off, the current one)
@@ -368,6 +376,9 @@ class RunningController:
         cp = self.contacts[prim]
         for ev in cp.events:
             if ev.kind == "touchdown":
+                if self._flight_sample_at is not None:  # landed before the flight sample
+                    self._flight_sample_at = None
+                    self._integrate_energy_offset()
                 self._touchdown_time = t
                 self._stance_ticks = self._stiffness_saturated = 0
                 self._rebounds = 0
@@ -385,8 +396,12 @@ class RunningController:
                 vx, vy = e.com_velocity_average
                 self._takeoff_ground = float(e.legs[prim].foot_contact[1])
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
+                self._energy_ground = float(ground)
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
-                self._integrate_energy_offset()
+                if self.params.energy.takeoff_sample == "flight":  # re-taken in the flight, then integrated
+                    self._flight_sample_at = t + self.params.energy.flight_sample_delay
+                else:
+                    self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
                 # a policy family: the member of the predicted apex above the take-off foot's ground
                 apex = float(e.com[1] - e.legs[prim].foot_contact[1]) + max(float(vy), 0.0) ** 2 / (
@@ -532,6 +547,31 @@ class RunningController:
         if self._stride_policy is not self.policy:  # a family's member (a spline): its own derivatives
             return policy_angle(self._stride_policy, t_policy)
         return policy_angle(self.policy, t_policy, self._policy_coefficients)
+
+    def _sample_in_flight(self, e, t: float, prim: str) -> None:
+        """``energy.takeoff_sample = "flight"``: ``flight_sample_delay`` after the take-off event the
+        100 ms average holds flight only; with its lag removed by the ballistic flight
+        (:func:`~atrias_pin.control.estimation.flight_velocity`) the take-off energy, the apex time,
+        the family's member and the primary's plan to the apex are re-taken, and eq. (2)'s integral
+        is updated with this energy."""
+        self._flight_sample_at = None
+        f = self.params.filters
+        lag = velocity_lag(self.estimator.com_average.samples, self.dt, f.velocity_cutoff_hz, f.velocity_zeta)
+        vx, vy = flight_velocity(e.com_velocity_average, lag, self.energy.gravity)
+        y = float(e.com[1])
+        self.energy.sample(t, vx, vy, y - self._energy_ground)
+        self._integrate_energy_offset()
+        self.apex_time = self.energy.apex_time
+        if self.stage != "run":
+            return
+        apex = y - self._takeoff_ground + max(vy, 0.0) ** 2 / (2.0 * self.energy.gravity)
+        self._stride_policy = policy_for_apex(self.policy, apex, vx)
+        plan = self.plans.get(prim)
+        if plan is not None and t < self.apex_time:  # re-plan from where the plan is now
+            p0, v0, _ = plan(t)
+            _, L, Ld, phi, phid = self._apex_target(prim, e)
+            ta = max(self.apex_time - t, self.params.swing.min_time_to_apex)
+            self.plans[prim] = CubicTrajectory(t, ta, p0, v0, [L, phi], [Ld, phid])
 
     def _integrate_energy_offset(self) -> None:
         """E_ff += gain x (E_sys - E) with the last take-off energy E, weighted by the share of the
