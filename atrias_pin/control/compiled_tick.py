@@ -83,6 +83,10 @@ def unsupported_reason(ctrl) -> str | None:
         return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
+    if p.energy.initial_offset != 0.0:
+        return f"energy initial_offset {p.energy.initial_offset!r} J (it runs 0)"
+    if p.energy.landing_reference:
+        return "energy landing_reference true (it runs false)"
     if p.energy.takeoff_sample != "event":
         return f"energy takeoff_sample {p.energy.takeoff_sample!r} (it runs 'event')"
     if polynomial_coefficients(ctrl.policy) is None:

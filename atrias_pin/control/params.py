@@ -266,7 +266,18 @@ class EnergyParams(_Table):
     again ``flight_sample_delay`` s after the take-off event, when the average holds flight only,
     with its lag removed by the ballistic flight (vy = avg(vy) - g (N - 1) dt / 2, vx = avg(vx)):
     the energy, the apex time, the family member and the swing plan to the apex are re-taken then,
-    and eq. (2)'s integral waits for that sample (docs/control.md)."""
+    and eq. (2)'s integral waits for that sample (docs/control.md).
+
+    ``landing_reference`` (ours; False = the paper): from the primary's touchdown to its take-off,
+    eq. (2)'s error uses the take-off energy re-referenced to the landing foot's ground,
+    E + m g (h_takeoff - h_landing), with both grounds measured by the leg kinematics (the foot's
+    contact point at the take-off event and at the touchdown event): the "ground" SMM's stance, which
+    restores E_sys over the ground it lands on (docs/smm.md section 2), so that a step up asks for
+    m g h more in the same stance instead of one stride later.
+
+    ``initial_offset`` (J; ours, 0 = the paper): E_ff at the start (reset), a feed-forward of the
+    stance's passive loss that the integral would otherwise learn over the first strides (the flying
+    start at exactly E_sys loses 53-59 J in its first stance at the fig10 gait)."""
 
     target_energy: float = _pos()
     mass: float = _pos()
@@ -276,6 +287,8 @@ class EnergyParams(_Table):
     integral_limit: float = _nonneg()
     height_reference: str = _choice("world", "takeoff_foot")
     takeoff_sample: str = _choice("event", "flight")
+    landing_reference: bool = False
+    initial_offset: float = _in()
     flight_sample_delay: float = _in(0.0, 1.0)
     _table = "control.energy"
 

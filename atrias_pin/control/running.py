@@ -253,8 +253,10 @@ class RunningController:
         self._last_takeoff_speed = 0.0
         self.target_energy = self._stage_energy(t) if self.mode == "run" else self.hop_energy
         self.apex_time = float("nan")
-        self.energy_offset = 0.0
+        self.energy_offset = self.params.energy.initial_offset
         self._flight_sample_at = None  # energy.takeoff_sample "flight": when to re-take the take-off state
+        self._pending_free = 1.0
+        self._landing_ground = None  # energy.landing_reference: the stance foot's ground (None: off)
         self._energy_ground = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
         self._rebounds = 0
@@ -289,9 +291,10 @@ class RunningController:
             return Command(np.concatenate([tau, c.torques[4:]]))
         prim, sec = self._update_contacts_and_roles(e, t)
         if self._flight_sample_at is not None:
-            if self.contacts[prim].in_stance:  # landed before the flight sample: keep the event's
-                self._flight_sample_at = None
-                self._integrate_energy_offset()
+            c = self.contacts[prim]
+            if c.in_stance and c.phase is not ContactPhase.TOUCHDOWN:  # loaded before the flight sample:
+                self._flight_sample_at = None                          # keep the event's
+                self._integrate_energy_offset(self._pending_free)
             elif t >= self._flight_sample_at - 1e-9:
                 self._sample_in_flight(e, t, prim)
         if self.mode == "run" and self.stage != "run":
@@ -301,6 +304,8 @@ class RunningController:
         if not math.isfinite(E):
             E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
                                       float(e.com[1]))
+        if self._landing_ground is not None:  # energy.landing_reference: E over the landing ground
+            E = E + self.energy.mass * self.energy.gravity * (self._energy_ground - self._landing_ground)
         dE = self.target_energy - E + self.energy_offset
         tau = [0.0, 0.0, 0.0, 0.0]
         stance_mask = [False, False, False, False]
@@ -376,10 +381,9 @@ class RunningController:
         cp = self.contacts[prim]
         for ev in cp.events:
             if ev.kind == "touchdown":
-                if self._flight_sample_at is not None:  # landed before the flight sample
-                    self._flight_sample_at = None
-                    self._integrate_energy_offset()
                 self._touchdown_time = t
+                if self.params.energy.landing_reference and self.stage == "run":
+                    self._landing_ground = float(e.legs[prim].foot_contact[1])
                 self._stance_ticks = self._stiffness_saturated = 0
                 self._rebounds = 0
                 self.rest_length = self.params.stance.rest_length
@@ -397,9 +401,11 @@ class RunningController:
                 self._takeoff_ground = float(e.legs[prim].foot_contact[1])
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
                 self._energy_ground = float(ground)
+                self._landing_ground = None
                 self.energy.sample(t, float(vx), float(vy), float(e.com[1] - ground))
                 if self.params.energy.takeoff_sample == "flight":  # re-taken in the flight, then integrated
                     self._flight_sample_at = t + self.params.energy.flight_sample_delay
+                    self._pending_free = self._free_share()
                 else:
                     self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
@@ -560,7 +566,7 @@ class RunningController:
         vx, vy = flight_velocity(e.com_velocity_average, lag, self.energy.gravity)
         y = float(e.com[1])
         self.energy.sample(t, vx, vy, y - self._energy_ground)
-        self._integrate_energy_offset()
+        self._integrate_energy_offset(self._pending_free)
         self.apex_time = self.energy.apex_time
         if self.stage != "run":
             return
@@ -573,11 +579,16 @@ class RunningController:
             ta = max(self.apex_time - t, self.params.swing.min_time_to_apex)
             self.plans[prim] = CubicTrajectory(t, ta, p0, v0, [L, phi], [Ld, phid])
 
-    def _integrate_energy_offset(self) -> None:
+    def _free_share(self) -> float:
+        """The share of this stance's ticks in which eq. (2)'s stiffness was not at its bounds."""
+        return 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+
+    def _integrate_energy_offset(self, free: float | None = None) -> None:
         """E_ff += gain x (E_sys - E) with the last take-off energy E, weighted by the share of the
-        stance in which eq. (2)'s stiffness was not at its bounds (anti-windup), within +-limit."""
+        stance in which eq. (2)'s stiffness was not at its bounds (anti-windup; ``free``: that share
+        kept from the take-off, default this stance's), within +-limit."""
         ep = self.params.energy
-        free = 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+        free = self._free_share() if free is None else free
         self.energy_offset = min(max(self.energy_offset + ep.integral_gain * free
                                      * (self.target_energy - self.energy.energy),
                                      -ep.integral_limit), ep.integral_limit)

@@ -96,6 +96,10 @@ class Gait:
     policy: Any = field(repr=False)
     description: str = ""
     path: str = ""
+    #: the running controller's parameters this gait sets (the file's optional ``[control]`` table:
+    #: ``{table: {key: value}}`` of ``[control.*]``, applied by
+    #: :func:`atrias_pin.control.gaits.gait_control_params` after the gait's SMM numbers)
+    control: dict = field(default_factory=dict, repr=False)
 
     @property
     def system_energy(self) -> float:
@@ -215,7 +219,11 @@ def _load(path: str, mtime_ns: int) -> Gait:
     except SMMError as exc:
         raise GaitError(f"{path}: the gait's policy cannot be synthesized: {exc}") from None
     name = str(data.get("name", Path(path).stem))
-    return Gait(name, params, y, v, reference, policy, str(data.get("description", "")), path)
+    control = data.get("control", {})
+    if not isinstance(control, dict) or not all(isinstance(t, dict) for t in control.values()):
+        raise GaitError(f"{path} [control]: must hold tables of controller parameters ([control.<table>])")
+    return Gait(name, params, y, v, reference, policy, str(data.get("description", "")), path,
+                {k: dict(t) for k, t in control.items()})
 
 
 def gait(name_or_path: str | os.PathLike = "fig9") -> Gait:
