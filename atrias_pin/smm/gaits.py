@@ -25,6 +25,8 @@ is a TOML file of the same schema::
     n_ground = 81                # ground heights per member (deadbeat_family, default 41)
     clearance = 0.202            # m (deadbeat_family, optional)
     cache = "fig10_family.npz"   # optional: the synthesis stored beside the file
+    [control.stance]             # optional: the running controller's [control.*] parameters this gait
+    energy_gain = 22.9           # sets (Gait.control; applied by control.gaits.gait_control_params)
 
 ``kind = "polynomial"`` takes ``coefficients`` (highest power first, rad and s), ``switch_time`` [s]
 and ``final_angle_deg``.  ``gait(name_or_path)`` returns a :class:`Gait`; its ``policy`` is what
