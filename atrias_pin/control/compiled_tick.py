@@ -89,6 +89,12 @@ def unsupported_reason(ctrl) -> str | None:
         return f"sea stance_entry_ramp {p.sea.stance_entry_ramp!r} (it runs 0)"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
+    if p.energy.initial_offset != 0.0:
+        return f"energy initial_offset {p.energy.initial_offset!r} J (it runs 0)"
+    if p.energy.landing_reference:
+        return "energy landing_reference true (it runs false)"
+    if p.energy.takeoff_sample != "event":
+        return f"energy takeoff_sample {p.energy.takeoff_sample!r} (it runs 'event')"
     if polynomial_coefficients(ctrl.policy) is None:
         return f"policy {type(ctrl.policy).__name__} (it runs PolynomialPolicy)"
     return None

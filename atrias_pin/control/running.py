@@ -49,7 +49,7 @@ from ..model.wholebody import effective_point_mass
 from ..smm.policies import PAPER_POLICY, policy_for_apex
 from . import compiled_tick as _ct
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
-from .estimation import LoadObserver, StateEstimator, TakeoffEnergy
+from .estimation import LoadObserver, StateEstimator, TakeoffEnergy, flight_velocity, velocity_lag
 from .filters import LowPass, MovingAverage
 from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
@@ -253,7 +253,11 @@ class RunningController:
         self._last_takeoff_speed = 0.0
         self.target_energy = self._stage_energy(t) if self.mode == "run" else self.hop_energy
         self.apex_time = float("nan")
-        self.energy_offset = 0.0
+        self.energy_offset = self.params.energy.initial_offset
+        self._flight_sample_at = None  # energy.takeoff_sample "flight": when to re-take the take-off state
+        self._pending_free = 1.0
+        self._landing_ground = None  # energy.landing_reference: the stance foot's ground (None: off)
+        self._energy_ground = 0.0
         self._stance_ticks = self._stiffness_saturated = 0
         self._rebounds = 0
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
@@ -295,6 +299,13 @@ class RunningController:
         if self._height_average is not None:
             self._height_now = float(self._height_average(float(e.com[1])))
         prim, sec = self._update_contacts_and_roles(e, t)
+        if self._flight_sample_at is not None:
+            c = self.contacts[prim]
+            if c.in_stance and c.phase is not ContactPhase.TOUCHDOWN:  # loaded before the flight sample:
+                self._flight_sample_at = None                          # keep the event's
+                self._integrate_energy_offset(self._pending_free)
+            elif t >= self._flight_sample_at - 1e-9:
+                self._sample_in_flight(e, t, prim)
         if self.mode == "run" and self.stage != "run":
             self.target_energy = self._stage_energy(t)
         # --- energy error: take-off energy (or, before the first take-off, the current one)
@@ -302,6 +313,8 @@ class RunningController:
         if not math.isfinite(E):
             E = self.energy.energy_of(float(e.com_velocity_average[0]), float(e.com_velocity_average[1]),
                                       float(e.com[1]))
+        if self._landing_ground is not None:  # energy.landing_reference: E over the landing ground
+            E = E + self.energy.mass * self.energy.gravity * (self._energy_ground - self._landing_ground)
         dE = self.target_energy - E + self.energy_offset
         tau = [0.0, 0.0, 0.0, 0.0]
         stance_mask = [False, False, False, False]
@@ -378,6 +391,8 @@ class RunningController:
         for ev in cp.events:
             if ev.kind == "touchdown":
                 self._touchdown_time = t
+                if self.params.energy.landing_reference and self.stage == "run":
+                    self._landing_ground = float(e.legs[prim].foot_contact[1])
                 self._stance_ticks = self._stiffness_saturated = 0
                 self._rebounds = 0
                 self.rest_length = self.params.stance.rest_length
@@ -394,9 +409,15 @@ class RunningController:
                 vx, vy = e.com_velocity_average
                 self._takeoff_ground = float(e.legs[prim].foot_contact[1])
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
+                self._energy_ground = float(ground)
+                self._landing_ground = None
                 y = self._height_now if self._height_average is not None else float(e.com[1])
                 self.energy.sample(t, float(vx), float(vy), float(y - ground))
-                self._integrate_energy_offset()
+                if self.params.energy.takeoff_sample == "flight":  # re-taken in the flight, then integrated
+                    self._flight_sample_at = t + self.params.energy.flight_sample_delay
+                    self._pending_free = self._free_share()
+                else:
+                    self._integrate_energy_offset()
                 self.apex_time = self.energy.apex_time
                 # a policy family: the member of the predicted apex above the take-off foot's ground
                 apex = float(e.com[1] - e.legs[prim].foot_contact[1]) + max(float(vy), 0.0) ** 2 / (
@@ -556,11 +577,41 @@ class RunningController:
             return policy_angle(self._stride_policy, t_policy)
         return policy_angle(self.policy, t_policy, self._policy_coefficients)
 
-    def _integrate_energy_offset(self) -> None:
+    def _sample_in_flight(self, e, t: float, prim: str) -> None:
+        """``energy.takeoff_sample = "flight"``: ``flight_sample_delay`` after the take-off event the
+        100 ms average holds flight only; with its lag removed by the ballistic flight
+        (:func:`~atrias_pin.control.estimation.flight_velocity`) the take-off energy, the apex time,
+        the family's member and the primary's plan to the apex are re-taken, and eq. (2)'s integral
+        is updated with this energy."""
+        self._flight_sample_at = None
+        f = self.params.filters
+        lag = velocity_lag(self.estimator.com_average.samples, self.dt, f.velocity_cutoff_hz, f.velocity_zeta)
+        vx, vy = flight_velocity(e.com_velocity_average, lag, self.energy.gravity)
+        y = float(e.com[1])
+        self.energy.sample(t, vx, vy, y - self._energy_ground)
+        self._integrate_energy_offset(self._pending_free)
+        self.apex_time = self.energy.apex_time
+        if self.stage != "run":
+            return
+        apex = y - self._takeoff_ground + max(vy, 0.0) ** 2 / (2.0 * self.energy.gravity)
+        self._stride_policy = policy_for_apex(self.policy, apex, vx)
+        plan = self.plans.get(prim)
+        if plan is not None and t < self.apex_time:  # re-plan from where the plan is now
+            p0, v0, _ = plan(t)
+            _, L, Ld, phi, phid = self._apex_target(prim, e)
+            ta = max(self.apex_time - t, self.params.swing.min_time_to_apex)
+            self.plans[prim] = CubicTrajectory(t, ta, p0, v0, [L, phi], [Ld, phid])
+
+    def _free_share(self) -> float:
+        """The share of this stance's ticks in which eq. (2)'s stiffness was not at its bounds."""
+        return 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+
+    def _integrate_energy_offset(self, free: float | None = None) -> None:
         """E_ff += gain x (E_sys - E) with the last take-off energy E, weighted by the share of the
-        stance in which eq. (2)'s stiffness was not at its bounds (anti-windup), within +-limit."""
+        stance in which eq. (2)'s stiffness was not at its bounds (anti-windup; ``free``: that share
+        kept from the take-off, default this stance's), within +-limit."""
         ep = self.params.energy
-        free = 1.0 - self._stiffness_saturated / max(self._stance_ticks, 1)
+        free = self._free_share() if free is None else free
         self.energy_offset = min(max(self.energy_offset + ep.integral_gain * free
                                      * (self.target_energy - self.energy.energy),
                                      -ep.integral_limit), ep.integral_limit)
