@@ -71,3 +71,23 @@ def test_robust_needs_the_last_seconds_to_hold_a_gait(tmp_path):
     w.close("completed")
     ok, why = robust(tmp_path / "r")
     assert not ok and "flight phases" in why
+
+
+def test_robust_judges_a_slow_gait_over_the_whole_window(tmp_path):
+    """A run closed ``failing`` (the writer's 1.5 s check: one apex in it, the strides take 0.8 s)
+    whose last 5 s hold six apexes 1.1 m up at 2 m/s counts as robust; the same run with the trunk
+    at 0.5 rad over its last second does not, and a run that fell never does."""
+    from atrias_pin.experiments.seeds import robust
+    from atrias_pin.logs import RunWriter
+
+    t = np.arange(0.0, 8.0, 0.001)
+    z = 1.0 + 0.1 * np.abs(np.sin(np.pi * (t + 0.4) / 0.8))  # maxima every 0.8 s
+    for name, pitch, status in (("ok", 0 * t, "failing"), ("pitched", np.where(t > 7.0, 0.5, 0.0), "failing"),
+                                ("fell", 0 * t, "fell")):
+        w = RunWriter(tmp_path / name, metadata={"gait_criterion": None, "controller_mode": "run"})
+        w.append_many({"time": t, "com_z": z, "com_vx": 2.0 + 0 * t, "torso_pitch": pitch})
+        w.close(status, "test")
+    assert robust(tmp_path / "ok") == (True, "")
+    ok, why = robust(tmp_path / "pitched")
+    assert not ok and "trunk pitch" in why
+    assert robust(tmp_path / "fell") == (False, "status fell")

@@ -9,7 +9,7 @@ interval of a count.
   ranges are disjoint (tested). Every experiment of :data:`atrias_pin.experiments.paper.EXPERIMENTS`
   runs on evaluation seeds (:func:`evaluation_seeds`), its quick version on the first of them.
 * **Robust.** A run counts as robust (:func:`robust`) only if it reached its end time without a fall
-  (status ``completed``) *and* its last :data:`ROBUST_WINDOW` s still hold a gait: the gait
+  (status ``completed`` or ``failing``) *and* its last :data:`ROBUST_WINDOW` s still hold a gait: the gait
   criterion of :mod:`atrias_pin.logs.gait` over that window (:func:`robust_criterion`: apexes at
   least 0.85 m above the ground they land on, trunk pitch within 20 deg, a flight phase every 1.25 s
   at least and, running, 0.3 m/s of forward progress on average).
@@ -109,13 +109,16 @@ def robust_criterion(controller: str = "run", window: float = ROBUST_WINDOW):
 
 
 def robust(run_dir: str | os.PathLike, window: float = ROBUST_WINDOW) -> tuple[bool, str]:
-    """(robust, why not) of a run directory: status ``completed`` and the last ``window`` s pass
-    :func:`robust_criterion` for the run's controller."""
+    """(robust, why not) of a run directory: it reached its end time (status ``completed``, or
+    ``failing`` by the writer's 1.5 s criterion) and its last ``window`` s pass
+    :func:`robust_criterion` for the run's controller. The longer window judges the flight phases
+    over several strides, so a slow gait (0.8 s strides) is not failed by one stride's timing at the
+    end, while a fall, a stumble or a pitch excursion in the last 5 s fails it."""
     from ..logs import read_run
     from ..logs.gait import gait_check
 
     run = read_run(run_dir)
-    if run.status != "completed":
+    if run.status not in ("completed", "failing"):  # it did not reach its end time
         return False, f"status {run.status}"
     options = run.metadata.get("sweep_inputs") or run.metadata.get("run_options") or {}
     mode = run.metadata.get("controller_mode") or options.get("controller") or "run"
