@@ -66,7 +66,7 @@ def _energy_drift(robot, dt, duration=0.4, integrator="midpoint"):
 def test_passive_fall_energy_error_order(robot, backend, integrator, order_range, bound):
     """No contact, no damping, no torque: the boom falls and the legs swing. Max |E - E0| over 0.4 s
     of fall (before the feet reach the ground) at 1 ms and 0.5 ms; order = log2 of their ratio:
-    midpoint 2 (measured 8.5e-5 and 2.1e-5 J of |E0| = 1227 J: order 2.00), euler 1 (0.53 and 0.27 J);
+    midpoint 2 (measured 3.6e-5 and 8.9e-6 J of |E0| = 1227 J: order 2.00), euler 1 (0.53 and 0.27 J);
     and below ``bound`` of |E0| at 0.5 ms."""
     e1, e0 = _energy_drift(robot, 1e-3, integrator=integrator)
     e2, _ = _energy_drift(robot, 5e-4, integrator=integrator)
@@ -164,10 +164,13 @@ def test_standing_statics(robot, backend):
 def test_drop_from_5cm_gains_no_energy(robot, backend):
     """Dropped from 5 cm with the standing controller: the ground and the hard stops only
     dissipate, so E(t) - E(0) never exceeds the work the actuators did. Tolerance 1e-3 J: the
-    second-order scheme's energy error (2e-5 J over 0.4 s of passive fall at dt = 0.5 ms) and the
+    second-order scheme's energy error (9e-6 J over 0.4 s of passive fall at dt = 0.5 ms) and the
     work sum with the step's average velocity, which is exact for the trapezoidal position update
-    (measured: max of E - E0 - W is -2.4e-7 J; with the first-order scheme -4e-4 J); an energy *gain*
-    from the ground would be the impact energy, about 30 J."""
+    (measured: max of E - E0 - W is 4.1e-5 J, reached in the first 10 ms while the controller
+    swings the legs in the air: the scheme's O(dt^2) energy error, half of it from the predicted
+    mid-step velocity of the Coriolis forces (1.8e-5 J with that velocity iterated to the step's
+    own); -2.4e-7 J with the linearised midpoint before, -4e-4 J with the first-order scheme); an
+    energy *gain* from the ground would be the impact energy, about 30 J."""
     params = QUIET
     plant = Plant(robot, params)
     q0 = standing_configuration(robot, ground_height=0.05)

@@ -66,13 +66,14 @@ def _ringing_energy(robot, dt, integrator, seconds=0.3):
 
 @pytest.mark.parametrize("dt", [5e-4, 1e-3])
 def test_undamped_leaf_springs_keep_their_energy(weightless, backend, dt):
-    """An undamped linear spring keeps its energy under the trapezoidal velocity update: >= 99 % over
-    0.3 s (a running stance) at 0.5 and 1 ms; measured 99.997 % and 99.989 %, the rest being the
-    O(dt^2) error of the nonlinear multibody part. The first-order scheme keeps 1.3 % and 0.03 %
-    (numerical damping ratio omega dt / 2 on the 25-29 Hz modes): the test tells them apart."""
+    """An undamped linear spring keeps its energy under the trapezoidal velocity update: within
+    1e-4 (99.99 %) over 0.3 s (a running stance) at 0.5 and 1 ms; measured +1.4e-5 and +5.3e-5
+    (the O(dt^2) error of the nonlinear multibody part, evaluated at the half drift with the
+    predicted mid-step velocity; the linearised-Coriolis version before lost 3e-5 and 1.1e-4). The
+    first-order scheme keeps 1.3 % and 0.03 % (numerical damping ratio omega dt / 2 on the 25-29 Hz
+    modes): the test tells them apart."""
     kept = _ringing_energy(weightless, dt, "midpoint")
-    assert kept >= 0.99, kept
-    assert abs(kept - 1.0) < 1e-3
+    assert abs(kept - 1.0) <= 1e-4, kept
     assert _ringing_energy(weightless, dt, "euler") < 0.05
 
 
@@ -128,7 +129,7 @@ def _swing_plant(robot, dt, integrator):
 
 def test_passive_swing_on_joint_springs_conserves_energy(robot, backend):
     """5 s of a conservative swing at dt = 0.5 ms: energy drift (least-squares slope) <= 1e-6 of E
-    per second and max deviation <= 2e-5 of E (measured 1.1e-7 /s and 7.0e-7); the first-order
+    per second and max deviation <= 2e-5 of E (measured -1.7e-8 /s and 9.0e-7); the first-order
     scheme drifts -1.2e-3 /s."""
     plant, st = _swing_plant(robot, 5e-4, "midpoint")
     e0 = plant.energy(st)
@@ -147,7 +148,8 @@ def test_passive_swing_on_joint_springs_conserves_energy(robot, backend):
 @pytest.mark.parametrize("integrator, order_range", [("midpoint", (1.8, 2.3)), ("euler", (0.8, 1.3))])
 def test_passive_swing_convergence_order(robot, backend, integrator, order_range):
     """Independent coordinates after 0.5 s of the swing at dt = 1, 0.5, 0.25 ms against the same
-    scheme at 1/16 ms: midpoint order 2 (measured 2.00 and 2.02 over 1 s), euler order 1."""
+    scheme at 1/16 ms: midpoint order 2 (measured errors 3.6e-6, 8.8e-7, 2.1e-7 rad: orders 2.02,
+    2.07), euler order 1 (3.4e-3, 1.6e-3, 6.8e-4 rad: 1.08, 1.22)."""
     def final(dt):
         plant, st = _swing_plant(robot, dt, integrator)
         for _ in range(int(round(0.5 / dt))):
@@ -227,7 +229,7 @@ def test_stick_slip_slide_converges_in_dt(robot, speed, seconds):
     value at 1/16 ms, and the slip speed never alternates from step to step by more than 10 % of
     its mean over the slipping steps. Measured (mm, left / right): vertical 1.34 / 0.79, 1.34 /
     0.78, 1.34 / 0.78 (the feet touch down moving 0.3 m/s sideways, stick 1.9 ms, slip 2.2 ms);
-    moving 5.92 / 15.82, 5.93 / 15.94, 5.94 / 16.09; alternation <= 1 % of the mean. With the
+    moving 5.92 / 15.82, 5.93 / 15.94, 5.94 / 16.09; alternation <= 1.4 % of the mean. With the
     stick/slip decided at the step's start (the previous law's discretisation) the vertical drop
     slid 11.3 / 3.8 mm at 1 ms, 1.8 / 0.8 at 0.5 ms, with the slip speed alternating 2.4-2.7 times
     its mean. Compiled core (tested equal to the Python plant below)."""
@@ -253,7 +255,8 @@ def test_stick_slip_slide_converges_in_dt(robot, speed, seconds):
 def test_foot_started_inside_the_ground_settles_without_force_alternation(robot, dt):
     """The robot started with its feet 1 cm inside the ground (standing controller, SEA): after
     50 ms the normal force of each foot never alternates from step to step by more than 0.1 % of
-    its mean, over 0.5 s, and the feet stick throughout (measured: no alternation at all). The
+    its mean, over 0.5 s, and the feet stick throughout (measured: at most 2.1e-4 of the mean, the
+    turning points of the slow settling oscillation, which _zigzag also counts). The
     previous discretisation (the contact damping k_n d / v_max ~ 4e4 N s/m at the trapezoidal
     weight dt/2, whose amplification tends to -1) made it jump 0 <-> 410 N at every step for 2 s
     at 1 ms, and slipped 73-100 % of the steps."""
@@ -271,11 +274,14 @@ def test_foot_started_inside_the_ground_settles_without_force_alternation(robot,
 def test_contact_solve_compiled_equals_python(robot, drop, speed):
     """The implicit contact solve, the touchdown located within the step and the split transient
     steps: the compiled core and the Python plant over 0.15 s of each drop at 1 ms, to 1e-11 (rad,
-    rad/s; measured 2e-14), with the same contact modes and anchors."""
+    rad/s; measured 5e-14), the midpoint predictor a_prev = dv / dt to 1e-8 rad/s^2 (the velocity
+    difference over a step of 1 ms or a substep; measured 3e-11), with the same contact modes and
+    anchors."""
     require_compiled_core()
     (_, sa, _), (_, sb, _) = (_drop(robot, 1e-3, drop, speed, 0.15, backend=b)
                               for b in ("python", "compiled"))
     assert np.max(np.abs(sa.q - sb.q)) < 1e-11 and np.max(np.abs(sa.v - sb.v)) < 1e-11
+    assert np.max(np.abs(sa.a_prev - sb.a_prev)) < 1e-8
     for side in ("left", "right"):
         a, b = sa.contacts[side], sb.contacts[side]
         assert a.mode == b.mode != "none"
@@ -300,7 +306,9 @@ def test_sea_in_the_air_with_gearbox_friction_converges_at_second_order(robot):
     """The SEA robot in the air (ground 10 m down) under the standing controller for 1 s, the
     gearbox friction on (its Stribeck curve is smooth: tanh-regularised): the independent
     coordinates converge at order >= 1.6 between 1, 0.5 and 0.25 ms against 1/32 ms (measured
-    errors 2.2e-6, 6.6e-7, 1.8e-7 rad, orders 1.72, 1.86; 2.00, 2.02 with the friction off)."""
+    errors 2.2e-6, 6.7e-7, 1.8e-7 rad, orders 1.72, 1.86; with the friction off 1.9e-7, 5.5e-8,
+    1.5e-8 rad, orders 1.80, 1.85, reaching 1.95 and 2.05 at 0.25 -> 0.125 -> 0.0625 ms against
+    1/64 ms: second order, with a smaller constant than the friction's)."""
     require_compiled_core()
     eq, _ = _errors(robot, {"air": True})
     orders = np.log2(eq[:-1] / eq[1:])
@@ -316,7 +324,7 @@ def test_contact_converges_at_first_order(robot, kw, bound):
     and of the same drop at 1.2 m/s (0.3 s; the feet skid at impact), paper friction, gearbox
     friction on, against 1/32 ms: the error at 1 ms is below ``bound`` and it shrinks with dt at a
     least-squares order >= 0.8 over 1, 0.5, 0.25 ms. Measured: 4.9e-6, 2.2e-6, 8.5e-7 m (order
-    1.26) and 2.6e-5, 1.2e-5, 6.2e-6 m (order 1.05); the joint angles' errors there are 2.0e-5,
+    1.27) and 2.6e-5, 1.2e-5, 6.2e-6 m (order 1.05); the joint angles' errors there are 2.0e-5,
     8.3e-6, 4.7e-6 rad and 7.8e-5, 8.1e-5, 6.4e-5 rad (the skid's transitions, at substeps of a
     fixed length, dominate at these steps)."""
     require_compiled_core()

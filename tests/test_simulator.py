@@ -150,7 +150,7 @@ def test_the_comparison_sees_the_noise(robot, tmp_path):
 # --------------------------------------------------------------------------- state
 
 def test_state_layout(robot):
-    for actuators, n in (("sea", 57), ("ideal", 33)):
+    for actuators, n in (("sea", 70), ("ideal", 46)):
         sim = Simulator(robot, actuators=actuators)
         names, units, x = sim.state_names, sim.state_units, sim.state
         assert len(names) == len(units) == len(x) == n and len(set(names)) == n
@@ -158,13 +158,14 @@ def test_state_layout(robot):
         joints = robot.independent_joints
         assert names[1:14] == tuple(f"q.{j}" for j in joints) and set(units[1:14]) == {"rad"}
         assert names[14:27] == tuple(f"v.{j}" for j in joints) and set(units[14:27]) == {"rad/s"}
-        assert names[27:33] == ("contact.left.mode", "contact.left.anchor_x", "contact.left.anchor_y",
+        assert names[27:40] == tuple(f"a_prev.{j}" for j in joints) and set(units[27:40]) == {"rad/s^2"}
+        assert names[40:46] == ("contact.left.mode", "contact.left.anchor_x", "contact.left.anchor_y",
                                 "contact.right.mode", "contact.right.anchor_x", "contact.right.anchor_y")
-        assert set(units) <= {"s", "rad", "rad/s", "code", "m", "A", "V", "N m"}
+        assert set(units) <= {"s", "rad", "rad/s", "rad/s^2", "code", "m", "A", "V", "N m"}
         q0 = standing_configuration(robot)
         np.testing.assert_array_equal(x[1:14], independent_coordinates(robot, q0))
-        assert x[0] == 0.0 and np.all(x[14:27] == 0.0)
-        assert x[27] == CONTACT_MODE_CODES["none"] and math.isnan(x[28])
+        assert x[0] == 0.0 and np.all(x[14:40] == 0.0)  # at rest, and no step taken yet
+        assert x[40] == CONTACT_MODE_CODES["none"] and math.isnan(x[41])
         x[1] = 99.0  # a copy: changing it changes nothing
         assert sim.state[1] != 99.0
     assert sim.state_names[-1] == "contact.right.anchor_y"  # ideal sources: no actuator state
@@ -235,11 +236,13 @@ def test_set_state_in_a_new_simulator_gives_the_identical_continuation(robot, ho
 
 
 @pytest.mark.parametrize("entry", ["actuator.current.left_front", "actuator.current.right_abduction",
-                                   "stance.anchor_x", "stance.anchor_y", "v.boom_yaw", "q.left_motor_back"])
+                                   "stance.anchor_x", "stance.anchor_y", "v.boom_yaw", "q.left_motor_back",
+                                   "a_prev.left_thigh_front"])
 def test_every_part_of_the_state_matters(robot, hop_run, entry):
     """Restoring a state with one entry changed by 1e-3 (its unit) gives another continuation: the
     identity above would catch a layout that dropped the currents, the stance foot's stiction
-    anchor, the velocities or the motor angles."""
+    anchor, the velocities, the motor angles or the midpoint scheme's predictor (the last step's
+    acceleration, which sets the Coriolis forces' velocity of the next step)."""
     sim, saved, _, commands, states, _ = hop_run
     x = saved.copy()
     if entry.startswith("stance."):
@@ -425,7 +428,7 @@ BAD = [
     ("terrain-unknown", lambda r, p: Simulator(r, "mars"),
      UnknownNameError, V, ValueError, ["terrain = 'mars'", "'flat'"]),
     ("set_state-short", lambda r, p: Simulator(r).set_state(np.zeros(10)),
-     SimulationInputError, V, ValueError, ["state = ", "shape (10,)", "57 numbers"]),
+     SimulationInputError, V, ValueError, ["state = ", "shape (10,)", "70 numbers"]),
     ("set_state-str", lambda r, p: Simulator(r).set_state("x"),
      SimulationInputError, V, ValueError, ["state = 'x'"]),
     ("set_state-nan-q", lambda r, p: Simulator(r).set_state(_with_state(r, _set("q.torso_pitch", math.nan))[1]),
@@ -442,7 +445,7 @@ BAD = [
      SimulationInputError, V, ValueError, ["state[0] (time) = -1.0", ">= 0 s"]),
     ("reset-while-recording", lambda r, p: _recording(r, p).reset(),
      SimulatorStateError, R, RuntimeError, ["reset() while recording", "close() it first"]),
-    ("set_state-while-recording", lambda r, p: _recording(r, p).set_state(np.zeros(57)),
+    ("set_state-while-recording", lambda r, p: _recording(r, p).set_state(np.zeros(70)),
      SimulatorStateError, R, RuntimeError, ["set_state() while recording"]),
     ("record-twice", lambda r, p: _recording(r, p).record(p / "again"),
      SimulatorStateError, R, RuntimeError, ["record(): already recording"]),
@@ -512,7 +515,7 @@ def test_the_readme_example_runs(tmp_path, monkeypatch):
     exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102 - our own README
     sim, run = namespace["sim"], namespace["run"]
     assert sim.status == "completed" and run.status == "completed" and len(run.log) == 1000
-    assert len(namespace["x"]) == len(sim.state_names) == 33  # ideal sources: no actuator state
+    assert len(namespace["x"]) == len(sim.state_names) == 46  # ideal sources: no actuator state
     assert (tmp_path / "runs" / "mine" / "events.parquet").exists()
 
 

@@ -292,22 +292,24 @@ class CompiledCore:
             modes[k] = _MODE_CODE[contact.mode]
             if contact.anchor is not None:
                 anchors[k] = contact.anchor
-        q, v = _buffer(state.q), _buffer(state.v)
+        if state.a_prev is None:
+            state.a_prev = np.zeros(len(state.v))
+        q, v, a_prev = _buffer(state.q), _buffer(state.v), _buffer(state.a_prev)
         torques = command.torques
         report = np.empty(2 * _FOOT + 1 + self._n_stops)
         if self.external:
             code = steps = stop = value = 0
             time = state.time
             for _ in range(int(n)):
-                code, stop, value, time = self._step_external(plant, state, command, q, v, dt,
-                                                              report)
+                code, stop, value, time = self._step_external(plant, state, command, q, v, a_prev,
+                                                              dt, report)
                 if code == 4:  # a contact transient: the step as `value` substeps, as the reference
                     m = int(value)
                     self.core.refine = False
                     try:
                         for _ in range(m):
                             code, stop, value, time = self._step_external(
-                                plant, state, command, q, v, dt / m, report)
+                                plant, state, command, q, v, a_prev, dt / m, report)
                             if code:
                                 break
                     finally:
@@ -321,17 +323,19 @@ class CompiledCore:
                 own = [act[k] for k in _SEA_STATE]
                 bufs = [_buffer(a) for a in own]
                 code, steps, stop, value, time = self.core.step_n(
-                    q, v, state.time, modes, anchors, torques, int(n), dt, report, *bufs)
+                    q, v, a_prev, state.time, modes, anchors, torques, int(n), dt, report, *bufs)
                 for a, b in zip(own, bufs):
                     if a is not b:
                         a[:] = b
             else:
                 code, steps, stop, value, time = self.core.step_n(
-                    q, v, state.time, modes, anchors, torques, int(n), dt, report)
+                    q, v, a_prev, state.time, modes, anchors, torques, int(n), dt, report)
         if q is not state.q:
             state.q[:] = q
         if v is not state.v:
             state.v[:] = v
+        if a_prev is not state.a_prev:
+            state.a_prev[:] = a_prev
         state.time = time
         for k, contact in enumerate(contacts):
             mode = _MODE_NAME[modes[k]]
@@ -348,7 +352,7 @@ class CompiledCore:
             self._raise(plant, state, command, code, stop, value)
         return state
 
-    def _step_external(self, plant, state, command, q, v, dt, report):
+    def _step_external(self, plant, state, command, q, v, a_prev, dt, report):
         """One step with the actuator model in Python (any model with the plant's interface)."""
         modes, anchors = self._modes, self._anchors
         qe = plant.evaluation_point(plant.integrator, q, v, dt)
@@ -356,7 +360,7 @@ class CompiledCore:
         acts = plant.actuators
         tau, K, D = acts.forces(state.actuator, command, q_std, v_std, dt)
         code, _, stop, value, time = self.core.step_external(
-            q, v, state.time, modes, anchors, command.torques, dt, report,
+            q, v, a_prev, state.time, modes, anchors, command.torques, dt, report,
             np.ascontiguousarray(tau, dtype=float),
             None if K is None else np.ascontiguousarray(K, dtype=float),
             None if D is None else np.ascontiguousarray(D, dtype=float))

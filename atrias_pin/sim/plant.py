@@ -23,20 +23,27 @@ so a foot rolling on the ground does not read as slip: the stiction anchor follo
 
 Integrators (``SimParams.step.integrator``; docs/architecture.md gives the evidence):
 
-* ``"midpoint"`` (default), second order: a half drift q_m = q + dt/2 v, every force and its
-  Jacobians K = df/dq, D = df/dv evaluated once at (q_m, v) -- Coriolis and gravity through
-  Pinocchio's RNEA derivatives, the stiff forces (ground, hard stops, leaf springs, friction,
-  back-EMF) analytically -- then the trapezoidal velocity update
+* ``"midpoint"`` (default), second order: a half drift q_m = q + dt/2 v, the forces f evaluated
+  once at q_m, then the trapezoidal velocity update with the stiff forces' Jacobians K = df/dq,
+  D = df/dv (ground, hard stops, leaf springs, friction, back-EMF; analytic)
 
-      (M_r - dt/2 D_r - dt^2/4 K_r) dv = dt f(q_m, v),   v+ = v + dv,   q+ = q_m + dt/2 v+.
+      (M_r - dt/2 D_r - dt^2/4 K_r) dv = dt f(q_m, v, v_pred),   v+ = v + dv,   q+ = q_m + dt/2 v+.
 
-  On a linear spring-damper this is exactly the trapezoidal rule: A-stable, and an undamped linear
-  spring keeps its energy to round-off. It is time-symmetric up to the linearisation error
-  (O(dt^3) per step), hence second order, with one force evaluation per step.
+  The multibody forces -(C v + g) come from one RNEA pass and M from CRBA, without their
+  Jacobians: gravity and the Coriolis forces' position dependence at q_m instead of the step's mean
+  position change the force by O(dt^2) (second order kept), and the Coriolis forces are evaluated
+  at the predicted mid-step velocity v_pred = v + dt/2 a_prev, with a_prev = the last step's mean
+  acceleration dv / dt (:attr:`PlantState.a_prev`), off the true (v + v+) / 2 by O(dt^2). So the
+  step depends on the previous one through ``a_prev``: a new state (:meth:`initial_state`) has
+  ``a_prev = 0``, whose first step takes the Coriolis forces at v (a first-order step, once: the
+  global error stays second order), and a saved and restored state continues identically only
+  with its ``a_prev`` (``Simulator.state`` carries it). On a linear spring-damper the update is
+  exactly the trapezoidal rule: A-stable, and an undamped linear spring keeps its energy to
+  round-off.
 * ``"euler"``: linearly implicit Euler, the first-order scheme of the first simulator version,
   (M_r - dt D_r - dt^2 K_r) dv = dt (f(q, v) + dt K_r v), q+ = q + dt v+, with the stiff forces'
   Jacobians only. Unconditionally stable, but it damps a linear spring at a ratio of about
-  omega dt / 2.
+  omega dt / 2. (It keeps ``a_prev`` up to date without using it.)
 
 The ground, in either scheme, is not part of that linear update: :meth:`Plant._solve_contacts`
 solves the step's contact forces implicitly (the law at the step's average position -- its end for
@@ -74,19 +81,28 @@ from .ground import _NEWTON_ITERATIONS, _NEWTON_TOL, REFINE_LENGTH, REFINE_MAX  
 @dataclass
 class PlantState:
     """Independent coordinates ``q`` (13, rad) and velocities ``v`` (13, rad/s), the time (s), the
-    feet's contact states and any actuator state (``actuator``: a dict owned by the actuator model)."""
+    feet's contact states, any actuator state (``actuator``: a dict owned by the actuator model)
+    and ``a_prev`` (13, rad/s^2): the last step's mean acceleration dv / dt, from which the
+    ``midpoint`` scheme predicts the mid-step velocity of the Coriolis forces (zero in a new state,
+    e.g. from :meth:`Plant.initial_state`; None is read as zero)."""
 
     time: float
     q: np.ndarray
     v: np.ndarray
     contacts: dict[str, FootContact]
     actuator: dict = field(default_factory=dict)
+    a_prev: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.a_prev is None:
+            self.a_prev = np.zeros(np.shape(self.v))
 
     def copy(self) -> "PlantState":
         return PlantState(self.time, self.q.copy(), self.v.copy(),
                           {s: FootContact(c.mode, None if c.anchor is None else c.anchor.copy())
                            for s, c in self.contacts.items()},
-                          {k: np.array(v, copy=True) for k, v in self.actuator.items()})
+                          {k: np.array(v, copy=True) for k, v in self.actuator.items()},
+                          np.array(self.a_prev, dtype=float, copy=True))
 
 
 class IdealActuators:
@@ -348,19 +364,17 @@ class Plant:
         qe = evaluation_point(scheme, qi, vi, dt)
         qp, vp = Ap @ qe, Ap @ vi
         wd, wk = step_weights(scheme, dt)
-        if midpoint:
-            # tau = C v + g, M, d tau/dq, d tau/dv, joint Jacobians and placements in one pass
-            pin.computeRNEADerivatives(model, data, qp, vp, self._zero_nv)
-            pin.updateFramePlacements(model, data)
-            f = -data.tau
-            lhs = data.M + wd * data.dtau_dv + wk * data.dtau_dq  # - w_D D - w_K K with D, K = -dtau
-            Kf = None
-        else:
-            pin.computeJointJacobians(model, data, qp)
-            pin.updateFramePlacements(model, data)
-            f = -pin.rnea(model, data, qp, vp, self._zero_nv)
-            lhs = pin.crba(model, data, qp).copy()  # Pinocchio 4's crba: the full symmetric M
-            Kf = np.zeros_like(lhs)  # euler's right-hand side needs K v
+        # the multibody forces -(C v + g) by RNEA and M by CRBA, at the evaluation point, without
+        # their Jacobians (see the module docstring): midpoint evaluates the Coriolis forces at the
+        # predicted mid-step velocity v + dt/2 a_prev, euler at v
+        if state.a_prev is None:
+            state.a_prev = np.zeros(len(vi))
+        vp_f = Ap @ (vi + (0.5 * dt) * state.a_prev) if midpoint else vp
+        pin.computeJointJacobians(model, data, qp)
+        pin.updateFramePlacements(model, data)
+        f = -pin.rnea(model, data, qp, vp_f, self._zero_nv)
+        lhs = pin.crba(model, data, qp).copy()  # Pinocchio 4's crba: the full symmetric M
+        Kf = None if midpoint else np.zeros_like(lhs)  # euler's right-hand side needs K v
         if self._cw_frame is not None:
             f += pin.getFrameJacobian(model, data, self._cw_frame, LWA)[:3].T @ self._cw_force
         # actuators work in the standard coordinates (output-side rotor angles): q = A q_ind with
@@ -405,6 +419,7 @@ class Plant:
         self.actuators.advance(state.actuator, command, q, v, dt)
         dv, applied = self._solve_contacts(state, feet, lhs_r, rhs, vp, dt, share)
         vi += dv
+        state.a_prev[:] = dv / dt  # the next step's predictor (midpoint)
         qi[:] = position_update(scheme, qe, vi, dt)
         dvp = Ap @ dv
         vp_new = vp + dvp

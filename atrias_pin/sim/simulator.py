@@ -15,29 +15,32 @@ inputs and seed the two write the same log.
 State: :attr:`Simulator.state` is a flat float64 vector that fully determines the plant's future
 under given commands (layout: :attr:`Simulator.state_names` and :attr:`Simulator.state_units`):
 
-======================================  =====  ===================================================
-entry                                   unit   meaning
-======================================  =====  ===================================================
-``time``                                s      simulated time
-``q.<joint>`` x 13                      rad    the independent coordinates, in
-                                               ``robot.independent_joints`` order (boom yaw, roll,
-                                               pitch, per side abduction, front and back segments,
-                                               then the four motors at the gear output)
-``v.<joint>`` x 13                      rad/s  their velocities
-``contact.<side>.mode`` (left, right)   code   ground contact: 0 none, 1 stick, 2 slip
-                                               (:data:`CONTACT_MODE_CODES`)
-``contact.<side>.anchor_x`` / ``_y``    m      stiction anchor (world x, y); NaN when the foot has
-                                               none (always NaN in mode 0)
-``actuator.<key>.<actuator>``           A, V,  the actuator model's own state, per entry of its
-                                        N m    state dict and per actuator in ``ACTUATORS`` order;
-                                               series-elastic actuators (``sea``): ``current`` (A,
-                                               the motor current, a dynamic state), ``voltage``
-                                               (V, the last step's average), ``current_command``
-                                               (A) and ``motor_torque`` (N m); ideal sources have
-                                               none
-======================================  =====  ===================================================
+======================================  =======  ===================================================
+entry                                   unit     meaning
+======================================  =======  ===================================================
+``time``                                s        simulated time
+``q.<joint>`` x 13                      rad      the independent coordinates, in
+                                                 ``robot.independent_joints`` order (boom yaw, roll,
+                                                 pitch, per side abduction, front and back segments,
+                                                 then the four motors at the gear output)
+``v.<joint>`` x 13                      rad/s    their velocities
+``a_prev.<joint>`` x 13                 rad/s^2  the last plant step's mean acceleration dv / dt
+                                                 (the ``midpoint`` scheme predicts the Coriolis
+                                                 forces' mid-step velocity from it; 0 at the start)
+``contact.<side>.mode`` (left, right)   code     ground contact: 0 none, 1 stick, 2 slip
+                                                 (:data:`CONTACT_MODE_CODES`)
+``contact.<side>.anchor_x`` / ``_y``    m        stiction anchor (world x, y); NaN when the foot has
+                                                 none (always NaN in mode 0)
+``actuator.<key>.<actuator>``           A, V,    the actuator model's own state, per entry of its
+                                        N m      state dict and per actuator in ``ACTUATORS`` order;
+                                                 series-elastic actuators (``sea``): ``current`` (A,
+                                                 the motor current, a dynamic state), ``voltage``
+                                                 (V, the last step's average), ``current_command``
+                                                 (A) and ``motor_torque`` (N m); ideal sources have
+                                                 none
+======================================  =======  ===================================================
 
-57 entries with ``sea`` actuators, 33 with ``ideal`` ones. :meth:`Simulator.set_state` restores
+70 entries with ``sea`` actuators, 46 with ``ideal`` ones. :meth:`Simulator.set_state` restores
 such a vector (the control tick is ``round(time / control_dt)``); the continuation under the same
 commands is then identical to the float. The sensor noise comes from :attr:`Simulator.rng`
 (``numpy.random.default_rng(seed)``), which is not part of the state: save and restore
@@ -346,8 +349,9 @@ class Simulator:
     # ------------------------------------------------------------------ state layout
     def _layout(self) -> None:
         joints = self.robot.independent_joints
-        names = ["time"] + [f"q.{j}" for j in joints] + [f"v.{j}" for j in joints]
-        units = ["s"] + ["rad"] * len(joints) + ["rad/s"] * len(joints)
+        names = (["time"] + [f"q.{j}" for j in joints] + [f"v.{j}" for j in joints]
+                 + [f"a_prev.{j}" for j in joints])
+        units = ["s"] + ["rad"] * len(joints) + ["rad/s"] * len(joints) + ["rad/s^2"] * len(joints)
         for side in SIDES:
             names += [f"contact.{side}.mode", f"contact.{side}.anchor_x", f"contact.{side}.anchor_y"]
             units += ["code", "m", "m"]
@@ -369,7 +373,7 @@ class Simulator:
 
     @property
     def state_units(self) -> tuple[str, ...]:
-        """Unit of each entry of :attr:`state`: ``s``, ``rad``, ``rad/s``, ``code`` (contact mode,
+        """Unit of each entry of :attr:`state`: ``s``, ``rad``, ``rad/s``, ``rad/s^2``, ``code`` (contact mode,
         :data:`CONTACT_MODE_CODES`), ``m``, ``A``, ``V``, ``N m``."""
         return self._units
 
@@ -382,7 +386,8 @@ class Simulator:
         out[0] = st.time
         out[1:1 + n] = st.q
         out[1 + n:1 + 2 * n] = st.v
-        k = 1 + 2 * n
+        out[1 + 2 * n:1 + 3 * n] = st.a_prev
+        k = 1 + 3 * n
         for side in SIDES:
             c = st.contacts[side]
             out[k] = CONTACT_MODE_CODES[c.mode]
@@ -403,7 +408,7 @@ class Simulator:
         n_state = len(self._names)
         x = _numeric_vector("state", state, n_state, f"{n_state} numbers laid out as Simulator.state_names")
         n = self._nj
-        contacts, k = {}, 1 + 2 * n
+        contacts, k = {}, 1 + 3 * n
         for side in SIDES:
             code, anchor = x[k], x[k + 1:k + 3]
             if code not in _CODE_MODE:
@@ -420,7 +425,7 @@ class Simulator:
             contacts[side] = FootContact(mode, anchor.copy() if mode != NONE and finite.all() else None)
             k += 3
         check = np.ones(n_state, dtype=bool)
-        check[1 + 2 * n:1 + 2 * n + 3 * len(SIDES)] = False  # anchors may be NaN
+        check[1 + 3 * n:1 + 3 * n + 3 * len(SIDES)] = False  # anchors may be NaN
         bad = np.flatnonzero(check & ~np.isfinite(x))
         if bad.size:
             i = int(bad[0])
@@ -432,6 +437,7 @@ class Simulator:
         st.time = float(x[0])
         st.q[:] = x[1:1 + n]
         st.v[:] = x[1 + n:1 + 2 * n]
+        st.a_prev = x[1 + 2 * n:1 + 3 * n].copy()
         st.contacts = contacts
         for key, shape, size in self._act_layout:
             st.actuator[key] = x[k:k + size].reshape(shape).copy()

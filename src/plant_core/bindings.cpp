@@ -253,18 +253,20 @@ namespace
   {
     double * q = nullptr;
     double * v = nullptr;
+    double * a_prev = nullptr;
     double time = 0.0;
     nb::handle contacts[2];
     FootContact feet[2];
     double * sea[4] = {nullptr, nullptr, nullptr, nullptr};
-    nb::object keep[6]; // the arrays written into, referenced during the step
+    nb::object keep[7]; // the arrays written into, referenced during the step
   };
 
   bool read_state(PyCore & c, nb::handle state, StateView & sv)
   {
     const size_t nind = static_cast<size_t>(c.A.cols());
     if (!as_buffer(state.attr("q"), nind, sv.q, &sv.keep[0])
-        || !as_buffer(state.attr("v"), nind, sv.v, &sv.keep[1]))
+        || !as_buffer(state.attr("v"), nind, sv.v, &sv.keep[1])
+        || !as_buffer(state.attr("a_prev"), nind, sv.a_prev, &sv.keep[6]))
       return false;
     sv.time = nb::cast<double>(state.attr("time"));
     nb::handle contacts = state.attr("contacts");
@@ -720,7 +722,7 @@ NB_MODULE(_plant_core, m)
         StepResult r;
         {
           nb::gil_scoped_release release; // no Python between the substeps
-          r = c.step_n(sv.q, sv.v, sv.time, sv.feet, sea, cmd, n, dt, nullptr);
+          r = c.step_n(sv.q, sv.v, sv.a_prev, sv.time, sv.feet, sea, cmd, n, dt, nullptr);
         }
         write_state(c, state, sv);
         nb::object report = r.steps > 0 ? new_report(c) : nb::none();
@@ -854,12 +856,14 @@ NB_MODULE(_plant_core, m)
     .def(
       "step_n",
       [](
-        PyCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
-        int n, double dt, Vec1 report, std::optional<Vec1> current, std::optional<Vec1> voltage,
-        std::optional<Vec1> current_command, std::optional<Vec1> motor_torque) {
+        PyCore & c, Vec1 q, Vec1 v, Vec1 a_prev, double time, IVec1 modes, Mat2 anchors,
+        Vec1 command, int n, double dt, Vec1 report, std::optional<Vec1> current,
+        std::optional<Vec1> voltage, std::optional<Vec1> current_command,
+        std::optional<Vec1> motor_torque) {
         const size_t nind = static_cast<size_t>(c.A.cols());
         double * qp = data_of(q, nind, "q");
         double * vp = data_of(v, nind, "v");
+        double * ap = data_of(a_prev, nind, "a_prev");
         const double * cmd = data_of(command, 6, "command");
         FootContact feet[2];
         load_feet(modes, anchors, feet);
@@ -876,26 +880,28 @@ NB_MODULE(_plant_core, m)
         StepResult r;
         {
           nb::gil_scoped_release release; // no Python between the substeps
-          r = c.step_n(qp, vp, time, feet, sea, cmd, n, dt, nullptr);
+          r = c.step_n(qp, vp, ap, time, feet, sea, cmd, n, dt, nullptr);
         }
         store_feet(feet, modes, anchors);
         if (r.steps > 0)
           fill_report(c, report);
         return result_tuple(r, time);
       },
-      "q"_a.noconvert(), "v"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
+      "q"_a.noconvert(), "v"_a.noconvert(), "a_prev"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
       "anchors"_a.noconvert(), "command"_a, "n"_a, "dt"_a, "report"_a.noconvert(), "current"_a.noconvert().none() = nb::none(),
       "voltage"_a.noconvert().none() = nb::none(), "current_command"_a.noconvert().none() = nb::none(),
       "motor_torque"_a.noconvert().none() = nb::none())
     .def(
       "step_external",
       [](
-        PyCore & c, Vec1 q, Vec1 v, double time, IVec1 modes, Mat2 anchors, Vec1 command,
-        double dt, Vec1 report, Vec1 tau, std::optional<Mat2> K, std::optional<Mat2> D) {
+        PyCore & c, Vec1 q, Vec1 v, Vec1 a_prev, double time, IVec1 modes, Mat2 anchors,
+        Vec1 command, double dt, Vec1 report, Vec1 tau, std::optional<Mat2> K,
+        std::optional<Mat2> D) {
         const size_t nind = static_cast<size_t>(c.A.cols());
         const size_t nv = static_cast<size_t>(c.nv());
         double * qp = data_of(q, nind, "q");
         double * vp = data_of(v, nind, "v");
+        double * ap = data_of(a_prev, nind, "a_prev");
         const double * cmd = data_of(command, 6, "command");
         need(c.actuator_kind == ACT_EXTERNAL, "step_external needs configure_external");
         ExternalForces ext;
@@ -909,14 +915,14 @@ NB_MODULE(_plant_core, m)
         StepResult r;
         {
           nb::gil_scoped_release release;
-          r = c.step_n(qp, vp, time, feet, SeaState{}, cmd, 1, dt, &ext);
+          r = c.step_n(qp, vp, ap, time, feet, SeaState{}, cmd, 1, dt, &ext);
         }
         store_feet(feet, modes, anchors);
         if (r.steps > 0)
           fill_report(c, report);
         return result_tuple(r, time);
       },
-      "q"_a.noconvert(), "v"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
+      "q"_a.noconvert(), "v"_a.noconvert(), "a_prev"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
       "anchors"_a.noconvert(), "command"_a, "dt"_a, "report"_a.noconvert(), "tau"_a, "K"_a.none(), "D"_a.none())
     .def(
       "stops",

@@ -4,7 +4,6 @@
 
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/rnea-derivatives.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 
@@ -28,7 +27,7 @@ namespace atrias_core
   {
     pinocchio::Model model;
     pinocchio::Data data;
-    Vec qe, qp, vp, zero, f, q_std, v_std, tau, rhs, dv, dvp, vp_new, dq_share, dv_share;
+    Vec qe, qp, vp, v_pred, vp_f, zero, f, q_std, v_std, tau, rhs, dv, dvp, vp_new, dq_share, dv_share;
     Mat lhs, Ks, lhs_r, T;
     Vec c, proj, Kfv;
     Mat sea_lhs, sea_Ks; // the SEA's constant part of the step matrix, for sea_dt and sea_mid
@@ -339,8 +338,9 @@ namespace atrias_core
   }
 
   StepResult PlantCore::step_n(
-    double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-    const double * command, int n, double dt, const ExternalForces * external)
+    double * q, double * v, double * a_prev, double & time, FootContact * feet,
+    SeaState sea_state, const double * command, int n, double dt,
+    const ExternalForces * external)
   {
     StepResult res;
     if (actuator_kind == ACT_SEA)
@@ -355,7 +355,7 @@ namespace atrias_core
     }
     for (int s = 0; s < n; ++s)
     {
-      res = step_once(q, v, time, feet, sea_state, command, dt, external, refine);
+      res = step_once(q, v, a_prev, time, feet, sea_state, command, dt, external, refine);
       res.steps = s + 1;
       if (res.code != 0)
         return res;
@@ -364,15 +364,16 @@ namespace atrias_core
   }
 
   StepResult PlantCore::step_once(
-    double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-    const double * command, double dt, const ExternalForces * external, bool refine_now)
+    double * q, double * v, double * a_prev, double & time, FootContact * feet,
+    SeaState sea_state, const double * command, double dt, const ExternalForces * external,
+    bool refine_now)
   {
     Dynamics & d = *dyn_;
     const pinocchio::Model & model = d.model;
     pinocchio::Data & data = d.data;
     const int nv = model.nv;
     const long n = A.cols();
-    Eigen::Map<Vec> qi(q, n), vi(v, n);
+    Eigen::Map<Vec> qi(q, n), vi(v, n), ai(a_prev, n);
     const bool mid = midpoint;
     const bool euler = !mid;
     // evaluation point: the half drift (midpoint) or the start of the step (euler)
@@ -385,28 +386,24 @@ namespace atrias_core
     lift(Ap_rows_, vi, d.vp);
     const double wd = mid ? 0.5 * dt : dt;
     const double wk = mid ? 0.25 * dt * dt : dt * dt;
-    // (the arguments as the Eigen::Ref types libpinocchio_default.so is instantiated for: calls
-    // into the library instead of compiling the algorithms here)
-    const ConstRef qp(d.qp), vp(d.vp), zero(d.zero);
+    // the multibody forces -(C v + g) by RNEA and M by CRBA, at the evaluation point, without
+    // their Jacobians: midpoint evaluates the Coriolis forces at the predicted mid-step velocity
+    // v + dt/2 a_prev, euler at v
     if (mid)
     {
-      // tau = C v + g, M, d tau/dq, d tau/dv, joint Jacobians and placements in one pass
-      data.M.setZero();
-      pinocchio::computeRNEADerivatives(model, data, qp, vp, zero);
-      data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
-      d.f = -data.tau;
-      d.lhs = data.M + wd * data.dtau_dv + wk * data.dtau_dq;
+      d.v_pred = vi + (0.5 * dt) * ai;
+      lift(Ap_rows_, d.v_pred, d.vp_f);
     }
-    else
-    {
-      // M (full symmetric, as Python's crba) with the joint Jacobians and placements: the WORLD
-      // convention of CRBA computes data.J and data.oMi as computeJointJacobians does
-      data.M.setZero();
-      pinocchio::crba(model, data, qp, pinocchio::Convention::WORLD);
-      data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
-      d.f = -pinocchio::rnea(model, data, qp, vp, zero);
-      d.lhs = data.M;
-    }
+    // (the arguments as the Eigen::Ref types libpinocchio_default.so is instantiated for: calls
+    // into the library instead of compiling the algorithms here)
+    const ConstRef qp(d.qp), vp_f(mid ? d.vp_f : d.vp), zero(d.zero);
+    // M (full symmetric, as Python's crba) with the joint Jacobians and placements: the WORLD
+    // convention of CRBA computes data.J and data.oMi as computeJointJacobians does
+    data.M.setZero();
+    pinocchio::crba(model, data, qp, pinocchio::Convention::WORLD);
+    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
+    d.f = -pinocchio::rnea(model, data, qp, vp_f, zero);
+    d.lhs = data.M;
     d.Kfv.setZero(nv); // euler's right-hand side needs K v (the stiffness Jacobians times v)
     if (cw_frame >= 0)
     {
@@ -581,7 +578,7 @@ namespace atrias_core
       }
       for (int k = 0; k < m_sub; ++k)
       {
-        res = step_once(q, v, time, feet, sea_state, command, dt / m_sub, external, false);
+        res = step_once(q, v, a_prev, time, feet, sea_state, command, dt / m_sub, external, false);
         if (res.code != 0)
           return res;
       }
@@ -601,6 +598,7 @@ namespace atrias_core
     solve_contacts(feet, dt, share);
     lift(Ap_rows_, d.dv, d.dvp);
     vi += d.dv;
+    ai = d.dv / dt; // the next step's predictor (midpoint)
     qi = d.qe + ((mid ? 0.5 : 1.0) * dt) * vi;
     d.vp_new = d.vp + d.dvp;
     for (int s = 0; s < 2; ++s)

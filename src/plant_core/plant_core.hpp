@@ -190,11 +190,13 @@ namespace atrias_core
     SeaParams sea;
 
     // ---------------------------------------------------------------- stepping
-    // Advance q, v (13 each, in place), time, the feet's contacts and the actuator state by n
+    // Advance q, v, a_prev (13 each, in place: a_prev is the last step's mean acceleration dv/dt,
+    // the midpoint scheme's predictor), time, the feet's contacts and the actuator state by n
     // steps of dt under the held command (6). Stops at the first failing step.
     StepResult step_n(
-      double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-      const double * command, int n, double dt, const ExternalForces * external);
+      double * q, double * v, double * a_prev, double & time, FootContact * feet,
+      SeaState sea_state, const double * command, int n, double dt,
+      const ExternalForces * external);
 
     // call after setting A, Ap: the nonzeros of Ap's columns, for the projections
     void prepare_projection();
@@ -211,8 +213,9 @@ namespace atrias_core
 
   private:
     StepResult step_once(
-      double * q, double * v, double & time, FootContact * feet, SeaState sea_state,
-      const double * command, double dt, const ExternalForces * external, bool refine_now);
+      double * q, double * v, double * a_prev, double & time, FootContact * feet,
+      SeaState sea_state, const double * command, double dt, const ExternalForces * external,
+      bool refine_now);
     // Plant._solve_contacts: d.dv from d.lhs_r, d.rhs and the feet; updates the contact states
     void solve_contacts(FootContact * feet, double dt, double share);
 
