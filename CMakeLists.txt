@@ -88,7 +88,9 @@ if(ATRIAS_CORE_NOSTRIP)
   set(_nb_strip NOSTRIP)
 endif()
 nanobind_add_module(_plant_core NB_STATIC ${_nb_strip} src/plant_core/bindings.cpp)
-target_link_libraries(_plant_core PRIVATE atrias_plant_physics)
+# (the worker pool of step_plants, src/plant_core/thread_pool.hpp)
+find_package(Threads REQUIRED)
+target_link_libraries(_plant_core PRIVATE atrias_plant_physics Threads::Threads)
 target_compile_definitions(_plant_core PRIVATE ATRIAS_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 
 # At run time libpinocchio_default.so and Boost's libraries are those of the same wheels, installed

@@ -336,6 +336,7 @@ HIERARCHY = [
     ("atrias_pin.sim.actuators", "ActuatorModeError", V, ValueError),
     ("atrias_pin.sim.plant", "PlantError", R, RuntimeError),
     ("atrias_pin.sim.plant", "PlantInputError", V, ValueError),
+    ("atrias_pin.sim.plant_errors", "PlantTypeError", T, TypeError),
     ("atrias_pin.sim.simulator", "SimulationInputError", V, ValueError),
     ("atrias_pin.sim.simulator", "SimulationTypeError", T, TypeError),
     ("atrias_pin.sim.simulator", "SimulatorStateError", R, RuntimeError),

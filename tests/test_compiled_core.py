@@ -188,6 +188,29 @@ def test_last_has_the_reference_layout(robot):
     assert cmp_.last["command"] is not None
 
 
+def test_last_is_the_last_step_when_read(robot):
+    """plant.last of the compiled core is built when read: it describes the step before the read,
+    a dict read earlier keeps what it had (as the reference's dict of an earlier step does), a
+    second read without a step gives the same object, and a value set (the simulator's reset
+    sets {}) holds until the next step."""
+    plant = Plant(robot, QUIET, actuators=make_actuators(robot, "sea"), backend="compiled")
+    st = plant.initial_state(standing_configuration(robot, ground_height=0.01))
+    assert plant.last == {}
+    plant.step_n(st, Command(), 20)
+    first = plant.last
+    kept = first["feet"]["left"][3].copy()  # the contact point's velocity: the robot is falling
+    assert plant.last is first
+    cmd = Command(np.full(6, 5.0))
+    plant.step(st, cmd)
+    assert plant.last is not first and plant.last["command"] is cmd
+    assert np.array_equal(first["feet"]["left"][3], kept)
+    assert not np.array_equal(plant.last["feet"]["left"][3], kept)
+    plant.last = {}
+    assert plant.last == {}
+    plant.step(st, cmd)
+    assert set(plant.last) == {"feet", "stop_penetration", "command"}
+
+
 def _overload(plant, state):
     """Drive the right leg's extension far into its splay stop until the plant raises."""
     torques = np.zeros(len(ACTUATORS))

@@ -8,6 +8,8 @@ from .ground import ContactForce, FootContact, evaluate_contact
 from .params import (GroundParams, HardStopParams, SensorParams, SimParams, StepParams,
                      load_sim_params, sim_params_from_dict)
 from .plant import IdealActuators, Plant, PlantError, PlantState
+from .plant_errors import PlantInputError, PlantTypeError
+from .batch import step_plants
 from .actuator_params import (ActuatorParameterError, ActuatorParams, AmplifierParams, CurrentLimitError,
                               FrictionParams, MotorParams, SeaParams, TorqueLimit, TorqueLimitPresetError,
                               actuator_params_from_dict, available_torque_limits, load_actuator_params)

@@ -12,16 +12,19 @@ touchdown, stick, slip, a hard stop and a saturated motor.
 What runs where:
 
 * ``n`` substeps under a held command run in one call, without Python between them and with the
-  GIL released, so threads can step several plants at once (:meth:`Plant.step_n`).
+  GIL released, so threads can step several plants at once (:meth:`Plant.step_n`;
+  :func:`atrias_pin.sim.step_plants` does it from one call on the core's worker pool). One plant
+  is stepped by one thread at a time (a second one gets an error).
 * Actuators: :class:`~atrias_pin.sim.plant.IdealActuators`, ``IdealSources`` and
   ``SeaActuators`` (their exact classes) run in C++ with the parameters they hold when the core is
   configured. Any other actuator model is called from Python once per step (its ``forces`` before,
   its ``advance`` after the compiled step), so it still works, one step per call.
 * Terrain: :class:`FlatTerrain` and :class:`PiecewiseTerrain` (tiles, CSV). Any other terrain
   needs ``backend="python"`` (``"auto"`` picks it by itself).
-* The state stays in the :class:`PlantState` (its arrays are updated in place) and ``plant.last``
-  has the reference's contents for the last substep, so logs, energy and the recorder's GRF
-  columns are unchanged.
+* The state stays in the :class:`PlantState` (its arrays are updated in place, through the
+  buffer protocol: no conversion or copy per call) and ``plant.last`` has the reference's
+  contents for the last substep, so logs, energy and the recorder's GRF columns are unchanged
+  (the core keeps the last step's report; ``plant.last`` unpacks it when read).
 * The core copies the plant's Pinocchio model (``pinocchio.Model.saveToString``) when the plant
   is built; the plant attributes the reference reads at each step (``params``, ``terrain``,
   ``actuators``, ``stop_rows`` / ``stop_lower`` / ``stop_upper``, ``integrator``) are re-read
@@ -108,7 +111,8 @@ def select_backend(plant, backend: str | None) -> tuple[str, str | None]:
 class _LastStep(dict):
     """``plant.last`` of a compiled step: the reference's dict (``feet``: side -> (ContactForce as
     applied, terrain height, contact point, contact-point velocity); ``stop_penetration``: array or
-    None; ``command``), unpacked from the step's report on first use."""
+    None; ``command``), unpacked on first use from the report that the core gives when
+    ``plant.last`` is read (the step itself makes no Python object for it)."""
 
     __slots__ = ("_report", "_command")
 
@@ -170,7 +174,7 @@ class _LastStep(dict):
 class CompiledCore:
     """The C++ core of one :class:`Plant` (built by the plant; use ``plant.step`` /
     ``plant.step_n``). One core steps one plant at a time: step different plants from different
-    threads, not one plant from two."""
+    threads, not one plant from two (the core refuses a second caller while stepping)."""
 
     def __init__(self, plant):
         mod = _load()
@@ -251,9 +255,19 @@ class CompiledCore:
             self.external = True
 
     # ------------------------------------------------------------------ stepping
+    def ready(self, plant) -> None:
+        """:meth:`sync` when one of the plant attributes the core copied was replaced (cheap
+        otherwise: it runs once per call)."""
+        key = self._key
+        if not (key is not None and plant.params is key[0] and plant.terrain is key[1]
+                and plant.actuators is key[2] and plant.stop_rows is key[3]
+                and plant.stop_lower is key[4] and plant.stop_upper is key[5]
+                and plant.integrator is key[6]):
+            self.sync(plant)
+
     def step(self, plant, state, command, n: int, dt: float | None):
         """Advance ``state`` in place by ``n`` plant steps of ``dt`` under ``command``."""
-        key = self._key  # self.sync(plant), inlined: this runs once per control tick
+        key = self._key  # self.ready(plant), inlined: this runs once per control tick
         if not (key is not None and plant.params is key[0] and plant.terrain is key[1]
                 and plant.actuators is key[2] and plant.stop_rows is key[3]
                 and plant.stop_lower is key[4] and plant.stop_upper is key[5]
@@ -261,18 +275,19 @@ class CompiledCore:
             self.sync(plant)
         dt = plant.params.step.dt if dt is None else float(dt)
         if not self.external:
-            # the fast path: the core reads and writes the PlantState itself
-            out = self.core.step_state(state, command.torques, int(n), dt)
-            if out is not None:
-                code, steps, stop, value, report = out
-                if steps:
-                    plant.last = _LastStep(report, command)
-                if code:
-                    self._raise(plant, state, command, code, stop, value)
+            # the fast path: the core reads and writes the PlantState itself (-1: it cannot)
+            code = self.core.step_state(state, command, int(n), dt)
+            if code == 0:
                 return state
+            if code > 0:
+                self._raise(plant, state, command, *self.core.last_result)
         return self._step_slow(plant, state, command, n, dt)
 
-    def _raise(self, plant, state, command, code, stop, value):
+    def last_step(self) -> "_LastStep":
+        """``plant.last`` of the core's last step (read when ``plant.last`` is, not per step)."""
+        return _LastStep(self.core.last_report(), self.core.last_command)
+
+    def _raise(self, plant, state, command, code, steps, stop, value):
         if code == 3:  # checked before the first step: nothing changed
             bad = [a for a, t in zip(ACTUATORS, command.torques) if not math.isfinite(t)]
             raise PlantError(f"actuator command not finite for {', '.join(bad)}: the amplifiers "
@@ -296,20 +311,19 @@ class CompiledCore:
             state.a_prev = np.zeros(len(state.v))
         q, v, a_prev = _buffer(state.q), _buffer(state.v), _buffer(state.a_prev)
         torques = command.torques
-        report = np.empty(2 * _FOOT + 1 + self._n_stops)
         if self.external:
             code = steps = stop = value = 0
             time = state.time
             for _ in range(int(n)):
                 code, stop, value, time = self._step_external(plant, state, command, q, v, a_prev,
-                                                              dt, report)
+                                                              dt)
                 if code == 4:  # a contact transient: the step as `value` substeps, as the reference
                     m = int(value)
                     self.core.refine = False
                     try:
                         for _ in range(m):
                             code, stop, value, time = self._step_external(
-                                plant, state, command, q, v, a_prev, dt / m, report)
+                                plant, state, command, q, v, a_prev, dt / m)
                             if code:
                                 break
                     finally:
@@ -323,13 +337,13 @@ class CompiledCore:
                 own = [act[k] for k in _SEA_STATE]
                 bufs = [_buffer(a) for a in own]
                 code, steps, stop, value, time = self.core.step_n(
-                    q, v, a_prev, state.time, modes, anchors, torques, int(n), dt, report, *bufs)
+                    q, v, a_prev, state.time, modes, anchors, command, torques, int(n), dt, *bufs)
                 for a, b in zip(own, bufs):
                     if a is not b:
                         a[:] = b
             else:
                 code, steps, stop, value, time = self.core.step_n(
-                    q, v, a_prev, state.time, modes, anchors, torques, int(n), dt, report)
+                    q, v, a_prev, state.time, modes, anchors, command, torques, int(n), dt)
         if q is not state.q:
             state.q[:] = q
         if v is not state.v:
@@ -346,13 +360,11 @@ class CompiledCore:
                 contact.anchor = anchors[k].copy()
             else:
                 contact.anchor[:] = anchors[k]
-        if steps and code != 3:
-            plant.last = _LastStep(report, command)
         if code:
-            self._raise(plant, state, command, code, stop, value)
+            self._raise(plant, state, command, code, steps, stop, value)
         return state
 
-    def _step_external(self, plant, state, command, q, v, a_prev, dt, report):
+    def _step_external(self, plant, state, command, q, v, a_prev, dt):
         """One step with the actuator model in Python (any model with the plant's interface)."""
         modes, anchors = self._modes, self._anchors
         qe = plant.evaluation_point(plant.integrator, q, v, dt)
@@ -360,7 +372,7 @@ class CompiledCore:
         acts = plant.actuators
         tau, K, D = acts.forces(state.actuator, command, q_std, v_std, dt)
         code, _, stop, value, time = self.core.step_external(
-            q, v, a_prev, state.time, modes, anchors, command.torques, dt, report,
+            q, v, a_prev, state.time, modes, anchors, command, command.torques, dt,
             np.ascontiguousarray(tau, dtype=float),
             None if K is None else np.ascontiguousarray(K, dtype=float),
             None if D is None else np.ascontiguousarray(D, dtype=float))
@@ -376,3 +388,4 @@ def _buffer(a: np.ndarray) -> np.ndarray:
     if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
         return a
     return np.ascontiguousarray(a, dtype=np.float64).copy()
+

@@ -269,13 +269,34 @@ class Plant:
         cw = robot.counterweight_mode == "force" and robot.counterweight_mass != 0.0
         self._cw_frame = robot.counterweight_frame if cw else None
         self._cw_force = np.array([0.0, 0.0, -robot.counterweight_mass * robot.gravity])
-        self.last: dict = {}
+        self._core = None
+        self.last = {}
         from . import compiled
 
         self.backend, self.backend_reason = compiled.select_backend(self, backend)
         self._core = compiled.CompiledCore(self) if self.backend == "compiled" else None
 
     # ----------------------------------------------------------------------------- state
+    @property
+    def last(self) -> dict:
+        """What the last step did: ``feet`` (side -> (the contact force applied, terrain height,
+        contact point, its velocity)), ``stop_penetration`` (rad per stop, or None when no stop
+        was touched) and ``command``; {} before the first step. After a compiled step it is read
+        from the core when asked for (a new dict only after new steps)."""
+        core = self._core
+        if core is not None:
+            generation = core.core.generation
+            if generation != self._last_generation:
+                self._last = core.last_step()
+                self._last_generation = generation
+        return self._last
+
+    @last.setter
+    def last(self, value: dict) -> None:
+        self._last = value
+        core = self._core
+        self._last_generation = core.core.generation if core is not None else 0
+
     def initial_state(self, q_full: np.ndarray, v_full: np.ndarray | None = None,
                       time: float = 0.0) -> PlantState:
         """State from a full configuration (closure-consistent, e.g. ``standing_configuration``)."""

@@ -3,7 +3,7 @@ backend, :mod:`atrias_pin.sim.compiled`, which imports nothing of the plant)."""
 
 from __future__ import annotations
 
-from ..errors import AtriasRuntimeError, AtriasValueError
+from ..errors import AtriasRuntimeError, AtriasTypeError, AtriasValueError
 
 
 class PlantError(AtriasRuntimeError):
@@ -14,4 +14,8 @@ class PlantInputError(AtriasValueError):
     """A bad argument to the plant (the message names it, its value and what is allowed)."""
 
 
-__all__ = ["PlantError", "PlantInputError"]
+class PlantTypeError(AtriasTypeError):
+    """An argument of the wrong type for the plant (the message names it and what is expected)."""
+
+
+__all__ = ["PlantError", "PlantInputError", "PlantTypeError"]

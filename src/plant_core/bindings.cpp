@@ -8,6 +8,7 @@
 #include "plant_core.hpp"
 #include "running_core.hpp"
 #include "stance_core.hpp"
+#include "thread_pool.hpp"
 
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
@@ -19,6 +20,8 @@
 #include <nanobind/stl/vector.h>
 #include <nanobind/stl/pair.h>
 
+#include <atomic>
+#include <memory>
 #include <optional>
 
 namespace nb = nanobind;
@@ -163,11 +166,9 @@ namespace
   // (3 x 3), penetration, terrain height, contact point (3), its velocity (3); then 1.0 when a stop
   // was touched, and the stop penetrations
   constexpr size_t FOOT = 29;
-  void fill_report(const PlantCore & c, Vec1 & report)
+  void fill_report(const PlantCore & c, double * r)
   {
     const size_t m = static_cast<size_t>(c.stop_rows.rows());
-    need(report.size() == 2 * FOOT + 1 + m, "report: 2 * 29 + 1 + number of stops");
-    double * r = report.data();
     for (int s = 0; s < 2; ++s)
     {
       const FootReport & f = c.last_feet[s];
@@ -191,43 +192,68 @@ namespace
       r[2 * FOOT + 1 + j] = c.last_stops_touched ? c.last_stop_penetration[static_cast<long>(j)] : 0.0;
   }
 
-  nb::tuple result_tuple(const StepResult & r, double time)
-  {
-    return nb::make_tuple(r.code, r.steps, r.stop, r.value, time);
-  }
   // The core as Python sees it: the C++ core plus the Python objects its fast path reuses
-  // (the contact-mode strings of atrias_pin.sim.ground, the dictionary keys).
+  // (the contact-mode strings of atrias_pin.sim.ground, the dictionary and attribute keys), the
+  // outcome of the last call and what Plant.last reads (see compiled.py).
   struct PyCore : PlantCore
   {
     explicit PyCore(const std::string & text)
     : PlantCore(text)
     {
     }
-    nb::object modes[3];   // "none", "stick", "slip"
-    nb::object sides[2];   // "left", "right"
+    nb::object modes[3];    // "none", "stick", "slip"
+    nb::object sides[2];    // "left", "right"
     nb::object sea_keys[4]; // "current", "voltage", "current_command", "motor_torque"
+    // attribute names, interned once (a lookup by a C string would build the string every call)
+    nb::str k_q{"q"}, k_v{"v"}, k_a_prev{"a_prev"}, k_time{"time"}, k_contacts{"contacts"},
+      k_mode{"mode"}, k_anchor{"anchor"}, k_actuator{"actuator"}, k_torques{"torques"};
+    StepResult result;      // the last call's outcome
+    long generation = 0;    // calls that took a step (Plant.last re-reads the report when it moves)
+    nb::object last_command = nb::none(); // the command of the last step (Plant.last["command"])
+    std::atomic<bool> busy{false}; // inside a call with the GIL released (one thread per core)
   };
 
-  template<class T>
-  bool try_cast(nb::handle h, T & out)
+  // Held buffer views of the arrays a step writes into (the buffer protocol: no conversion, no
+  // copy). A view keeps its array alive and unresizable until released, with the GIL held.
+  struct Buffer
   {
-    return nb::try_cast<T>(h, out, /*convert=*/false);
-  }
-
-  // a writable contiguous float64 vector of `size` (without conversion: the core writes into it)
-  bool as_buffer(nb::handle h, size_t size, double *& out, nb::object * keep = nullptr)
-  {
-    if (keep != nullptr)
-      *keep = nb::borrow(h); // held while the GIL is released: another thread may rebind it
-    nb::ndarray<nb::device::cpu> a;
-    if (!nb::try_cast(h, a, /*convert=*/false))
-      return false;
-    if (a.dtype() != nb::dtype<double>() || a.ndim() != 1 || a.shape(0) != size
-        || (size > 1 && a.stride(0) != 1))
-      return false;
-    out = static_cast<double *>(a.data());
-    return true;
-  }
+    Py_buffer view{};
+    bool held = false;
+    Buffer() = default;
+    Buffer(const Buffer &) = delete;
+    Buffer & operator=(const Buffer &) = delete;
+    ~Buffer()
+    {
+      if (held)
+        PyBuffer_Release(&view);
+    }
+    // a contiguous float64 vector of `size` (writable unless `read_only`): its data, or null
+    double * get(nb::handle h, size_t size, bool read_only = false)
+    {
+      if (held)
+      {
+        PyBuffer_Release(&view);
+        held = false;
+      }
+      const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (read_only ? 0 : PyBUF_WRITABLE);
+      if (PyObject_GetBuffer(h.ptr(), &view, flags) != 0)
+      {
+        PyErr_Clear();
+        return nullptr;
+      }
+      held = true;
+      const char * f = view.format;
+      const bool is_double = f != nullptr
+                             && ((f[0] == 'd' && f[1] == 0)
+                                 || ((f[0] == '<' || f[0] == '=' || f[0] == '@') && f[1] == 'd'
+                                     && f[2] == 0));
+      if (!is_double || view.itemsize != 8 || view.ndim != 1
+          || view.shape[0] != static_cast<Py_ssize_t>(size)
+          || (size > 1 && view.strides[0] != 8))
+        return nullptr;
+      return static_cast<double *>(view.buf);
+    }
+  };
 
   nb::object new_anchor(double a0, double a1)
   {
@@ -241,92 +267,127 @@ namespace
     const size_t size = 2 * FOOT + 1 + static_cast<size_t>(c.stop_rows.rows());
     double * buf = new double[size];
     nb::capsule owner(buf, [](void * p) noexcept { delete[] static_cast<double *>(p); });
-    nb::ndarray<nb::numpy, double, nb::ndim<1>> arr(buf, {size}, owner);
-    Vec1 view(buf, {size}, owner);
-    fill_report(c, view);
-    return nb::cast(arr);
+    fill_report(c, buf);
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(buf, {size}, owner));
   }
 
-  // PlantState -> (q, v, time, feet, SEA state) without copies; false when an array is not a
-  // contiguous float64 one (compiled.py then uses its Python path)
+  // A PlantState as the core steps it: pointers into its arrays (held views), the time, the feet;
+  // read() fails (false) when an array is not a contiguous float64 one of the right size, and
+  // compiled.py then uses its Python path
   struct StateView
   {
-    double * q = nullptr;
-    double * v = nullptr;
-    double * a_prev = nullptr;
+    Buffer q, v, a_prev, command, anchor[2], sea[4];
+    double * qp = nullptr;
+    double * vp = nullptr;
+    double * ap = nullptr;
+    const double * cmd = nullptr;
+    double * anchors[2] = {nullptr, nullptr};
+    double * seap[4] = {nullptr, nullptr, nullptr, nullptr};
     double time = 0.0;
-    nb::handle contacts[2];
+    nb::object contacts[2];
     FootContact feet[2];
-    double * sea[4] = {nullptr, nullptr, nullptr, nullptr};
-    nb::object keep[7]; // the arrays written into, referenced during the step
-  };
 
-  bool read_state(PyCore & c, nb::handle state, StateView & sv)
-  {
-    const size_t nind = static_cast<size_t>(c.A.cols());
-    if (!as_buffer(state.attr("q"), nind, sv.q, &sv.keep[0])
-        || !as_buffer(state.attr("v"), nind, sv.v, &sv.keep[1])
-        || !as_buffer(state.attr("a_prev"), nind, sv.a_prev, &sv.keep[6]))
-      return false;
-    sv.time = nb::cast<double>(state.attr("time"));
-    nb::handle contacts = state.attr("contacts");
-    for (int s = 0; s < 2; ++s)
+    bool read(PyCore & c, nb::handle state, nb::handle command_obj)
     {
-      nb::handle contact = contacts[c.sides[s]];
-      sv.contacts[s] = contact;
-      nb::handle mode = contact.attr("mode");
-      int code = -1;
-      for (int k = 0; k < 3; ++k)
-        if (mode.is(c.modes[k]) || mode.equal(c.modes[k]))
+      const size_t nind = static_cast<size_t>(c.A.cols());
+      qp = q.get(state.attr(c.k_q), nind);
+      vp = v.get(state.attr(c.k_v), nind);
+      ap = a_prev.get(state.attr(c.k_a_prev), nind);
+      cmd = command.get(command_obj.attr(c.k_torques), 6, /*read_only=*/true);
+      if (qp == nullptr || vp == nullptr || ap == nullptr || cmd == nullptr)
+        return false;
+      time = nb::cast<double>(state.attr(c.k_time));
+      nb::object cs = state.attr(c.k_contacts);
+      for (int s = 0; s < 2; ++s)
+      {
+        contacts[s] = cs[c.sides[s]];
+        nb::object mode = contacts[s].attr(c.k_mode);
+        int code = -1;
+        for (int k = 0; k < 3; ++k)
+          if (mode.is(c.modes[k]) || mode.equal(c.modes[k]))
+          {
+            code = k;
+            break;
+          }
+        if (code < 0)
+          throw nb::value_error("contact mode: must be 'none', 'stick' or 'slip'");
+        feet[s].mode = code;
+        feet[s].reanchored = false;
+        if (code != NONE)
         {
-          code = k;
-          break;
+          anchors[s] = anchor[s].get(contacts[s].attr(c.k_anchor), 2);
+          if (anchors[s] == nullptr)
+            return false;
+          feet[s].anchor[0] = anchors[s][0];
+          feet[s].anchor[1] = anchors[s][1];
         }
-      if (code < 0)
-        throw nb::value_error("contact mode: must be 'none', 'stick' or 'slip'");
-      sv.feet[s].mode = code;
-      if (code != NONE)
-      {
-        double * anchor = nullptr;
-        if (!as_buffer(contact.attr("anchor"), 2, anchor))
-          return false;
-        sv.feet[s].anchor[0] = anchor[0];
-        sv.feet[s].anchor[1] = anchor[1];
       }
-    }
-    if (c.actuator_kind == ACT_SEA)
-    {
-      nb::handle act = state.attr("actuator");
-      for (int k = 0; k < 4; ++k)
-        if (!as_buffer(act[c.sea_keys[k]], 6, sv.sea[k], &sv.keep[2 + k]))
-          return false;
-    }
-    return true;
-  }
-
-  void write_state(PyCore & c, nb::handle state, StateView & sv)
-  {
-    state.attr("time") = nb::float_(sv.time);
-    for (int s = 0; s < 2; ++s)
-    {
-      const FootContact & f = sv.feet[s];
-      nb::handle contact = sv.contacts[s];
-      contact.attr("mode") = c.modes[f.mode];
-      if (f.mode == NONE)
-        contact.attr("anchor") = nb::none();
-      else
+      if (c.actuator_kind == ACT_SEA)
       {
-        double * anchor = nullptr;
-        if (!f.reanchored && as_buffer(contact.attr("anchor"), 2, anchor))
+        nb::object act = state.attr(c.k_actuator);
+        for (int k = 0; k < 4; ++k)
+          if ((seap[k] = sea[k].get(act[c.sea_keys[k]], 6)) == nullptr)
+            return false;
+      }
+      return true;
+    }
+
+    SeaState sea_state() const
+    {
+      SeaState st;
+      st.current = seap[0];
+      st.voltage = seap[1];
+      st.current_command = seap[2];
+      st.motor_torque = seap[3];
+      return st;
+    }
+
+    void write(PyCore & c, nb::handle state)
+    {
+      state.attr(c.k_time) = nb::float_(time);
+      for (int s = 0; s < 2; ++s)
+      {
+        const FootContact & f = feet[s];
+        nb::handle contact = contacts[s];
+        contact.attr(c.k_mode) = c.modes[f.mode];
+        if (f.mode == NONE)
+          contact.attr(c.k_anchor) = nb::none();
+        else if (!f.reanchored && anchors[s] != nullptr)
         {
-          anchor[0] = f.anchor[0]; // the reference updates the anchor in place...
-          anchor[1] = f.anchor[1];
+          anchors[s][0] = f.anchor[0]; // the reference updates the anchor in place...
+          anchors[s][1] = f.anchor[1];
         }
         else
-          contact.attr("anchor") = new_anchor(f.anchor[0], f.anchor[1]); // ...or sets a new one
+          contact.attr(c.k_anchor) = new_anchor(f.anchor[0], f.anchor[1]); // ...or sets a new one
       }
     }
+  };
+
+  // after a call: the outcome, and what Plant.last reads
+  void finish(PyCore & c, const StepResult & r, nb::handle command_obj)
+  {
+    c.result = r;
+    if (r.steps > 0)
+    {
+      ++c.generation;
+      c.last_command = nb::borrow(command_obj);
+    }
   }
+
+  // one core per thread at a time: a second caller while the GIL is released gets an error
+  struct Claim
+  {
+    PyCore & c;
+    explicit Claim(PyCore & core)
+    : c(core)
+    {
+      bool expected = false;
+      if (!c.busy.compare_exchange_strong(expected, true))
+        throw nb::value_error("this plant is being stepped by another thread: step a plant from "
+                              "one thread at a time (each thread its own Plant)");
+    }
+    ~Claim() { c.busy = false; }
+  };
 } // namespace
 
 NB_MODULE(_plant_core, m)
@@ -702,33 +763,38 @@ NB_MODULE(_plant_core, m)
       "modes"_a, "sides"_a, "sea_keys"_a)
     .def(
       "step_state",
-      [](PyCore & c, nb::handle state, Vec1 command, int n, double dt) -> nb::object {
-        // the fast path of compiled.CompiledCore.step: the PlantState read and written here;
-        // None when the state's arrays need the Python path
+      [](PyCore & c, nb::handle state, nb::handle command, int n, double dt) -> int {
+        // the fast path of compiled.CompiledCore.step: the PlantState and the Command read and
+        // written here. Returns -1 when the state's arrays need the Python path (nothing
+        // changed), else the outcome's code (0: ok; the rest in last_result)
         need(c.actuator_kind == ACT_IDEAL || c.actuator_kind == ACT_SEA || c.actuator_kind == ACT_NONE,
              "step_state: compiled actuators only");
-        const double * cmd = data_of(command, 6, "command");
         StateView sv;
-        if (!read_state(c, state, sv))
-          return nb::none();
-        SeaState sea;
-        if (c.actuator_kind == ACT_SEA)
-        {
-          sea.current = sv.sea[0];
-          sea.voltage = sv.sea[1];
-          sea.current_command = sv.sea[2];
-          sea.motor_torque = sv.sea[3];
-        }
+        if (!sv.read(c, state, command))
+          return -1;
         StepResult r;
         {
+          Claim claim(c);
           nb::gil_scoped_release release; // no Python between the substeps
-          r = c.step_n(sv.q, sv.v, sv.a_prev, sv.time, sv.feet, sea, cmd, n, dt, nullptr);
+          r = c.step_n(sv.qp, sv.vp, sv.ap, sv.time, sv.feet, sv.sea_state(), sv.cmd, n, dt, nullptr);
         }
-        write_state(c, state, sv);
-        nb::object report = r.steps > 0 ? new_report(c) : nb::none();
-        return nb::make_tuple(r.code, r.steps, r.stop, r.value, report);
+        sv.write(c, state);
+        finish(c, r, command);
+        return r.code;
       },
       "state"_a, "command"_a, "n"_a, "dt"_a)
+    .def_prop_ro(
+      "last_result",
+      [](const PyCore & c) {
+        return nb::make_tuple(c.result.code, c.result.steps, c.result.stop, c.result.value);
+      },
+      "the last call's (code, steps, stop, value): code 0 ok, 1 non-finite state, 2 a hard stop "
+      "penetrated too far (stop, penetration in rad), 3 a non-finite command (nothing changed)")
+    .def_prop_ro("generation", [](const PyCore & c) { return c.generation; },
+                 "how many calls took a step (Plant.last re-reads the report when it changes)")
+    .def_prop_ro("last_command", [](const PyCore & c) { return c.last_command; })
+    .def("last_report", [](const PyCore & c) { return new_report(c); },
+         "the last step's Plant.last, flat (see compiled._LastStep)")
     .def_prop_ro("nv", &PlantCore::nv)
     .def_prop_ro("nq", &PlantCore::nq)
     .def(
@@ -857,14 +923,14 @@ NB_MODULE(_plant_core, m)
       "step_n",
       [](
         PyCore & c, Vec1 q, Vec1 v, Vec1 a_prev, double time, IVec1 modes, Mat2 anchors,
-        Vec1 command, int n, double dt, Vec1 report, std::optional<Vec1> current,
+        nb::handle command, Vec1 torques, int n, double dt, std::optional<Vec1> current,
         std::optional<Vec1> voltage, std::optional<Vec1> current_command,
         std::optional<Vec1> motor_torque) {
         const size_t nind = static_cast<size_t>(c.A.cols());
         double * qp = data_of(q, nind, "q");
         double * vp = data_of(v, nind, "v");
         double * ap = data_of(a_prev, nind, "a_prev");
-        const double * cmd = data_of(command, 6, "command");
+        const double * cmd = data_of(torques, 6, "torques");
         FootContact feet[2];
         load_feet(modes, anchors, feet);
         SeaState sea;
@@ -879,30 +945,31 @@ NB_MODULE(_plant_core, m)
         need(c.actuator_kind != ACT_EXTERNAL, "external actuators: use step_external");
         StepResult r;
         {
+          Claim claim(c);
           nb::gil_scoped_release release; // no Python between the substeps
           r = c.step_n(qp, vp, ap, time, feet, sea, cmd, n, dt, nullptr);
         }
         store_feet(feet, modes, anchors);
-        if (r.steps > 0)
-          fill_report(c, report);
-        return result_tuple(r, time);
+        finish(c, r, command);
+        return nb::make_tuple(r.code, r.steps, r.stop, r.value, time);
       },
       "q"_a.noconvert(), "v"_a.noconvert(), "a_prev"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
-      "anchors"_a.noconvert(), "command"_a, "n"_a, "dt"_a, "report"_a.noconvert(), "current"_a.noconvert().none() = nb::none(),
-      "voltage"_a.noconvert().none() = nb::none(), "current_command"_a.noconvert().none() = nb::none(),
+      "anchors"_a.noconvert(), "command"_a, "torques"_a, "n"_a, "dt"_a,
+      "current"_a.noconvert().none() = nb::none(), "voltage"_a.noconvert().none() = nb::none(),
+      "current_command"_a.noconvert().none() = nb::none(),
       "motor_torque"_a.noconvert().none() = nb::none())
     .def(
       "step_external",
       [](
         PyCore & c, Vec1 q, Vec1 v, Vec1 a_prev, double time, IVec1 modes, Mat2 anchors,
-        Vec1 command, double dt, Vec1 report, Vec1 tau, std::optional<Mat2> K,
+        nb::handle command, Vec1 torques, double dt, Vec1 tau, std::optional<Mat2> K,
         std::optional<Mat2> D) {
         const size_t nind = static_cast<size_t>(c.A.cols());
         const size_t nv = static_cast<size_t>(c.nv());
         double * qp = data_of(q, nind, "q");
         double * vp = data_of(v, nind, "v");
         double * ap = data_of(a_prev, nind, "a_prev");
-        const double * cmd = data_of(command, 6, "command");
+        const double * cmd = data_of(torques, 6, "torques");
         need(c.actuator_kind == ACT_EXTERNAL, "step_external needs configure_external");
         ExternalForces ext;
         ext.tau = data_of(tau, nv, "tau");
@@ -914,16 +981,17 @@ NB_MODULE(_plant_core, m)
         load_feet(modes, anchors, feet);
         StepResult r;
         {
+          Claim claim(c);
           nb::gil_scoped_release release;
           r = c.step_n(qp, vp, ap, time, feet, SeaState{}, cmd, 1, dt, &ext);
         }
         store_feet(feet, modes, anchors);
-        if (r.steps > 0)
-          fill_report(c, report);
-        return result_tuple(r, time);
+        if (r.code != 4) // 4: nothing changed, the step is to be split
+          finish(c, r, command);
+        return nb::make_tuple(r.code, r.steps, r.stop, r.value, time);
       },
       "q"_a.noconvert(), "v"_a.noconvert(), "a_prev"_a.noconvert(), "time"_a, "modes"_a.noconvert(),
-      "anchors"_a.noconvert(), "command"_a, "dt"_a, "report"_a.noconvert(), "tau"_a, "K"_a.none(), "D"_a.none())
+      "anchors"_a.noconvert(), "command"_a, "torques"_a, "dt"_a, "tau"_a, "K"_a.none(), "D"_a.none())
     .def(
       "stops",
       [](const PyCore & c, const Vec & q, const Vec & v) {
@@ -932,6 +1000,54 @@ NB_MODULE(_plant_core, m)
         return nb::make_tuple(tau, kd, dd, pen);
       },
       "q"_a, "v"_a);
+
+  m.def(
+    "step_cores",
+    [](nb::list cores, nb::list states, nb::list commands, int n, std::vector<double> dts,
+       int threads) {
+      // atrias_pin.sim.step_plants (compiled.py checks the arguments and names them): each core
+      // steps its own state n times under its command, the cores shared out over `threads`
+      // threads of the worker pool with the GIL released
+      const size_t m = cores.size();
+      need(states.size() == m && commands.size() == m && dts.size() == m,
+           "step_cores: one state, command and dt per core");
+      need(threads >= 1, "step_cores: threads >= 1");
+      std::vector<PyCore *> cs(m);
+      std::vector<std::unique_ptr<StateView>> views(m);
+      std::vector<std::unique_ptr<Claim>> claims;
+      claims.reserve(m);
+      for (size_t i = 0; i < m; ++i)
+      {
+        cs[i] = &nb::cast<PyCore &>(cores[i]);
+        need(cs[i]->actuator_kind != ACT_EXTERNAL, "step_cores: compiled actuators only");
+        views[i] = std::make_unique<StateView>();
+        if (!views[i]->read(*cs[i], states[i], commands[i]))
+          throw nb::value_error(("step_cores: state " + std::to_string(i)
+                                 + " has an array the core cannot update in place").c_str());
+        claims.push_back(std::make_unique<Claim>(*cs[i])); // the same core twice fails here
+      }
+      std::vector<StepResult> results(m);
+      {
+        nb::gil_scoped_release release;
+        WorkerPool::get().run(threads, m, [&](size_t i) {
+          StateView & sv = *views[i];
+          results[i] = cs[i]->step_n(sv.qp, sv.vp, sv.ap, sv.time, sv.feet, sv.sea_state(), sv.cmd,
+                                     n, dts[i], nullptr);
+        });
+      }
+      claims.clear();
+      std::vector<int> codes(m);
+      for (size_t i = 0; i < m; ++i)
+      {
+        views[i]->write(*cs[i], states[i]);
+        finish(*cs[i], results[i], commands[i]);
+        codes[i] = results[i].code;
+      }
+      return codes;
+    },
+    "cores"_a, "states"_a, "commands"_a, "n"_a, "dts"_a, "threads"_a,
+    "Step each core's state n times under its command, on `threads` threads (GIL released); "
+    "the outcome codes (details in each core's last_result).");
 
   m.def(
     "drive_current",
