@@ -210,3 +210,27 @@ def test_two_python_threads_calling_at_once(cases):
         w.join()
     assert not errors, errors
     assert all(_same(a, b) for g, r in zip(states, refs) for a, b in zip(g, r))
+
+
+def test_a_plant_being_stepped_by_another_thread_is_refused(cases):
+    """While a thread is inside a long step_n of a plant, step_plants (and step_n) on the same plant
+    from another thread raise PlantInputError instead of sharing its core and Pinocchio data;
+    the long call's result is untouched."""
+    plant, st, cmd = cases[0]
+    long_state, ref = st.copy(), st.copy()
+    plant.step_n(ref, cmd, 20000)
+    worker = threading.Thread(target=plant.step_n, args=(long_state, cmd, 20000))
+    refused = {"step_plants": 0, "step_n": 0}
+    worker.start()
+    while worker.is_alive():
+        other = st.copy()
+        for name, call in (("step_plants", lambda: step_plants([plant], [other], cmd, 1)),
+                           ("step_n", lambda: plant.step_n(other, cmd, 1))):
+            try:
+                call()
+            except PlantInputError as exc:
+                assert "being stepped by another thread" in str(exc)
+                refused[name] += 1
+    worker.join()
+    assert refused["step_plants"] > 0 and refused["step_n"] > 0, refused
+    assert _same(long_state, ref)

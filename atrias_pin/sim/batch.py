@@ -130,8 +130,11 @@ def step_plants(plants, states, commands, n: int, *, threads: int | None = None,
     if not plants:
         return states
     dts = [plant.params.step.dt if dt is None else float(dt) for plant in plants]
-    codes = _load().step_cores([p._core.core for p in plants], states, commands, int(n), dts,
-                               int(threads))
+    try:
+        codes = _load().step_cores([p._core.core for p in plants], states, commands, int(n), dts,
+                                   int(threads))
+    except ValueError as exc:  # a plant busy in another thread (nothing was stepped)
+        raise PlantInputError(f"step_plants: {exc}") from None
     for i, code in enumerate(codes):
         if code:
             plant = plants[i]

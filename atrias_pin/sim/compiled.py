@@ -276,7 +276,10 @@ class CompiledCore:
         dt = plant.params.step.dt if dt is None else float(dt)
         if not self.external:
             # the fast path: the core reads and writes the PlantState itself (-1: it cannot)
-            code = self.core.step_state(state, command, int(n), dt)
+            try:
+                code = self.core.step_state(state, command, int(n), dt)
+            except ValueError as exc:  # a bad contact mode, or the core busy in another thread
+                raise PlantInputError(f"plant.step_n: {exc}") from None
             if code == 0:
                 return state
             if code > 0:
