@@ -1,7 +1,7 @@
 """Plant speed: steps per second and real-time factor, ours (each backend and time-stepping scheme)
 and MuJoCo's on the exported model, in one run.
 
-Run: python benchmarks/bench_plant.py [--seconds 2] [--hop-seconds 2]
+Run: python benchmarks/bench_plant.py [--seconds 2] [--hop-seconds 2] [--repeat 3] [--batch-steps 200]
 
 Standing case: the robot stands on flat ground under the standing controller at 1 kHz, with ideal
 torque sources and with series-elastic actuators (the controller reads encoder angles from each
@@ -24,7 +24,14 @@ actuators and dt.
 Each case runs ``--repeat`` times (interleaved: ours and MuJoCo alternate) and the table shows the
 best of them, the speed least disturbed by other work on the machine (its load average is printed).
 
-Running case (the second table): the closed loop with ``RunningController(robot, mode="hop")`` on
+Many steps per call (the second table, ``--batch-steps``, default 200): the same standing robot
+with SEAs at dt = 0.5 ms, settled for 0.5 s under the standing controller, then stepped under its
+last command held, ``--batch-steps`` steps per call (ours: ``plant.step_n``; MuJoCo:
+``mj_step(m, d, nstep=...)``), each call from the settled state (restored outside the timing): the
+plants' pure stepping speed, without the per-tick Python of the closed loop. Interleaved and best of
+``--repeat`` as above.
+
+Running case (the third table): the closed loop with ``RunningController(robot, mode="hop")`` on
 the SEA plant (paper-300) from single-leg standing at dt = 0.5 ms, on both backends and with the
 controller's tick in Python (its kernels compiled) and in the compiled core: the controller's share
 of the tick and the loop's real-time factor.
@@ -109,6 +116,76 @@ def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler"):
     return d.time / dt / step_wall, d.time / wall
 
 
+def _settled_ours(robot, dt, integrator, mode="sea", seconds=0.5):
+    """(plant, state, command) after ``seconds`` of standing under the standing controller."""
+    params = load_sim_params().with_step(dt=dt, integrator=integrator)
+    plant = Plant(robot, params, actuators=make_actuators(robot, mode), backend="compiled")
+    st = plant.initial_state(standing_configuration(robot))
+    ctrl = StandingController()
+    ctrl.reset(Measurement(0.0, plant.encoders(st)))
+    cmd = None
+    for _ in range(int(round(seconds / 1e-3))):
+        cmd = ctrl.step(Measurement(st.time, plant.encoders(st)))
+        plant.step_n(st, cmd, params.step.substeps)
+    return plant, st, cmd
+
+
+def run_ours_batch(robot, dt, seconds, steps, integrator="midpoint", mode="sea"):
+    """Plant steps per second of ``plant.step_n(state, command, steps)`` calls from the settled
+    standing state under its held command (``seconds`` simulated in all)."""
+    plant, s0, cmd = _settled_ours(robot, dt, integrator, mode)
+    calls = max(1, int(round(seconds / dt / steps)))
+    wall = 0.0
+    for _ in range(calls):
+        st = s0.copy()
+        t0 = time.perf_counter()
+        plant.step_n(st, cmd, steps)
+        wall += time.perf_counter() - t0
+    return calls * steps / wall
+
+
+def run_mujoco_batch(robot, dt, seconds, steps, integrator="Euler", mode="sea"):
+    """The same for MuJoCo: ``mj_step(m, d, nstep=steps)`` calls from its settled standing state
+    (``mj_copyData`` restores it, outside the timing)."""
+    import mujoco
+
+    from atrias_pin.model import load_mujoco_model, mujoco_joint_map, set_mujoco_state
+
+    springs = None
+    if mode == "sea":
+        p = load_actuator_params("paper", "paper-300")
+        springs = {a: (p.sea.stiffness[a], p.sea.damping) for a in SEA_ACTUATORS}
+    m, d = load_mujoco_model(robot, timestep=dt, contact=True, integrator=integrator,
+                             sea_springs=springs, counterweight_body=True)
+    jmap = mujoco_joint_map(robot, m)
+    set_mujoco_state(robot, m, d, standing_configuration(robot))
+    qadr = np.array([jmap[c][0] for c in ENCODER_CHANNELS])
+    act_dof = []
+    for a in ACTUATORS:
+        side, part = a.split("_")
+        joint = f"{side}_hip_abduction" if part == "abduction" else \
+            f"{side}_{'motor' if mode == 'sea' else 'thigh'}_{part}"
+        act_dof.append(jmap[joint][1])
+    act_dof = np.array(act_dof)
+    ctrl = StandingController()
+    ctrl.reset(Measurement(0.0, d.qpos[qadr].copy()))
+    n = int(round(1e-3 / dt))
+    for _ in range(500):
+        cmd = ctrl.step(Measurement(d.time, d.qpos[qadr].copy()))
+        d.qfrc_applied[act_dof] = cmd.torques
+        mujoco.mj_step(m, d, nstep=n)
+    settled = mujoco.MjData(m)
+    mujoco.mj_copyData(settled, m, d)
+    calls = max(1, int(round(seconds / dt / steps)))
+    wall = 0.0
+    for _ in range(calls):
+        mujoco.mj_copyData(d, m, settled)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=steps)
+        wall += time.perf_counter() - t0
+    return calls * steps / wall
+
+
 def _single_leg_start(robot):
     """Standing on the left leg under the COM (L = 0.9 m), the right leg retracted to 0.7 m (the
     hop's start in tests/test_control_running.py)."""
@@ -149,6 +226,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per standing case")
     ap.add_argument("--hop-seconds", type=float, default=2.0, help="simulated seconds of hopping")
     ap.add_argument("--repeat", type=int, default=3, help="runs per case; the best is shown")
+    ap.add_argument("--batch-steps", type=int, default=200,
+                    help="steps per call of the many-steps table (0: no such table)")
+    ap.add_argument("--batch-seconds", type=float, default=2.0,
+                    help="simulated seconds per case of the many-steps table")
     args = ap.parse_args()
     robot = load_robot()
     print(f"load average before: {os.getloadavg()[0]:.2f}; backends: {', '.join(backends())}"
@@ -180,6 +261,25 @@ def main() -> None:
             for name, steps, rtf in rows:
                 print(f"| {mode} | {dt * 1e3:.2f} | {name} | {steps:.0f} | {rtf:.2f} | "
                       f"{steps / ref_steps:.2f} | {rtf / ref_rtf:.2f} |")
+    if args.batch_steps > 0 and compiled.available():
+        k = args.batch_steps
+        print()
+        print(f"many steps per call: sea, dt = 0.50 ms, {k} steps per call from the settled standing "
+              f"state under its held command, {args.batch_seconds:g} s simulated per case")
+        print("| actuators | dt (ms) | simulator | steps per call | plant steps/s | steps/s ratio |")
+        print("|---|---|---|---|---|---|")
+        cases = {f"ours compiled {s}": (lambda s=s: run_ours_batch(robot, 5e-4, args.batch_seconds,
+                                                                     k, s))
+                 for s in SCHEMES}
+        for integ in ("Euler", "implicitfast"):
+            cases[f"MuJoCo {integ}"] = lambda integ=integ: run_mujoco_batch(
+                robot, 5e-4, args.batch_seconds, k, integ)
+        best = {name: 0.0 for name in cases}
+        for _ in range(max(1, args.repeat)):
+            for name, case in cases.items():
+                best[name] = max(best[name], case())
+        for name, steps in best.items():
+            print(f"| sea | 0.50 | {name} | {k} | {steps:.0f} | {steps / best['MuJoCo Euler']:.2f} |")
     print()
     print(f"hop (RunningController(robot, mode='hop')) on the SEA plant (paper-300) from single-leg "
           f"standing, dt = 0.5 ms, {args.hop_seconds:g} s")

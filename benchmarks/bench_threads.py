@@ -1,9 +1,16 @@
-"""Several robots stepped at once from Python threads: the compiled core releases the GIL inside
-``plant.step_n``, so threads step separate plants in parallel.
+"""Several robots stepped at once: from one call of ``atrias_pin.sim.step_plants`` (the core's worker
+pool) and from Python threads (the compiled core releases the GIL inside ``plant.step_n``, so
+threads step separate plants in parallel).
 
-Run: python benchmarks/bench_threads.py [--seconds 3] [--threads 1 2 4]
+Run: python benchmarks/bench_threads.py [--seconds 3] [--threads 1 2 4] [--plants 4]
 
-Each thread owns a plant (SEA actuators, midpoint, dt = 0.5 ms) standing on flat ground and
+``step_plants`` (first table): ``--plants`` plants (SEA, midpoint, dt = 0.5 ms) standing on flat
+ground, all advanced by one call of ``step_plants(plants, states, commands, n, threads=k)`` per
+batch of n steps (200: a sweep's batch; 2: one control tick at 1 kHz), restarting from the standing
+states every 0.1 s of simulated time; the aggregate plant steps per second for each k and its ratio
+to k = 1 in the same run, with the load average when each row ended.
+
+Python threads (second table): each thread owns a plant (SEA actuators, midpoint, dt = 0.5 ms) standing on flat ground and
 steps it under a held standing command in calls of ``--substeps`` steps (200: a batch of a sweep;
 2: one control tick at 1 kHz), restarting from the standing state every 0.1 s of simulated time so
 that every call steps the same standing case. Reported: the aggregate plant steps per second of
@@ -25,7 +32,7 @@ import time
 from atrias_pin.control import StandingController
 from atrias_pin.interface import Measurement
 from atrias_pin.model import load_robot, standing_configuration
-from atrias_pin.sim import Plant, load_sim_params, make_actuators
+from atrias_pin.sim import Plant, load_sim_params, make_actuators, step_plants
 
 
 def standing_case(robot, backend):
@@ -75,6 +82,25 @@ def run(robot, threads: int, seconds: float, substeps: int, backend: str = "comp
     return sum(counts) / wall, sum(cpu) / wall
 
 
+def run_batch(robot, plants: int, threads: int, seconds: float, substeps: int) -> float:
+    """Aggregate plant steps per second of ``step_plants`` over ``plants`` standing plants with
+    ``threads`` threads, calls of ``substeps`` steps, for about ``seconds`` of wall time."""
+    cases = [standing_case(robot, "compiled") for _ in range(plants)]
+    ps = [c[0] for c in cases]
+    cmds = [c[2] for c in cases]
+    restart = max(1, 200 // substeps)  # calls per 0.1 s of simulated time
+    steps = 0
+    wall = 0.0
+    while wall < seconds:
+        states = [c[1].copy() for c in cases]
+        t0 = time.perf_counter()
+        for _ in range(restart):
+            step_plants(ps, states, cmds, substeps, threads=threads)
+        wall += time.perf_counter() - t0
+        steps += restart * substeps * plants
+    return steps / wall
+
+
 def _main_thread_speed(call) -> float:
     """A Python loop's speed in the main thread while another thread runs ``call()``, over the
     same loop's speed alone for as long."""
@@ -120,9 +146,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall seconds per case")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2, 4])
+    ap.add_argument("--plants", type=int, default=4, help="plants per step_plants call")
     args = ap.parse_args()
     robot = load_robot()
     print(f"{os.cpu_count()} cores; load average before: {os.getloadavg()[0]:.2f}")
+    print(f"step_plants: {args.plants} plants (SEA, midpoint, 0.5 ms) per call")
+    print("| steps per call | threads | plant steps/s (all plants) | scaling | load |")
+    print("|---|---|---|---|---|")
+    for substeps in (200, 2):
+        base = None
+        for k in args.threads:
+            rate = run_batch(robot, args.plants, k, args.seconds, substeps)
+            base = base or rate
+            print(f"| {substeps} | {k} | {rate:.0f} | {rate / base:.2f} | {os.getloadavg()[0]:.1f} |",
+                  flush=True)
+    print()
+    print("Python threads, each stepping its own plant with plant.step_n:")
     print("| backend | steps per call | threads | plant steps/s (all threads) | scaling | "
           "CPU s per wall s | load |")
     print("|---|---|---|---|---|---|---|")
