@@ -192,49 +192,34 @@ namespace
       r[2 * FOOT + 1 + j] = c.last_stops_touched ? c.last_stop_penetration[static_cast<long>(j)] : 0.0;
   }
 
-  // The core as Python sees it: the C++ core plus the Python objects its fast path reuses
-  // (the contact-mode strings of atrias_pin.sim.ground, the dictionary and attribute keys), the
-  // outcome of the last call and what Plant.last reads (see compiled.py).
-  struct PyCore : PlantCore
-  {
-    explicit PyCore(const std::string & text)
-    : PlantCore(text)
-    {
-    }
-    nb::object modes[3];    // "none", "stick", "slip"
-    nb::object sides[2];    // "left", "right"
-    nb::object sea_keys[4]; // "current", "voltage", "current_command", "motor_torque"
-    // attribute names, interned once (a lookup by a C string would build the string every call)
-    nb::str k_q{"q"}, k_v{"v"}, k_a_prev{"a_prev"}, k_time{"time"}, k_contacts{"contacts"},
-      k_mode{"mode"}, k_anchor{"anchor"}, k_actuator{"actuator"}, k_torques{"torques"};
-    StepResult result;      // the last call's outcome
-    long generation = 0;    // calls that took a step (Plant.last re-reads the report when it moves)
-    nb::object last_command = nb::none(); // the command of the last step (Plant.last["command"])
-    std::atomic<bool> busy{false}; // inside a call with the GIL released (one thread per core)
-  };
-
-  // Held buffer views of the arrays a step writes into (the buffer protocol: no conversion, no
-  // copy). A view keeps its array alive and unresizable until released, with the GIL held.
+  // A held buffer view of an array a step reads or writes (the buffer protocol: no conversion, no
+  // copy). A view keeps its array alive and unresizable until released, with the GIL held. The
+  // core keeps the views of the state's arrays from one call to the next (slots in PyCore): a
+  // call with the same array objects reuses them, only a new array is looked at again.
   struct Buffer
   {
     Py_buffer view{};
     bool held = false;
+    PyObject * obj = nullptr; // the array viewed (view.obj holds the reference)
+    double * data = nullptr;
     Buffer() = default;
     Buffer(const Buffer &) = delete;
     Buffer & operator=(const Buffer &) = delete;
-    ~Buffer()
+    ~Buffer() { release(); }
+    void release()
     {
       if (held)
         PyBuffer_Release(&view);
+      held = false;
+      obj = nullptr;
+      data = nullptr;
     }
     // a contiguous float64 vector of `size` (writable unless `read_only`): its data, or null
     double * get(nb::handle h, size_t size, bool read_only = false)
     {
-      if (held)
-      {
-        PyBuffer_Release(&view);
-        held = false;
-      }
+      if (held && h.ptr() == obj && view.shape[0] == static_cast<Py_ssize_t>(size))
+        return data;
+      release();
       const int flags = PyBUF_STRIDES | PyBUF_FORMAT | (read_only ? 0 : PyBUF_WRITABLE);
       if (PyObject_GetBuffer(h.ptr(), &view, flags) != 0)
       {
@@ -250,9 +235,44 @@ namespace
       if (!is_double || view.itemsize != 8 || view.ndim != 1
           || view.shape[0] != static_cast<Py_ssize_t>(size)
           || (size > 1 && view.strides[0] != 8))
+      {
+        release();
         return nullptr;
-      return static_cast<double *>(view.buf);
+      }
+      obj = h.ptr();
+      data = static_cast<double *>(view.buf);
+      return data;
     }
+  };
+
+  // The core as Python sees it: the C++ core plus the Python objects its fast path reuses
+  // (the contact-mode strings of atrias_pin.sim.ground, the dictionary and attribute keys), the
+  // outcome of the last call and what Plant.last reads (see compiled.py).
+  struct PyCore : PlantCore
+  {
+    explicit PyCore(const std::string & text)
+    : PlantCore(text)
+    {
+    }
+    nb::object modes[3];    // "none", "stick", "slip"
+    nb::object sides[2];    // "left", "right"
+    nb::object sea_keys[4]; // "current", "voltage", "current_command", "motor_torque"
+    // attribute names, made once and interned (a lookup by a C string would build the string
+    // every call, and CPython's attribute caches work with interned names only)
+    static nb::str interned(const char * name)
+    {
+      return nb::steal<nb::str>(PyUnicode_InternFromString(name));
+    }
+    nb::str k_q = interned("q"), k_v = interned("v"), k_a_prev = interned("a_prev"),
+            k_time = interned("time"), k_contacts = interned("contacts"),
+            k_mode = interned("mode"), k_anchor = interned("anchor"),
+            k_actuator = interned("actuator"), k_torques = interned("torques");
+    StepResult result;      // the last call's outcome
+    long generation = 0;    // calls that took a step (Plant.last re-reads the report when it moves)
+    nb::object last_command = nb::none(); // the command of the last step (Plant.last["command"])
+    std::atomic<bool> busy{false}; // inside a call with the GIL released (one thread per core)
+    // the views of the last state's arrays (q, v, a_prev, the feet's anchors, the SEA state)
+    Buffer slot_q, slot_v, slot_a, slot_anchor[2], slot_sea[4];
   };
 
   nb::object new_anchor(double a0, double a1)
@@ -276,7 +296,7 @@ namespace
   // compiled.py then uses its Python path
   struct StateView
   {
-    Buffer q, v, a_prev, command, anchor[2], sea[4];
+    Buffer command; // a new Command every control tick: not kept
     double * qp = nullptr;
     double * vp = nullptr;
     double * ap = nullptr;
@@ -290,9 +310,9 @@ namespace
     bool read(PyCore & c, nb::handle state, nb::handle command_obj)
     {
       const size_t nind = static_cast<size_t>(c.A.cols());
-      qp = q.get(state.attr(c.k_q), nind);
-      vp = v.get(state.attr(c.k_v), nind);
-      ap = a_prev.get(state.attr(c.k_a_prev), nind);
+      qp = c.slot_q.get(state.attr(c.k_q), nind);
+      vp = c.slot_v.get(state.attr(c.k_v), nind);
+      ap = c.slot_a.get(state.attr(c.k_a_prev), nind);
       cmd = command.get(command_obj.attr(c.k_torques), 6, /*read_only=*/true);
       if (qp == nullptr || vp == nullptr || ap == nullptr || cmd == nullptr)
         return false;
@@ -315,7 +335,7 @@ namespace
         feet[s].reanchored = false;
         if (code != NONE)
         {
-          anchors[s] = anchor[s].get(contacts[s].attr(c.k_anchor), 2);
+          anchors[s] = c.slot_anchor[s].get(contacts[s].attr(c.k_anchor), 2);
           if (anchors[s] == nullptr)
             return false;
           feet[s].anchor[0] = anchors[s][0];
@@ -326,7 +346,7 @@ namespace
       {
         nb::object act = state.attr(c.k_actuator);
         for (int k = 0; k < 4; ++k)
-          if ((seap[k] = sea[k].get(act[c.sea_keys[k]], 6)) == nullptr)
+          if ((seap[k] = c.slot_sea[k].get(act[c.sea_keys[k]], 6)) == nullptr)
             return false;
       }
       return true;
@@ -769,12 +789,12 @@ NB_MODULE(_plant_core, m)
         // changed), else the outcome's code (0: ok; the rest in last_result)
         need(c.actuator_kind == ACT_IDEAL || c.actuator_kind == ACT_SEA || c.actuator_kind == ACT_NONE,
              "step_state: compiled actuators only");
+        Claim claim(c); // before the views: they live in the core
         StateView sv;
         if (!sv.read(c, state, command))
           return -1;
         StepResult r;
         {
-          Claim claim(c);
           nb::gil_scoped_release release; // no Python between the substeps
           r = c.step_n(sv.qp, sv.vp, sv.ap, sv.time, sv.feet, sv.sea_state(), sv.cmd, n, dt, nullptr);
         }
@@ -1020,11 +1040,14 @@ NB_MODULE(_plant_core, m)
       {
         cs[i] = &nb::cast<PyCore &>(cores[i]);
         need(cs[i]->actuator_kind != ACT_EXTERNAL, "step_cores: compiled actuators only");
+        claims.push_back(std::make_unique<Claim>(*cs[i])); // the same core twice fails here
+      }
+      for (size_t i = 0; i < m; ++i)
+      {
         views[i] = std::make_unique<StateView>();
         if (!views[i]->read(*cs[i], states[i], commands[i]))
           throw nb::value_error(("step_cores: state " + std::to_string(i)
                                  + " has an array the core cannot update in place").c_str());
-        claims.push_back(std::make_unique<Claim>(*cs[i])); // the same core twice fails here
       }
       std::vector<StepResult> results(m);
       {
