@@ -94,6 +94,21 @@ def test_one_command_for_all_and_zero_steps(cases):
     assert step_plants([], [], [], 5) == []
 
 
+def test_a_command_of_another_layout(cases):
+    """A Command whose torques are a strided view (not contiguous): stepped as step_n steps it."""
+    (p0, s0, _), (p1, s1, _) = cases[0], cases[2]
+    big = np.zeros(12)
+    big[::2] = [40.0, -30.0, 35.0, -25.0, 5.0, -5.0]
+    strided = Command(big[::2])
+    assert not strided.torques.flags.c_contiguous
+    states = [s0.copy(), s1.copy()]
+    refs = [s0.copy(), s1.copy()]
+    step_plants([p0, p1], states, [Command(), strided], 20)
+    p0.step_n(refs[0], Command(), 20)
+    p1.step_n(refs[1], strided, 20)
+    assert all(_same(a, b) for a, b in zip(states, refs))
+
+
 def test_a_failing_plant_is_named_and_the_others_are_stepped(cases):
     """A non-finite command on the second plant: PlantError naming plants[1] (its state unchanged,
     as with step_n), the first plant stepped to the end."""

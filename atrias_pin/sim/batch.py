@@ -29,6 +29,21 @@ def _in_place(name: str, a, size: int) -> None:
                               "any)")
 
 
+def _check_arrays(i: int, plant, state) -> None:
+    """Name the array of ``states[i]`` that the core cannot update in place (PlantInputError)."""
+    size = plant.n
+    _in_place(f"states[{i}].q", state.q, size)
+    _in_place(f"states[{i}].v", state.v, size)
+    _in_place(f"states[{i}].a_prev", state.a_prev, size)
+    for side in SIDES:
+        contact = state.contacts[side]
+        if contact.mode != NONE:
+            _in_place(f"states[{i}].contacts[{side!r}].anchor", contact.anchor, 2)
+    if plant._core.sea:
+        for key in _SEA_STATE:
+            _in_place(f"states[{i}].actuator[{key!r}]", state.actuator[key], len(ACTUATORS))
+
+
 def step_plants(plants, states, commands, n: int, *, threads: int | None = None,
                 dt: float | None = None) -> list:
     """Advance several plants at once, each its own state by ``n`` steps under its held command,
@@ -108,33 +123,27 @@ def step_plants(plants, states, commands, n: int, *, threads: int | None = None,
         seen_states[id(state)] = i
         if not isinstance(command, Command):
             raise PlantTypeError(f"commands[{i}]: {type(command).__name__}; a Command expected")
-        size = plant.n
-        _in_place(f"states[{i}].q", state.q, size)
-        _in_place(f"states[{i}].v", state.v, size)
         if state.a_prev is None:
-            state.a_prev = np.zeros(size)
-        _in_place(f"states[{i}].a_prev", state.a_prev, size)
-        for side in SIDES:
-            contact = state.contacts[side]
+            state.a_prev = np.zeros(plant.n)
+        for side, contact in state.contacts.items():
             if contact.mode not in _MODE_CODE:
                 raise PlantInputError(f"states[{i}].contacts[{side!r}].mode = {contact.mode!r}: "
                                       f"must be one of {list(_MODE_CODE)}")
-            if contact.mode != NONE:
-                _in_place(f"states[{i}].contacts[{side!r}].anchor", contact.anchor, 2)
-        if plant._core.sea:
-            for key in _SEA_STATE:
-                _in_place(f"states[{i}].actuator[{key!r}]", state.actuator[key], len(ACTUATORS))
-        torques = command.torques
-        if not (torques.dtype == np.float64 and torques.flags.c_contiguous):
-            commands[i] = Command(np.ascontiguousarray(torques, dtype=np.float64))
     if not plants:
         return states
     dts = [plant.params.step.dt if dt is None else float(dt) for plant in plants]
-    try:
-        codes = _load().step_cores([p._core.core for p in plants], states, commands, int(n), dts,
-                                   int(threads))
-    except ValueError as exc:  # a plant busy in another thread (nothing was stepped)
-        raise PlantInputError(f"step_plants: {exc}") from None
+    cores = [p._core.core for p in plants]
+    while True:
+        try:
+            bad, codes = _load().step_cores(cores, states, commands, int(n), dts, int(threads))
+        except ValueError as exc:  # a plant busy in another thread (nothing was stepped)
+            raise PlantInputError(f"step_plants: {exc}") from None
+        if bad < 0:
+            break
+        # the core could not view an array of plant `bad` in place (nothing was stepped): say
+        # which, or (a command of another layout) step with a contiguous copy of it
+        _check_arrays(bad, plants[bad], states[bad])
+        commands[bad] = Command(np.ascontiguousarray(commands[bad].torques, dtype=np.float64))
     for i, code in enumerate(codes):
         if code:
             plant = plants[i]

@@ -1045,9 +1045,8 @@ NB_MODULE(_plant_core, m)
       for (size_t i = 0; i < m; ++i)
       {
         views[i] = std::make_unique<StateView>();
-        if (!views[i]->read(*cs[i], states[i], commands[i]))
-          throw nb::value_error(("step_cores: state " + std::to_string(i)
-                                 + " has an array the core cannot update in place").c_str());
+        if (!views[i]->read(*cs[i], states[i], commands[i])) // an array of another layout
+          return nb::make_tuple(static_cast<long>(i), nb::none()); // nothing stepped
       }
       std::vector<StepResult> results(m);
       {
@@ -1066,11 +1065,12 @@ NB_MODULE(_plant_core, m)
         finish(*cs[i], results[i], commands[i]);
         codes[i] = results[i].code;
       }
-      return codes;
+      return nb::make_tuple(-1L, codes);
     },
     "cores"_a, "states"_a, "commands"_a, "n"_a, "dts"_a, "threads"_a,
-    "Step each core's state n times under its command, on `threads` threads (GIL released); "
-    "the outcome codes (details in each core's last_result).");
+    "Step each core's state n times under its command, on `threads` threads (GIL released): "
+    "(-1, the outcome codes; details in each core's last_result), or (i, None) when state i (or "
+    "command i) has an array the core cannot view in place (nothing stepped).");
 
   m.def(
     "drive_current",
