@@ -61,19 +61,20 @@ def test_the_tiles_run_at_700_that_stumbles_at_the_end_fails(healthy):
 
 
 def test_a_run_whose_clock_runs_out_as_it_pitches_back_off_a_step_is_failing(tmp_path, robot):
-    """The 0.5 m step: the riser throws the robot back; at 3.2 s its trunk pitches -0.84 rad and
-    it moves backwards at 1.6 m/s (the fall rule, 60 deg or hip < 0.5 m, fires at 3.43 s; measured
-    with the contact that converges in dt; before it the same happened at 2.63 s)."""
+    """The 0.5 m step: the riser throws the robot back; at 3.15 s its trunk pitches -0.91 rad and
+    it moves backwards at 1.4 m/s (the fall rule, 60 deg or hip < 0.5 m, fires at 3.24 s; measured
+    with the current midpoint step. With the step before it the fall came at 3.43 s and the run
+    lasted 3.2 s, with the contact before that at 2.63 s)."""
     from atrias_pin.sim import simulate
 
     step = tmp_path / "step.csv"
     step.write_text("x_start,height\n0,0\n2.5,0.5\n")
-    result = simulate(robot, "run", str(step), duration=3.2, out_dir=tmp_path / "run")
+    result = simulate(robot, "run", str(step), duration=3.15, out_dir=tmp_path / "run")
     run = read_run(result.path)
-    assert result.sim_time == pytest.approx(3.2)  # the clock ran out: no fall, no divergence
+    assert result.sim_time == pytest.approx(3.15)  # the clock ran out: no fall, no divergence
     assert result.status == run.status == "failing", (result.status, result.reason)
     assert run.status_reason == result.reason
-    assert "|trunk pitch| up to 0.8" in result.reason and "(> 0.35 rad)" in result.reason
+    assert "|trunk pitch| up to 0.9" in result.reason and "(> 0.35 rad)" in result.reason
     assert run.log["torso_pitch"].iloc[-1] < -0.8 and run.log["com_vx"].iloc[-1] < -0.5  # rad, m/s
     check = run.metadata["gait_check"]
     assert check["judged"] and not check["passed"] and check["criterion"] == RUNNING_CRITERION.to_dict()
