@@ -77,9 +77,9 @@ def run_ours(robot, dt, seconds, mode="ideal", integrator="midpoint", backend="c
     return st.time / dt / plant_wall, st.time / wall
 
 
-def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler"):
-    """(steps per second of the ``mj_step(nstep=n)`` calls, closed-loop real-time factor) of
-    MuJoCo on the standing case."""
+def _mujoco_standing(robot, dt, mode, integrator):
+    """MuJoCo's model of the standing case: (mujoco, model, data, encoder qpos addresses, actuated
+    dofs, a reset StandingController, steps per 1 ms tick)."""
     import mujoco
 
     from atrias_pin.model import load_mujoco_model, mujoco_joint_map, set_mujoco_state
@@ -104,6 +104,13 @@ def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler"):
     ctrl = StandingController()
     ctrl.reset(Measurement(0.0, d.qpos[qadr].copy()))
     n = int(round(1e-3 / dt))
+    return mujoco, m, d, qadr, act_dof, ctrl, n
+
+
+def run_mujoco(robot, dt, seconds, mode="ideal", integrator="Euler"):
+    """(steps per second of the ``mj_step(nstep=n)`` calls, closed-loop real-time factor) of
+    MuJoCo on the standing case."""
+    mujoco, m, d, qadr, act_dof, ctrl, n = _mujoco_standing(robot, dt, mode, integrator)
     step_wall = 0.0
     t0 = time.perf_counter()
     for _ in range(int(round(seconds / 1e-3))):
@@ -147,29 +154,7 @@ def run_ours_batch(robot, dt, seconds, steps, integrator="midpoint", mode="sea")
 def run_mujoco_batch(robot, dt, seconds, steps, integrator="Euler", mode="sea"):
     """The same for MuJoCo: ``mj_step(m, d, nstep=steps)`` calls from its settled standing state
     (``mj_copyData`` restores it, outside the timing)."""
-    import mujoco
-
-    from atrias_pin.model import load_mujoco_model, mujoco_joint_map, set_mujoco_state
-
-    springs = None
-    if mode == "sea":
-        p = load_actuator_params("paper", "paper-300")
-        springs = {a: (p.sea.stiffness[a], p.sea.damping) for a in SEA_ACTUATORS}
-    m, d = load_mujoco_model(robot, timestep=dt, contact=True, integrator=integrator,
-                             sea_springs=springs, counterweight_body=True)
-    jmap = mujoco_joint_map(robot, m)
-    set_mujoco_state(robot, m, d, standing_configuration(robot))
-    qadr = np.array([jmap[c][0] for c in ENCODER_CHANNELS])
-    act_dof = []
-    for a in ACTUATORS:
-        side, part = a.split("_")
-        joint = f"{side}_hip_abduction" if part == "abduction" else \
-            f"{side}_{'motor' if mode == 'sea' else 'thigh'}_{part}"
-        act_dof.append(jmap[joint][1])
-    act_dof = np.array(act_dof)
-    ctrl = StandingController()
-    ctrl.reset(Measurement(0.0, d.qpos[qadr].copy()))
-    n = int(round(1e-3 / dt))
+    mujoco, m, d, qadr, act_dof, ctrl, n = _mujoco_standing(robot, dt, mode, integrator)
     for _ in range(500):
         cmd = ctrl.step(Measurement(d.time, d.qpos[qadr].copy()))
         d.qfrc_applied[act_dof] = cmd.torques

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import Iterable
 
 from ..errors import AtriasValueError
 
@@ -124,12 +123,3 @@ def robust(run_dir: str | os.PathLike, window: float = ROBUST_WINDOW) -> tuple[b
     mode = run.metadata.get("controller_mode") or options.get("controller") or "run"
     verdict = gait_check(run.log, run.events, robust_criterion(str(mode), window))
     return verdict.passed, verdict.reason
-
-
-def check_evaluation(seeds: Iterable[int], what: str) -> tuple[int, ...]:
-    """``seeds`` as a tuple, all evaluation seeds, else :class:`SeedError` naming ``what``."""
-    seeds = tuple(seeds)
-    bad = [s for s in seeds if not is_evaluation_seed(s)]
-    if bad:
-        raise SeedError(f"{what}: seeds {bad[:5]} are not evaluation seeds ({EVALUATION_SEEDS.start} up)")
-    return seeds
