@@ -402,6 +402,63 @@ namespace atrias_core
     data.M.setZero();
     pinocchio::crba(model, data, qp, pinocchio::Convention::WORLD);
     data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
+    // the feet: the contact point, its material Jacobian (reduced: Jr = Jc Ap), the terrain, from
+    // CRBA's placements and joint Jacobians; a contact transient (m_sub > 1) re-runs the step as
+    // substeps before anything else of this one is computed
+    const double r = foot_radius;
+    int m_sub = 1;
+    double worst = 0.0;
+    for (int s = 0; s < 2; ++s)
+    {
+      const auto fid = static_cast<pinocchio::FrameIndex>(foot_ids[s]);
+      const Vec3 centre = pinocchio::updateFramePlacement(model, data, fid).translation();
+      d.J6.setZero();
+      pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
+      Mat3x & Jw = d.Jw[s];
+      Mat3x & Jc = d.Jc[s];
+      Jw = d.J6.bottomRows<3>();
+      Jc = d.J6.topRows<3>(); // the contact point's material Jacobian: v_c = v_p + omega x (-r z)
+      Jc.row(0) -= r * Jw.row(1);
+      Jc.row(1) += r * Jw.row(0);
+      Mat3x & Jr = d.Jr[s];
+      Jr.setZero(3, n);
+      for (long j = 0; j < n; ++j)
+        for (const auto & [a, w] : ap_cols_[static_cast<size_t>(j)])
+          Jr.col(j) += w * Jc.col(a);
+      d.point[s] = Vec3(centre[0], centre[1], centre[2] - r);
+      d.vc[s].noalias() = Jc * d.vp;
+      // the travel angle within half a turn of the boom's unwrapped yaw (model.travel_angle)
+      const Vec3 & point = d.point[s];
+      const double x = qp[yaw_q] + std::remainder(std::atan2(point[0], -point[1]) - qp[yaw_q], 6.283185307179586);
+      d.h[s] = terrain.height(travel_radius * x);
+      // contact_substeps
+      const double back = mid ? 0.5 * dt : 0.0;
+      const Vec3 & vc = d.vc[s];
+      if (d.h[s] - (point[2] - back * vc[2]) > 0.0 || d.h[s] - (point[2] + (dt - back) * vc[2]) > 0.0)
+        worst = py_max(worst, std::sqrt(vc.dot(vc)));
+    }
+    if (refine_now)
+    {
+      const double c = std::ceil(dt * worst / refine_length);
+      m_sub = static_cast<int>(py_min(static_cast<double>(refine_max), py_max(1.0, c)));
+    }
+    if (m_sub > 1)
+    {
+      StepResult res;
+      if (actuator_kind == ACT_EXTERNAL)
+      {
+        res.code = 4;
+        res.value = m_sub;
+        return res;
+      }
+      for (int k = 0; k < m_sub; ++k)
+      {
+        res = step_once(q, v, a_prev, time, feet, sea_state, command, dt / m_sub, external, false);
+        if (res.code != 0)
+          return res;
+      }
+      return res;
+    }
     d.f = -pinocchio::rnea(model, data, qp, vp_f, zero);
     d.lhs = data.M;
     d.Kfv.setZero(nv); // euler's right-hand side needs K v (the stiffness Jacobians times v)
@@ -528,61 +585,6 @@ namespace atrias_core
           d.rhs.noalias() += (dt * dt) * (Ks * vi);
         d.lhs_r -= wk * Ks + wd * (stop_rows.transpose() * dd.asDiagonal() * stop_rows);
       }
-    }
-    // the feet: the contact point, its material Jacobian (reduced: Jr = Jc Ap), the terrain
-    const double r = foot_radius;
-    int m_sub = 1;
-    double worst = 0.0;
-    for (int s = 0; s < 2; ++s)
-    {
-      const auto fid = static_cast<pinocchio::FrameIndex>(foot_ids[s]);
-      const Vec3 centre = pinocchio::updateFramePlacement(model, data, fid).translation();
-      d.J6.setZero();
-      pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
-      Mat3x & Jw = d.Jw[s];
-      Mat3x & Jc = d.Jc[s];
-      Jw = d.J6.bottomRows<3>();
-      Jc = d.J6.topRows<3>(); // the contact point's material Jacobian: v_c = v_p + omega x (-r z)
-      Jc.row(0) -= r * Jw.row(1);
-      Jc.row(1) += r * Jw.row(0);
-      Mat3x & Jr = d.Jr[s];
-      Jr.setZero(3, n);
-      for (long j = 0; j < n; ++j)
-        for (const auto & [a, w] : ap_cols_[static_cast<size_t>(j)])
-          Jr.col(j) += w * Jc.col(a);
-      d.point[s] = Vec3(centre[0], centre[1], centre[2] - r);
-      d.vc[s].noalias() = Jc * d.vp;
-      // the travel angle within half a turn of the boom's unwrapped yaw (model.travel_angle)
-      const Vec3 & point = d.point[s];
-      const double x = qp[yaw_q] + std::remainder(std::atan2(point[0], -point[1]) - qp[yaw_q], 6.283185307179586);
-      d.h[s] = terrain.height(travel_radius * x);
-      // contact_substeps
-      const double back = mid ? 0.5 * dt : 0.0;
-      const Vec3 & vc = d.vc[s];
-      if (d.h[s] - (point[2] - back * vc[2]) > 0.0 || d.h[s] - (point[2] + (dt - back) * vc[2]) > 0.0)
-        worst = py_max(worst, std::sqrt(vc.dot(vc)));
-    }
-    if (refine_now)
-    {
-      const double c = std::ceil(dt * worst / refine_length);
-      m_sub = static_cast<int>(py_min(static_cast<double>(refine_max), py_max(1.0, c)));
-    }
-    if (m_sub > 1)
-    {
-      StepResult res;
-      if (actuator_kind == ACT_EXTERNAL)
-      {
-        res.code = 4;
-        res.value = m_sub;
-        return res;
-      }
-      for (int k = 0; k < m_sub; ++k)
-      {
-        res = step_once(q, v, a_prev, time, feet, sea_state, command, dt / m_sub, external, false);
-        if (res.code != 0)
-          return res;
-      }
-      return res;
     }
     if (actuator_kind == ACT_SEA)
     {

@@ -41,6 +41,7 @@ namespace atrias_core
     int i_front, i_back, i_pitch;
     Vec zero, v_red, nle;
     Mat M_full;
+    Eigen::Matrix<double, Eigen::Dynamic, 5> MA; // M A (nv x 5)
     Mat6x J6, Jcw;
     Mat3x Jcom;
   };
@@ -74,6 +75,7 @@ namespace atrias_core
     d.v_red = Vec::Zero(nv);
     d.nle = Vec::Zero(nv);
     d.M_full = Mat::Zero(nv, nv);
+    d.MA = Eigen::Matrix<double, Eigen::Dynamic, 5>::Zero(nv, 5);
     d.J6 = Mat6x::Zero(6, nv);
     d.Jcw = Mat6x::Zero(6, nv);
     d.Jcom = Mat3x::Zero(3, nv);
@@ -129,43 +131,51 @@ namespace atrias_core
     d.v_red.noalias() = A * pdot;
     const double ls = d.ls, R = d.R;
 
-    pinocchio::crba(model, data, q);
-    d.M_full = data.M;
-    d.M_full.triangularView<Eigen::StrictlyLower>() = d.M_full.transpose().triangularView<Eigen::StrictlyLower>();
-    const Mat5 M_p = A.transpose() * d.M_full * A;
-    d.nle = pinocchio::nonLinearEffects(model, data, q, d.v_red);
-    if (d.cw)
-    {
-      d.Jcw.setZero();
-      pinocchio::computeFrameJacobian(model, data, q, d.cw_fid, pinocchio::LOCAL_WORLD_ALIGNED, d.Jcw);
-      d.nle -= d.Jcw.row(2).transpose() * d.cw_weight;
-    }
-    const Vec5 h_p = -(A.transpose() * d.nle);
-    const Mat52 & S_p = d.S_p;
-
-    // foot
+    // One kinematic pass with the accelerations, one CRBA and one RNEA: the foot and the COM
+    // (position, velocity, classical acceleration) from forwardKinematics(q, v, 0); the COM Jacobian
+    // from those placements; M and the joint Jacobians (data.J, the WORLD convention, as
+    // computeJointJacobians gives them) from CRBA; the nonlinear effects last (RNEA overwrites the
+    // velocities and accelerations the reads above used).
     pinocchio::forwardKinematics(model, data, q, d.v_red, d.zero);
     pinocchio::updateFramePlacement(model, data, d.fid);
     const Vec3 foot = data.oMf[d.fid].translation();
     const Vec3 foot_v = pinocchio::getFrameVelocity(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
     const Vec3 foot_a =
       pinocchio::getFrameClassicalAcceleration(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
-    pinocchio::computeJointJacobians(model, data, q);
-    d.J6.setZero();
-    pinocchio::getFrameJacobian(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
-    const Eigen::Matrix<double, 3, 5> jfa = d.J6.topRows<3>() * A;
-    const Mat25 J_p = sagittal_jacobian(R, foot, jfa);
-    const Vec2 Jdot_p_v = sagittal_acceleration(R, foot, foot_v, foot_a);
 
     // robot COM (torso subtree), world-aligned
-    pinocchio::centerOfMass(model, data, q, d.v_red, d.zero, true);
+    pinocchio::centerOfMass(model, data, pinocchio::ACCELERATION, true);
     const pinocchio::SE3 & oMr = data.oMi[d.root];
     const Vec3 com = oMr.act(data.com[d.root]);
     const Vec3 vcom = oMr.rotation() * data.vcom[d.root];
     const Vec3 acom = oMr.rotation() * data.acom[d.root];
     d.Jcom.setZero();
-    pinocchio::jacobianSubtreeCenterOfMass(model, data, q, d.root, d.Jcom);
-    const Eigen::Matrix<double, 3, 5> jca = d.Jcom * A;
+    pinocchio::jacobianSubtreeCenterOfMass(model, data, d.root, d.Jcom); // overwrites data.com
+
+    data.M.setZero();
+    pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
+    d.M_full = data.M;
+    d.M_full.triangularView<Eigen::StrictlyLower>() = d.M_full.transpose().triangularView<Eigen::StrictlyLower>();
+    // the small products coefficient-wise (lazyProduct): Eigen's GEMM path (blocking, workspace
+    // allocations) costs more than the arithmetic at these sizes
+    d.MA.noalias() = d.M_full.lazyProduct(A);
+    const Mat5 M_p = A.transpose().lazyProduct(d.MA);
+    d.J6.setZero();
+    pinocchio::getFrameJacobian(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
+    d.nle = pinocchio::nonLinearEffects(model, data, q, d.v_red);
+    if (d.cw)
+    {
+      d.Jcw.setZero();
+      pinocchio::getFrameJacobian(model, data, d.cw_fid, pinocchio::LOCAL_WORLD_ALIGNED, d.Jcw);
+      d.nle -= d.Jcw.row(2).transpose() * d.cw_weight;
+    }
+    const Vec5 h_p = -(A.transpose() * d.nle);
+    const Mat52 & S_p = d.S_p;
+
+    const Eigen::Matrix<double, 3, 5> jfa = d.J6.topRows<3>().lazyProduct(A);
+    const Mat25 J_p = sagittal_jacobian(R, foot, jfa);
+    const Vec2 Jdot_p_v = sagittal_acceleration(R, foot, foot_v, foot_a);
+    const Eigen::Matrix<double, 3, 5> jca = d.Jcom.lazyProduct(A);
     const Mat25 J_com = sagittal_jacobian(R, com, jca);
     const Vec2 com_acc = sagittal_acceleration(R, com, vcom, acom);
 
