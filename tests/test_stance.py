@@ -242,10 +242,13 @@ def test_stance_kernel_python_is_stance_terms(robot, rng, side):
 @pytest.mark.parametrize("side", SIDES)
 def test_stance_kernel_compiled_matches_python(robot, rng, side):
     """The compiled port of the kernel (atrias_pin._plant_core.StanceCore) against its Python
-    reference, stance_terms itself: every term to 1e-10 relative (max(|x|, 1)). The two take the same
-    Pinocchio algorithms; they differ in the inverse of the change of coordinates T (the core's in
-    closed form, the reference's np.linalg.inv) and the order of a few sums: cond(T) ~ 1e2 on these
-    configurations, so a few 1e-14 are expected."""
+    reference, stance_terms itself: every term to 1e-10 relative (max(|x|, 1)). They differ in the
+    order of the sums, not in the mechanics: the core takes the foot's and the COM's accelerations
+    from the RNEA of the nonlinear effects minus the gravity it carries (the reference: a separate
+    forwardKinematics(q, v, 0)), the Jacobians from CRBA's (the reference: computeJointJacobians),
+    and inverts the change of coordinates T in closed form (the reference: np.linalg.inv); cond(T)
+    ~ 1e2 on these configurations, so ~1e-13 is expected (measured: 1e-13 over 200 random states
+    a side, 2026-12-21). A wrong gravity or frame in the core shows at 1e-1."""
     from conftest import require_compiled_core
     from atrias_pin.model.stance import StanceKernel
 

@@ -48,7 +48,24 @@ namespace atrias_core
     Vec dv_new, b, w13;
     Mat lhs_c;
     Mat3x G;
+    // the step's linear solve (partial-pivoting LU, as numpy.linalg.solve): up to 32 unknowns in a
+    // matrix of fixed capacity (Eigen's dynamic-size LU costs ~1.7x more at 13 unknowns), beyond
+    // that the dynamic one
+    Eigen::PartialPivLU<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>> lu_small;
     Eigen::PartialPivLU<Mat> lu;
+    void solve(const Mat & lhs, const Vec & rhs, Vec & x)
+    {
+      if (lhs.rows() <= 32)
+      {
+        lu_small.compute(lhs);
+        x = lu_small.solve(rhs);
+      }
+      else
+      {
+        lu.compute(lhs);
+        x = lu.solve(rhs);
+      }
+    }
     // SEA per step
     double i_cmd[6], i_end[6], i_avg[6], v_avg[6], di[6];
   };
@@ -224,8 +241,7 @@ namespace atrias_core
     FootReport * rep = last_feet.data();
     if (!any)
     {
-      d.lu.compute(d.lhs_r);
-      d.dv = d.lu.solve(d.rhs);
+      d.solve(d.lhs_r, d.rhs, d.dv);
       for (int s = 0; s < 2; ++s)
       {
         rep[s].applied = ContactForce();
@@ -263,12 +279,11 @@ namespace atrias_core
         {
           const Mat3 W = a_p * d.law[s].dF_dp + d.law[s].dF_dv;
           d.G.noalias() = W * d.Jr[s];
-          d.lhs_c.noalias() -= dt * (d.Jr[s].transpose() * d.G);
+          d.lhs_c.noalias() -= dt * d.Jr[s].transpose().lazyProduct(d.G); // 13x3 by 3x13: no GEMM
           const Vec3 res = d.law[s].force - d.G * d.dv;
           d.b.noalias() += dt * (d.Jr[s].transpose() * res);
         }
-      d.lu.compute(d.lhs_c);
-      d.dv_new = d.lu.solve(d.b);
+      d.solve(d.lhs_c, d.b, d.dv_new);
       bool done = true, any_excess = false;
       for (int s = 0; s < 2; ++s)
         if (d.active[s])

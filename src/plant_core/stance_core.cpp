@@ -131,19 +131,31 @@ namespace atrias_core
     d.v_red.noalias() = A * pdot;
     const double ls = d.ls, R = d.R;
 
-    // One kinematic pass with the accelerations, one CRBA and one RNEA: the foot and the COM
-    // (position, velocity, classical acceleration) from forwardKinematics(q, v, 0); the COM Jacobian
-    // from those placements; M and the joint Jacobians (data.J, the WORLD convention, as
-    // computeJointJacobians gives them) from CRBA; the nonlinear effects last (RNEA overwrites the
-    // velocities and accelerations the reads above used).
-    pinocchio::forwardKinematics(model, data, q, d.v_red, d.zero);
+    // One CRBA and one RNEA, no other pass over the joints: CRBA (the WORLD convention) gives M,
+    // the placements and the joint Jacobians (data.J, as computeJointJacobians gives them); the
+    // nonlinear effects' RNEA gives the joint velocities and the accelerations at zero joint
+    // acceleration with gravity, a_gf = a + X_i (-g) (its root starts at -g), from which the
+    // classical accelerations that forwardKinematics(q, v, 0) would give are a = a_gf - R_i^T (-g)
+    // (the gravity is a pure linear motion, transported as R_i^T by each joint's oMi).
+    data.M.setZero();
+    pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
+    d.M_full = data.M;
+    d.M_full.triangularView<Eigen::StrictlyLower>() = d.M_full.transpose().triangularView<Eigen::StrictlyLower>();
+    d.nle = pinocchio::nonLinearEffects(model, data, q, d.v_red);
+    const Vec3 minus_g = -model.gravity.linear();
+    data.a[0].setZero();
+    for (pinocchio::JointIndex i = 1; i < static_cast<pinocchio::JointIndex>(model.njoints); ++i)
+    {
+      data.a[i] = data.a_gf[i];
+      data.a[i].linear() -= data.oMi[i].rotation().transpose() * minus_g;
+    }
+
+    // the foot and the robot COM (torso subtree), world-aligned
     pinocchio::updateFramePlacement(model, data, d.fid);
     const Vec3 foot = data.oMf[d.fid].translation();
     const Vec3 foot_v = pinocchio::getFrameVelocity(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
     const Vec3 foot_a =
       pinocchio::getFrameClassicalAcceleration(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED).linear();
-
-    // robot COM (torso subtree), world-aligned
     pinocchio::centerOfMass(model, data, pinocchio::ACCELERATION, true);
     const pinocchio::SE3 & oMr = data.oMi[d.root];
     const Vec3 com = oMr.act(data.com[d.root]);
@@ -151,24 +163,18 @@ namespace atrias_core
     const Vec3 acom = oMr.rotation() * data.acom[d.root];
     d.Jcom.setZero();
     pinocchio::jacobianSubtreeCenterOfMass(model, data, d.root, d.Jcom); // overwrites data.com
-
-    data.M.setZero();
-    pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
-    d.M_full = data.M;
-    d.M_full.triangularView<Eigen::StrictlyLower>() = d.M_full.transpose().triangularView<Eigen::StrictlyLower>();
-    // the small products coefficient-wise (lazyProduct): Eigen's GEMM path (blocking, workspace
-    // allocations) costs more than the arithmetic at these sizes
-    d.MA.noalias() = d.M_full.lazyProduct(A);
-    const Mat5 M_p = A.transpose().lazyProduct(d.MA);
     d.J6.setZero();
     pinocchio::getFrameJacobian(model, data, d.fid, pinocchio::LOCAL_WORLD_ALIGNED, d.J6);
-    d.nle = pinocchio::nonLinearEffects(model, data, q, d.v_red);
     if (d.cw)
     {
       d.Jcw.setZero();
       pinocchio::getFrameJacobian(model, data, d.cw_fid, pinocchio::LOCAL_WORLD_ALIGNED, d.Jcw);
       d.nle -= d.Jcw.row(2).transpose() * d.cw_weight;
     }
+    // the small products coefficient-wise (lazyProduct): Eigen's GEMM path (blocking, workspace
+    // allocations) costs more than the arithmetic at these sizes
+    d.MA.noalias() = d.M_full.lazyProduct(A);
+    const Mat5 M_p = A.transpose().lazyProduct(d.MA);
     const Vec5 h_p = -(A.transpose() * d.nle);
     const Mat52 & S_p = d.S_p;
 
