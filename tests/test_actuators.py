@@ -112,7 +112,8 @@ def _frequency(t, x):
 def test_ring_frequencies_match_analytic(robot, inertias, free, duration):
     """Segment clamped: the rotor rings at sqrt(k / J_m) (5.40 Hz); rotor clamped: the segment at
     sqrt(k / J_l) (25.4 Hz for left_front); both free: sqrt(k (1/J_m + 1/J_l)). Within 1 % at the
-    plant's dt = 0.5 ms (backward Euler's frequency error is (w dt)^2 / 3 = 0.2 % at 25 Hz)."""
+    plant's dt = 0.5 ms with its default midpoint scheme (its frequency error is about (w dt)^2 / 12
+    = 0.02 % at 25 Hz; measured 0.08 % at most: the crossing-time estimate's own error)."""
     b = Bench(robot, NO_FRICTION, inertias, free=free)
     b.q[b.fq[0]] = 0.01 if free[0] == "rotor" else -0.01
     t, x = [], []
