@@ -7,7 +7,8 @@
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 
-#include <Eigen/LU>
+#include <utility>
+#include <vector>
 
 #include <cmath>
 
@@ -48,22 +49,64 @@ namespace atrias_core
     Vec dv_new, b, w13;
     Mat lhs_c;
     Mat3x G;
-    // the step's linear solve (partial-pivoting LU, as numpy.linalg.solve): up to 32 unknowns in a
-    // matrix of fixed capacity (Eigen's dynamic-size LU costs ~1.7x more at 13 unknowns), beyond
-    // that the dynamic one
-    Eigen::PartialPivLU<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>> lu_small;
-    Eigen::PartialPivLU<Mat> lu;
+    // the step's linear solve x = lhs^-1 rhs: Gaussian elimination with partial (row) pivoting, as
+    // numpy.linalg.solve (LAPACK's dgesv) does, written out for the step's small dense system (13
+    // unknowns with SEAs): Eigen's PartialPivLU takes ~1.7x the instructions at this size (its
+    // blocked driver and strided kernels); a singular lhs gives non-finite x, which the step reports
+    std::vector<double> lu_a;
+    std::vector<int> lu_piv;
     void solve(const Mat & lhs, const Vec & rhs, Vec & x)
     {
-      if (lhs.rows() <= 32)
+      const int n = static_cast<int>(lhs.rows());
+      lu_a.assign(lhs.data(), lhs.data() + static_cast<size_t>(n) * n); // column-major
+      lu_piv.resize(static_cast<size_t>(n));
+      double * A = lu_a.data();
+      for (int k = 0; k < n; ++k)
       {
-        lu_small.compute(lhs);
-        x = lu_small.solve(rhs);
+        int p = k;
+        double best = std::fabs(A[k + k * n]);
+        for (int i = k + 1; i < n; ++i)
+        {
+          const double m = std::fabs(A[i + k * n]);
+          if (m > best)
+          {
+            best = m;
+            p = i;
+          }
+        }
+        lu_piv[static_cast<size_t>(k)] = p;
+        if (p != k)
+          for (int j = 0; j < n; ++j)
+            std::swap(A[k + j * n], A[p + j * n]);
+        double * __restrict ck = A + k * n; // column k (distinct from the columns j it updates)
+        const double inv = 1.0 / ck[k];
+        for (int i = k + 1; i < n; ++i)
+          ck[i] *= inv;
+        for (int j = k + 1; j < n; ++j)
+        {
+          double * __restrict cj = A + j * n;
+          const double akj = cj[k];
+          if (akj != 0.0)
+            for (int i = k + 1; i < n; ++i)
+              cj[i] -= ck[i] * akj;
+        }
       }
-      else
+      x = rhs;
+      for (int k = 0; k < n; ++k)
+        if (lu_piv[static_cast<size_t>(k)] != k)
+          std::swap(x[k], x[lu_piv[static_cast<size_t>(k)]]);
+      for (int j = 0; j < n; ++j) // L y = P b (unit diagonal)
       {
-        lu.compute(lhs);
-        x = lu.solve(rhs);
+        const double xj = x[j];
+        for (int i = j + 1; i < n; ++i)
+          x[i] -= A[i + j * n] * xj;
+      }
+      for (int j = n - 1; j >= 0; --j) // U x = y
+      {
+        x[j] /= A[j + j * n];
+        const double xj = x[j];
+        for (int i = 0; i < j; ++i)
+          x[i] -= A[i + j * n] * xj;
       }
     }
     // SEA per step
