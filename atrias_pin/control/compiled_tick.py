@@ -87,6 +87,10 @@ def unsupported_reason(ctrl) -> str | None:
         return f"contact takeoff_rule {p.contact.takeoff_rule!r} (it runs 'code')"
     if p.sea.stance_entry_ramp != 0.0:
         return f"sea stance_entry_ramp {p.sea.stance_entry_ramp!r} (it runs 0)"
+    if p.swing.plan_end != "apex":
+        return f"swing plan_end {p.swing.plan_end!r} (it runs 'apex')"
+    if p.swing.target_pitch_rate != "fixed":
+        return f"swing target_pitch_rate {p.swing.target_pitch_rate!r} (it runs 'fixed')"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
     if p.energy.initial_offset != 0.0:

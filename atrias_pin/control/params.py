@@ -474,6 +474,16 @@ class SwingParams(_Table):
     stays at least ``foot_clearance`` above the ground of the reference foot -- the stance foot while
     the primary is in stance, the last take-off foot in flight -- the highest rise the gait is built
     for (the robot does not see the ground ahead; :func:`~atrias_pin.control.swing.clearance_length`).
+    ``target_pitch_rate`` (ours): the rate of the primary's hip-angle target phi* = gamma* - theta
+    after the apex, ``"fixed"`` (gamma*'s rate alone, the trunk's pitch held: our reading of the
+    paper) or ``"measured"`` (minus the measured pitch rate: the PD's derivative term and
+    feed-forward then follow the target as it moves with the trunk instead of braking against it;
+    with the trunk pitching at 0.3-0.8 rad/s in flight the legs landed 1-4 deg off alpha*,
+    docs/control.md).
+    ``plan_end`` (ours): where the primary's cubic from take-off ends, ``"apex"`` (the paper: the
+    apex configuration alpha*(0), at the predicted apex or ``min_time_to_apex`` from now, whichever
+    is later, then alpha*(t - t_apex) from the apex on, a jump when the plan ends after the apex) or
+    ``"policy"``: at that same time on alpha*(t) itself (angle and rates), followed to its end.
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
     the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
     (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
@@ -501,6 +511,8 @@ class SwingParams(_Table):
     prepare_max_length: float = _in(0.0, 1.0, lo_open=True)
     clearance_rule: str = _choice("none", "ground", default="none")
     foot_clearance: float = _nonneg(default=0.0)
+    target_pitch_rate: str = _choice("fixed", "measured", default="fixed")
+    plan_end: str = _choice("apex", "policy", default="apex")
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

@@ -596,10 +596,11 @@ class RunningController:
         apex = y - self._takeoff_ground + max(vy, 0.0) ** 2 / (2.0 * self.energy.gravity)
         self._stride_policy = policy_for_apex(self.policy, apex, vx)
         plan = self.plans.get(prim)
-        if plan is not None and t < self.apex_time:  # re-plan from where the plan is now
+        follow = plan is not None and (t < plan.start + plan.duration if self.params.swing.plan_end == "policy"
+                                       else t < self.apex_time)
+        if follow:  # re-plan from where the plan is now
             p0, v0, _ = plan(t)
-            _, L, Ld, phi, phid = self._apex_target(prim, e)
-            ta = max(self.apex_time - t, self.params.swing.min_time_to_apex)
+            ta, L, Ld, phi, phid = self._plan_end(prim, e, t)
             self.plans[prim] = CubicTrajectory(t, ta, p0, v0, [L, phi], [Ld, phid])
 
     def _free_share(self) -> float:
@@ -633,20 +634,38 @@ class RunningController:
     def _leg_rates(self, side, e, a, ad, add):
         """(L*, phi*) with rates for alpha* on ``side``: the contact point on the virtual leg from
         the model's COM (its measured offset from the hip), see swing.virtual_leg_targets."""
-        return alpha_leg_rates(a, ad, add, e.torso_pitch, self.params.swing, self.params.stance.rest_length,
-                               com_offset=e.legs[side].com_offset, foot_radius=self.foot_radius,
-                               lever=e.legs[side].lever if self.params.stance.boom_compensation else 1.0)
+        sw = self.params.swing
+        (L, phi) = alpha_leg_rates(a, ad, add, e.torso_pitch, sw, self.params.stance.rest_length,
+                                   com_offset=e.legs[side].com_offset, foot_radius=self.foot_radius,
+                                   lever=e.legs[side].lever if self.params.stance.boom_compensation else 1.0)
+        if sw.target_pitch_rate == "measured":  # phi* = gamma* - theta: its rate has -thetadot too
+            phi = (phi[0], phi[1] - float(e.torso_pitch_rate), phi[2])
+        return L, phi
 
     def _apex_target(self, side, e):
         a, ad, add = self._alpha(0.0)
         (L, Ld, _), (phi, phid, _) = self._leg_rates(side, e, a, ad, add)
         return a, L, Ld, phi, phid
 
+    def _plan_end(self, side, e, t):
+        """(duration, L, Ld, phi, phid): where the primary's cubic from take-off ends. ``swing.plan_end``
+        "apex" (the paper): the apex configuration alpha*(0) with its rates, at the predicted apex
+        but not sooner than ``min_time_to_apex``; "policy" (ours): the same time, on alpha*(t) itself
+        at that time after the apex (its angle and rates), so that a plan ending after the apex
+        joins the policy where it is instead of the policy's target jumping to it at the apex."""
+        sw = self.params.swing
+        ta = self.apex_time - t if math.isfinite(self.apex_time) else 0.2
+        ta = max(ta, sw.min_time_to_apex)
+        if sw.plan_end == "policy" and math.isfinite(self.apex_time):
+            a, ad, add = self._alpha(max(t + ta - self.apex_time, 0.0))
+            (L, Ld, _), (phi, phid, _) = self._leg_rates(side, e, a, ad, add)
+            return ta, L, Ld, phi, phid
+        _, L, Ld, phi, phid = self._apex_target(side, e)
+        return ta, L, Ld, phi, phid
+
     def _plan_to_apex(self, side, e, t):
         leg = e.legs[side]
-        _, L, Ld, phi, phid = self._apex_target(side, e)
-        ta = self.apex_time - t if math.isfinite(self.apex_time) else 0.2
-        ta = max(ta, self.params.swing.min_time_to_apex)
+        ta, L, Ld, phi, phid = self._plan_end(side, e, t)
         self.plans[side] = CubicTrajectory(t, ta, [leg.leg_length, leg.leg_angle],
                                            [leg.leg_length_rate, leg.leg_angle_rate], [L, phi], [Ld, phid])
 
@@ -668,6 +687,8 @@ class RunningController:
         """((L, Ld, Ldd), (phi, phid, phidd), alpha*) for the primary leg in swing."""
         plan = self.plans.get(side)
         before_apex = (not math.isfinite(self.apex_time)) or t < self.apex_time
+        if self.params.swing.plan_end == "policy":
+            before_apex = True  # the plan ends on the policy: followed to its end
         if before_apex and plan is not None and t < plan.start + plan.duration:
             (L, phi), (Ld, phid), (Ldd, phidd) = (x.tolist() for x in plan(t))
             return (L, Ld, Ldd), (phi, phid, phidd), self._alpha(0.0)[0]
