@@ -4,6 +4,7 @@ loop."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -93,8 +94,12 @@ def test_paper_defaults_and_the_gaits_rules(fig10):
     q = gait_control_params(p, fig10)
     assert (q.energy.takeoff_sample, q.energy.landing_reference, q.energy.initial_offset) == ("flight", True, 75.0)
     assert (q.stance.energy_gain, q.stance.stiffness_bounds, q.stance.trunk_kd) == (22.9, (0.4, 1.6), 80.0)
-    assert (q.swing.clearance_rule, q.swing.foot_clearance) == ("ground", 0.202)
-    assert q.sea == p.sea and q.contact == p.contact and q.distribution == p.distribution
+    assert (q.swing.clearance_rule, q.swing.foot_clearance, q.swing.target_pitch_rate) == ("ground", 0.202, "measured")
+    assert (q.contact.touchdown_fraction, q.energy.integral_limit) == (0.4, 150.0)
+    assert (q.swing.plan_end, q.swing.min_time_to_apex) == ("policy", 0.15)
+    assert (p.swing.target_pitch_rate, p.contact.touchdown_fraction, p.energy.integral_limit) == ("fixed", 0.2, 100.0)
+    assert q.contact == dataclasses.replace(p.contact, touchdown_fraction=0.4)
+    assert q.sea == p.sea and q.distribution == p.distribution
     assert gait("fig9").control == {}
     r = gait_control_params(p, gait("fig9"))
     assert r.energy.takeoff_sample == "event" and r.stance.energy_gain == 150.0
@@ -109,7 +114,9 @@ def test_compiled_tick_reports_the_rules_unsupported():
     assert ct.unsupported_reason(ctrl) is None
     for table, change, word in (("energy", {"takeoff_sample": "flight"}, "takeoff_sample"),
                                 ("energy", {"landing_reference": True}, "landing_reference"),
-                                ("energy", {"initial_offset": 75.0}, "initial_offset")):
+                                ("energy", {"initial_offset": 75.0}, "initial_offset"),
+                                ("swing", {"target_pitch_rate": "measured"}, "target_pitch_rate"),
+                                ("swing", {"plan_end": "policy"}, "plan_end")):
         ctrl.params = base.with_(**{table: change})
         assert word in (ct.unsupported_reason(ctrl) or ""), change
 
@@ -143,3 +150,88 @@ def test_flight_sample_reads_the_true_take_off_energy(robot, tmp_path, fig10):
     assert len(event) >= 2 and len(flight) >= 2, changes
     assert all(15.0 < t - e < 80.0 for e, t in event), event
     assert all(abs(t - e) < 5.0 for e, t in flight), flight
+
+
+def test_target_pitch_rate_is_the_derivative_of_the_relative_target():
+    """``swing.target_pitch_rate = "measured"``: the hip-angle target phi* = gamma*(alpha(t)) - theta(t)
+    of the primary after the apex, with alpha(t) and theta(t) both moving, has the rate
+    d phi*/dt = gamma*' alphadot - thetadot; the rule's rate equals a central difference of phi*(t)
+    (independent of the closed form) within 1e-6 rad/s. ``"fixed"`` (the paper default) leaves out
+    -thetadot: there it is off by the pitch rate itself (0.6 rad/s here)."""
+    from atrias_pin.control.running import RunningController
+    from atrias_pin.control.swing import alpha_leg_rates
+
+    base = load_control_params()
+    a0, ad, add = 1.25, 0.8, -2.0          # alpha*(t), rad and its rates
+    th0, thd = 0.12, 0.6                   # trunk pitch, rad and rad/s
+    off = np.array([0.02, 0.105])          # COM relative to the hip (m)
+
+    def estimate(theta):
+        leg = SimpleNamespace(com_offset=off, lever=1.0)
+        return SimpleNamespace(torso_pitch=theta, torso_pitch_rate=thd, legs={"left": leg})
+
+    def phi_at(t, p):  # phi* at time t with alpha and theta both moving (angles unwrapped near pi)
+        a = a0 + ad * t + 0.5 * add * t * t
+        _, (phi, _, _) = alpha_leg_rates(a, 0.0, 0.0, th0 + thd * t, p.swing, p.stance.rest_length,
+                                         com_offset=off, foot_radius=0.0)
+        return phi
+
+    h = 1e-5
+    for mode, expected_offset in (("measured", 0.0), ("fixed", thd)):
+        p = base.with_(swing={"target_pitch_rate": mode})
+        fake = SimpleNamespace(params=p, foot_radius=0.0)
+        _, (phi, phid, _) = RunningController._leg_rates(fake, "left", estimate(th0), a0, ad, add)
+        numeric = (phi_at(h, p) - phi_at(-h, p)) / (2 * h)
+        assert phi == pytest.approx(phi_at(0.0, p), abs=1e-12)
+        assert phid - numeric == pytest.approx(expected_offset, abs=1e-6), (mode, phid, numeric)
+    assert base.swing.target_pitch_rate == "fixed"
+
+
+def test_touchdown_threshold_of_the_fig10_gait(fig10):
+    """The fig10 gait's F_th1 = 0.4 W: the contact machine (Fig. 8) fed the in-flight false load of a
+    swinging leg (its estimated GRF from the spring torques: p99 121-158 N, peaks to 540 N on the
+    fig10 gait, flat, seed 0) stays in flight for 200 N, which the paper's 0.2 W (118.4 N =
+    0.2 x 592.2 N, a hand computation) reads as a touchdown; a real touchdown (600-1100 N within
+    a few ms) is taken by both."""
+    from atrias_pin.control.contact import ContactPhase, ContactStateMachine
+
+    p = load_control_params()
+    q = gait_control_params(p, fig10)
+    assert p.contact.touchdown_force == pytest.approx(0.2 * 592.2188)
+    assert q.contact.touchdown_force == pytest.approx(0.4 * 592.2188)
+    for params, false_load_taken in ((p.contact, True), (q.contact, False)):
+        m = ContactStateMachine(params, "left")
+        assert (m.update(0.0, 200.0, 0.9, 0.0) is ContactPhase.TOUCHDOWN) is false_load_taken
+        m = ContactStateMachine(params, "left")
+        assert m.update(0.0, 600.0, 0.9, -1.9) is ContactPhase.TOUCHDOWN
+
+
+def test_plan_end_policy_joins_the_policy_where_it_is():
+    """``swing.plan_end``: the primary's cubic from take-off, planned 0.05 s before the apex with
+    ``min_time_to_apex`` = 0.15 s, lasts 0.15 s and so ends 0.10 s after the apex. With "policy"
+    its end state is alpha*(0.10 s) and its rates (a hand-set alpha*(t) = a0 + ad t + add t^2 / 2:
+    1.25 + 0.08 - 0.01 = 1.32 rad, rate 0.8 - 0.2 = 0.6 rad/s, through ``alpha_leg_rates``); with
+    "apex" (the paper default) it is alpha*(0) = 1.25 rad and its rates, as before (to 1e-12)."""
+    from atrias_pin.control.running import RunningController
+    from atrias_pin.control.swing import alpha_leg_rates
+
+    base = load_control_params()
+    a0, ad, add = 1.25, 0.8, -2.0
+    off = np.array([0.02, 0.105])
+    leg = SimpleNamespace(com_offset=off, lever=1.0)
+    e = SimpleNamespace(torso_pitch=0.05, torso_pitch_rate=0.0, legs={"left": leg})
+    t, apex = 3.0, 3.05
+    for mode, tp in (("policy", 0.10), ("apex", 0.0)):
+        p = base.with_(swing={"plan_end": mode, "min_time_to_apex": 0.15})
+        fake = SimpleNamespace(params=p, foot_radius=0.0, apex_time=apex,
+                               _alpha=lambda s: (a0 + ad * s + 0.5 * add * s * s, ad + add * s, add))
+        fake._leg_rates = lambda side, est, a, r, rr, f=fake: RunningController._leg_rates(f, side, est, a, r, rr)
+        fake._apex_target = lambda side, est, f=fake: RunningController._apex_target(f, side, est)
+        ta, L, Ld, phi, phid = RunningController._plan_end(fake, "left", e, t)
+        assert ta == pytest.approx(0.15, abs=1e-12)
+        a = a0 + ad * tp + 0.5 * add * tp * tp
+        assert a == pytest.approx({"policy": 1.32, "apex": 1.25}[mode], abs=1e-12)
+        (L2, Ld2, _), (phi2, phid2, _) = alpha_leg_rates(a, ad + add * tp, add, 0.05, p.swing,
+                                                         p.stance.rest_length, com_offset=off)
+        assert (L, Ld, phi, phid) == pytest.approx((L2, Ld2, phi2, phid2), abs=1e-12), mode
+    assert base.swing.plan_end == "apex" and base.swing.min_time_to_apex == 0.1
