@@ -97,20 +97,61 @@ def test_quick_version_runs(name, tmp_path):
 
 
 def test_tolerated_on_grid_is_the_last_amplitude_before_any_fall():
-    """The layers claim reads the whole grid: a fall at a small amplitude ends it even when larger
-    amplitudes survive (our tiles are not monotonic), and an empty amplitude ends it too."""
+    """The layers claim reads the whole grid: a run that is not robust at a small amplitude ends it
+    even when larger amplitudes are robust (our tiles are not monotonic), and an empty amplitude
+    ends it too; first_failing is the other end of the bracket."""
     import pandas as pd
 
-    from atrias_pin.experiments.paper import tolerated_on_grid
+    from atrias_pin.experiments.paper import first_failing, tolerated_on_grid
 
     t = pd.DataFrame({"amplitude": [0.01, 0.01, 0.02, 0.02, 0.04, 0.04],
-                      "status": ["completed", "completed", "completed", "fell", "completed", "completed"]})
+                      "robust": [True, True, True, False, True, True]})
     assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.01
-    t.loc[3, "status"] = "completed"
+    assert first_failing(t, (0.01, 0.02, 0.04)) == 0.02
+    t.loc[3, "robust"] = True
     assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.04
+    assert first_failing(t, (0.01, 0.02, 0.04)) == math.inf
     assert tolerated_on_grid(t, (0.01, 0.02, 0.03, 0.04)) == 0.02
-    t.loc[0, "status"] = "error"
+    assert first_failing(t, (0.01, 0.02, 0.03, 0.04)) == 0.03
+    t.loc[0, "robust"] = False
     assert tolerated_on_grid(t, (0.01, 0.02, 0.04)) == 0.0
+    assert first_failing(t, (0.01, 0.02, 0.04)) == 0.01
+
+
+def test_within_fraction_reads_the_grid_brackets():
+    """The 80 % claim from the brackets [tolerated, first failing): decided only when the whole
+    range of the ratio is on one side of 0.8."""
+    from atrias_pin.experiments.paper import within_fraction
+
+    assert within_fraction((0.08, 0.12), (0.08, 0.12)) == ("undecided on this grid", 0.08 / 0.12, 0.12 / 0.08)
+    assert within_fraction((0.20, 0.25), (0.20, 0.25))[0] == "yes"  # 0.2 / 0.25 = 0.8
+    assert within_fraction((0.02, 0.04), (0.25, 0.30)) == ("no", 0.02 / 0.30, 0.04 / 0.25)
+    assert within_fraction((0.30, math.inf), (0.20, 0.25))[0] == "yes"
+    assert within_fraction((0.08, 0.12), (0.20, math.inf)) == ("no", 0.0, 0.12 / 0.20)
+    assert within_fraction((0.08, 0.12), (0.12, math.inf))[0] == "undecided on this grid"
+    assert within_fraction((0.0, 0.02), (0.0, 0.02))[0] == "undecided on this grid"
+
+
+def test_layers_smm_rows_on_the_papers_tiles(tmp_path, monkeypatch):
+    """The layers experiment's SMM systems run smm.profile_run on the paper's tiles (evaluation
+    seeds, the experiment's grid) and its table has a robust-runs row per amplitude with its
+    interval, a tolerated-amplitude row per system and the 80 % rows; the robot systems are left
+    out here (the slow quick test runs them)."""
+    import atrias_pin.experiments.paper as paper
+
+    monkeypatch.setattr(paper, "LAYER_SYSTEMS", tuple(s for s in paper.LAYER_SYSTEMS if s.kind == "smm")
+                        + (paper.LayerSystem("ATRIAS SEA 700 N m, fig10 gait", "smm", "fig10"),
+                           paper.LayerSystem("ideal biped, fig9 gait", "smm", "fig9"),
+                           paper.LayerSystem("ATRIAS SEA 700 N m, fig9 gait", "smm", "fig9"),
+                           paper.LayerSystem("ATRIAS SEA 300 N m, fig9 gait", "smm", "fig9")))
+    r = run_experiment("layers", tmp_path / "l", quick=True)
+    claims = r.claims.set_index("claim")
+    row = claims.loc["robust runs, SMM alone, fig9 polynomial, A = 0.04"]
+    assert row["ours"] == "1 of 1 (95 % interval 3-100 %)" and "seeds 10000-10000" in row["note"]
+    assert claims.loc["tolerated amplitude, SMM alone, fig10 family", "ours"].startswith("0.04")
+    assert claims.loc["ATRIAS SEA 700 N m, fig10 gait within 80 % of SMM alone, fig10 family", "paper"] == "yes"
+    assert (tmp_path / "l" / "layers.png").stat().st_size > 10_000
+    assert set(r.runs["seed"]) == {10000} and r.runs["robust"].all()
 
 
 def test_tile_experiments_report_the_smm_alone_on_their_tiles():

@@ -31,9 +31,14 @@ numbers show that the pipeline works, not the claim. The experiments (:data:`EXP
   (:func:`atrias_pin.smm.gait`: ``fig9``, the paper's polynomial, or ``fig10``, our reconstruction
   of the Fig. 10 gait with its deadbeat family) on the same seeds' tiles
   (:func:`atrias_pin.smm.profile_run`), a claims row of its own;
-* ``layers``: the largest tolerated tile amplitude for the spring-mass model alone and, over a
-  fixed grid of amplitudes x seeds (:data:`LAYER_AMPLITUDES`, :func:`tolerated_on_grid`), the
-  ideal-actuator biped and ATRIAS with SEAs at 300 and 700 N m.
+* ``layers``: the tolerated amplitude of the paper's tiles (:data:`LAYER_SYSTEMS`): the
+  spring-mass model alone (:func:`atrias_pin.smm.profile_run`, the fig9 polynomial and the fig10
+  family), the ideal-actuator biped (fig9 gait) and ATRIAS with SEAs at 300 N m (fig9 gait) and
+  700 N m (fig9 and fig10 gaits), on a grid of amplitudes x evaluation seeds; per amplitude the
+  robust runs (:func:`~atrias_pin.experiments.seeds.robust`; for the SMM, runs without a fall) with
+  their interval, the tolerated amplitude (:func:`tolerated_on_grid`, bracketed by
+  :func:`first_failing`) and the paper's "within 80 %" (:func:`within_fraction`,
+  :data:`LAYER_COMPARISONS`).
 """
 
 from __future__ import annotations
@@ -52,7 +57,8 @@ from ..errors import AtriasValueError
 from .seeds import count_text, evaluation_seeds, robust
 
 __all__ = ["EXPERIMENTS", "Experiment", "ExperimentResult", "ExperimentError", "run_experiment",
-           "peak_torque_map", "best_clearance", "steady_strides", "tolerated_on_grid", "LAYER_AMPLITUDES"]
+           "peak_torque_map", "best_clearance", "steady_strides", "tolerated_on_grid", "first_failing",
+           "within_fraction", "LAYER_AMPLITUDES", "LAYER_SYSTEMS", "LayerSystem"]
 
 
 class ExperimentError(AtriasValueError):
@@ -143,9 +149,10 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "stiffness and ground clearance (Fig. 4; reduced model)", kind="fig4",
                paper={"k0 maximising clearance on the 80 % line (N/m)": "8820",
                       "clearance there (m)": "0.047"}),
-    Experiment("layers", "largest tolerated tile amplitude: SMM, ideal biped, ATRIAS 300 and 700 N m",
-               {"controller": "run", "terrain": "tiles"}, kind="layers", seeds=evaluation_seeds(3),
-               duration=20.0, quick_seeds=evaluation_seeds(1), quick_duration=4.0,
+    Experiment("layers", "the tolerated tile amplitude (the paper's tiles) of the SMM alone, the ideal "
+               "biped and ATRIAS at 300 and 700 N m, and the paper's 'within 80 %'",
+               {"controller": "run", "terrain": "tiles"}, kind="layers", seeds=evaluation_seeds(8),
+               duration=20.0, quick_seeds=evaluation_seeds(1), quick_duration=6.0,
                paper={"ATRIAS within 80 % of the SMM and the ideal biped": "yes"}),
 )}
 
@@ -405,77 +412,250 @@ def _fig4(exp: Experiment, out: Path, quick: bool) -> ExperimentResult:
 
 
 # ------------------------------------------------------------------------------ layers
-#: The tile amplitudes (fractions of l0) every system of ``layers`` runs, and those of --quick.
-LAYER_AMPLITUDES = (0.01, 0.02, 0.03, 0.04, 0.06, 0.08)
-LAYER_AMPLITUDES_QUICK = (0.01, 0.04)
+@dataclass(frozen=True)
+class LayerSystem:
+    """A system of ``layers``: ``kind`` ``"smm"`` (the spring-mass model alone,
+    :func:`atrias_pin.smm.profile_run` with the gait ``gait``) or ``"robot"`` (the sweep's runs with
+    the run options ``options`` on top of the experiment's ``base``, the gait ``gait``);
+    ``amplitudes``: its grid of tile amplitudes (fractions of l0; :data:`LAYER_AMPLITUDES` unless
+    given); ``seeds``: how many evaluation seeds (None: the experiment's)."""
+
+    label: str
+    kind: str
+    gait: str = "fig9"
+    options: dict = field(default_factory=dict)
+    amplitudes: tuple | None = None
+    seeds: int | None = None
+
+
+#: The tile amplitudes (fractions of l0, the paper's tiles: heights in [0, A x 0.96 m]) of
+#: ``layers``, and those of --quick.
+LAYER_AMPLITUDES = (0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.20)
+LAYER_AMPLITUDES_QUICK = (0.02, 0.04)
+#: The systems of ``layers``: layer 1 (the SMM alone, both gaits), layer 2 (the ideal biped) and the
+#: robot (ATRIAS with SEAs) at 300 and 700 N m; the robot's grids are coarser than the SMM's
+#: (compute: a 20 s run costs 15-60 s of one core), and a robot's grid stops after the first
+#: amplitude at which no seed is robust (the tolerated amplitude does not depend on the rest).
+_COARSE = (0.04, 0.08, 0.12, 0.16, 0.20)
+LAYER_SYSTEMS = (
+    LayerSystem("SMM alone, fig9 polynomial", "smm", "fig9"),
+    LayerSystem("SMM alone, fig10 family", "smm", "fig10", amplitudes=LAYER_AMPLITUDES + (0.25, 0.30)),
+    LayerSystem("ATRIAS SEA 300 N m, fig9 gait", "robot", "fig9",
+                {"actuators": "sea", "torque_limit": "paper-300"}, amplitudes=(0.02, 0.04, 0.06, 0.08, 0.12)),
+    LayerSystem("ATRIAS SEA 700 N m, fig9 gait", "robot", "fig9",
+                {"actuators": "sea", "torque_limit": "upgrade-700"}, amplitudes=_COARSE),
+    LayerSystem("ideal biped, fig9 gait", "robot", "fig9", {"actuators": "ideal"}, amplitudes=_COARSE),
+    LayerSystem("ATRIAS SEA 700 N m, fig10 gait", "robot", "fig10",
+                {"actuators": "sea", "torque_limit": "upgrade-700", "gait": "fig10"}, amplitudes=_COARSE),
+)
+#: The paper's "within 80 %" (Section V: the 700 N m robot's Fig. 10 performance "is within 80 %
+#: of the performance observed for the theoretical spring mass model and for the control mapping
+#: applied to an ideal biped model"): (the robot, the reference) pairs of LAYER_SYSTEMS labels.
+LAYER_COMPARISONS = (
+    ("ATRIAS SEA 700 N m, fig10 gait", "SMM alone, fig10 family"),
+    ("ATRIAS SEA 700 N m, fig10 gait", "ideal biped, fig9 gait"),
+    ("ATRIAS SEA 700 N m, fig9 gait", "SMM alone, fig9 polynomial"),
+    ("ATRIAS SEA 700 N m, fig9 gait", "ideal biped, fig9 gait"),
+    ("ATRIAS SEA 300 N m, fig9 gait", "SMM alone, fig9 polynomial"),
+    ("ATRIAS SEA 300 N m, fig9 gait", "ideal biped, fig9 gait"),
+)
+
+#: The paper's statements on the systems of ``layers`` (Section V), by label or (label, amplitude).
+LAYER_PAPER = {
+    "ATRIAS SEA 300 N m, fig9 gait": ">= 0.04 (\"tolerates ... up to +-4 % of leg length\")",
+    ("ATRIAS SEA 300 N m, fig9 gait", 0.04): "robust",
+    "ATRIAS SEA 700 N m, fig10 gait": ">= 0.20 (\"robust running over rough terrain up to 20 %\")",
+    ("ATRIAS SEA 700 N m, fig10 gait", 0.2): "robust (one run shown)",
+}
 
 
 def tolerated_on_grid(table: pd.DataFrame, amplitudes) -> float:
-    """The largest grid amplitude a such that every run at every grid amplitude <= a completed (0
-    if a run at the smallest fails). Survival is not monotonic in the amplitude on our tiles (a
-    seed can fall at 2 % and run at 5 %), so a bisection would report whatever interval it happens
-    to keep; this is the conservative reading of the whole grid."""
+    """The largest grid amplitude a such that every run at every grid amplitude <= a is robust
+    (column ``robust``; 0 if a run at the smallest is not, or an amplitude has no runs). Robustness
+    is not monotonic in the amplitude on our tiles (a seed can fall at 2 % and run at 5 %), so a
+    bisection would report whatever interval it happens to keep; this is the conservative reading
+    of the whole grid."""
     best = 0.0
     for a in sorted(amplitudes):
         runs = table[np.isclose(table["amplitude"], a)]
-        if len(runs) == 0 or not bool((runs["status"] == "completed").all()):
+        if len(runs) == 0 or not bool(runs["robust"].astype(bool).all()):
             break
         best = float(a)
     return best
 
 
-def _survival(table: pd.DataFrame, amplitudes) -> str:
-    parts = []
+def first_failing(table: pd.DataFrame, amplitudes) -> float:
+    """The smallest grid amplitude with a run that is not robust (or without runs); inf if every
+    amplitude of the grid is robust throughout. With :func:`tolerated_on_grid` it brackets the
+    tolerated amplitude on the grid: [tolerated, first failing)."""
     for a in sorted(amplitudes):
         runs = table[np.isclose(table["amplitude"], a)]
-        parts.append(f"{a:g}: {int((runs['status'] == 'completed').sum())}/{len(runs)}")
-    return ", ".join(parts)
+        if len(runs) == 0 or not bool(runs["robust"].astype(bool).all()):
+            return float(a)
+    return math.inf
 
 
-def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progress) -> ExperimentResult:
-    from ..smm import PAPER_PARAMS, PAPER_POLICY, tolerated_amplitude
+def within_fraction(robot: tuple[float, float], reference: tuple[float, float], fraction: float = 0.8
+                    ) -> tuple[str, float, float]:
+    """Whether a tolerated amplitude is at least ``fraction`` of a reference's, from their grid
+    brackets ``(tolerated, first failing)`` (:func:`tolerated_on_grid`, :func:`first_failing`): the
+    ratio robot / reference lies in [robot tolerated / reference first failing, robot first failing
+    / reference tolerated]; ``"yes"`` if that whole range is >= ``fraction``, ``"no"`` if it is all
+    below, else ``"undecided on this grid"``; and the range's ends."""
+    (a_lo, a_hi), (b_lo, b_hi) = robot, reference
+    lo = a_lo / b_hi if b_hi > 0 else math.inf
+    hi = a_hi / b_lo if b_lo > 0 else math.inf
+    if math.isnan(lo):
+        lo = 0.0
+    verdict = "yes" if lo >= fraction else ("no" if hi < fraction else "undecided on this grid")
+    return verdict, lo, hi
+
+
+def _bracket_text(bracket: tuple[float, float]) -> str:
+    lo, hi = bracket
+    return f"[{lo:g}, {hi:g})" if math.isfinite(hi) else f"[{lo:g}, beyond the grid)"
+
+
+def _layer_smm(system: LayerSystem, amplitudes, seeds, duration: float) -> pd.DataFrame:
+    from ..model import load_robot
+    from ..resolve import resolve_terrain
+    from ..smm import gait, profile_run
+
+    robot = load_robot()
+    g = gait(system.gait)
+    rows = []
+    for a in amplitudes:
+        for s in seeds:
+            r = profile_run(g.params, g.policy, resolve_terrain("tiles", robot, amplitude=float(a), seed=int(s)),
+                            g.apex_height, g.apex_speed, duration, energy_reference=g.energy_reference)
+            rows.append({"amplitude": float(a), "seed": int(s), "status": r.status, "robust": r.completed,
+                         "time": float(r.time) if not r.completed else float(duration), "why": r.reason})
+    return pd.DataFrame(rows)
+
+
+def _layer_robot(exp: Experiment, system: LayerSystem, amplitudes, seeds, duration: float, sweep_root: Path,
+                 workers, scheduler, progress) -> pd.DataFrame:
     from .spec import sweep_spec_from_dict
     from .sweep import run_sweep
 
-    seeds = exp.quick_seeds if quick else exp.seeds
-    duration = exp.quick_duration if quick else exp.duration
-    amps = LAYER_AMPLITUDES_QUICK if quick else LAYER_AMPLITUDES
-    smm_strides, smm_sequences = (30, len(seeds)) if quick else (100, 8)
-    smm = tolerated_amplitude(PAPER_PARAMS, PAPER_POLICY, 1.057112, 1.5, n_strides=smm_strides,
-                              n_sequences=smm_sequences, tol=0.005 if quick else 0.0025)
-    systems = {"ideal biped": {"actuators": "ideal"},
-               "ATRIAS SEA 300 N m": {"actuators": "sea", "torque_limit": "paper-300"},
-               "ATRIAS SEA 700 N m": {"actuators": "sea", "torque_limit": "upgrade-700"}}
-    tolerated, survival, tables = {}, {}, []
-    for label, opts in systems.items():
+    slug = "".join(c if c.isalnum() else "-" for c in system.label.lower()).strip("-")
+    rows = []
+    for a in amplitudes:
+        sweep_dir = sweep_root / slug / f"A{a:g}"
         spec = sweep_spec_from_dict({
-            "description": f"layers: {label}", "keep_runs": False,
-            "base": {**exp.base, **opts, "duration": duration},
-            "grid": {"amplitude": list(amps), "seed": list(seeds)}})
-        table = run_sweep(spec, out / "sweep", workers=workers, scheduler=scheduler, progress=progress)
-        table = table[table["amplitude"].isin(amps)]
-        tables.append(table.assign(system=label))
-        tolerated[label] = tolerated_on_grid(table, amps)
-        survival[label] = _survival(table, amps)
-    rows = [{"claim": "tolerated amplitude, SMM alone (fraction of l0)", "paper": "-", "ours": f"{smm:.3f}",
-             "n": smm_sequences, "note": f"atrias_pin.smm.tolerated_amplitude: {smm_sequences} sequences of "
-                                         f"{smm_strides} strides, a new ground height every stride; the "
-                                         "paper's polynomial, conserved E"}]
-    for label, a in tolerated.items():
-        rows.append({"claim": f"tolerated amplitude, {label}", "paper": "-",
-                     "ours": f"{a:.3f} ({a / smm * 100:.0f} % of the SMM's)", "n": len(seeds),
-                     "note": f"largest grid amplitude up to which all {len(seeds)} seeds complete {duration:g} s "
-                             f"at every amplitude; runs completed per amplitude: {survival[label]}"})
-    ideal = tolerated["ideal biped"]
-    atrias = {k: v for k, v in tolerated.items() if k.startswith("ATRIAS")}
-    within = all(v >= 0.8 * smm and v >= 0.8 * ideal for v in atrias.values())
-    rows.append({"claim": "ATRIAS within 80 % of the SMM and the ideal biped", "paper": "yes",
-                 "ours": "yes" if within else "no", "n": len(seeds),
-                 "note": "each ATRIAS amplitude >= 0.8 x the SMM's and >= 0.8 x the ideal biped's; the "
-                         "tiles (30 deg of boom yaw each, the first 2 m level) are not the SMM's "
-                         "stride-by-stride ground"})
-    runs = pd.concat(tables, ignore_index=True) if tables else None
-    return ExperimentResult(exp.name, pd.DataFrame(rows), runs, [], out)
+            "description": f"layers: {system.label}, A = {a:g}", "keep_runs": True,
+            "base": {**exp.base, **system.options, "amplitude": float(a), "duration": duration},
+            "grid": {"seed": list(seeds)}})
+        table = run_sweep(spec, sweep_dir, workers=workers, scheduler=scheduler, progress=progress)
+        for row in table.itertuples():
+            path = _run_path(sweep_dir, row.hash)
+            ok, why = robust(path) if path is not None else (False, f"status {row.status}")
+            fall = getattr(row, "fall_time", math.nan)
+            rows.append({"amplitude": float(a), "seed": int(row.seed), "status": row.status, "robust": bool(ok),
+                         "time": float(fall) if row.status == "fell" else float(duration),
+                         "why": "" if ok else str(why)})
+        if not any(r["robust"] for r in rows if r["amplitude"] == float(a)):
+            break  # no seed robust here: the larger amplitudes are not run (compute)
+    return pd.DataFrame(rows, columns=["amplitude", "seed", "status", "robust", "time", "why"])
+
+
+def _layer_note(runs: pd.DataFrame, kind: str) -> str:
+    fell = runs[~runs["robust"]]
+    if fell.empty:
+        return "all robust"
+    parts = []
+    for r in fell.sort_values("seed").itertuples():
+        if kind == "smm":
+            parts.append(f"seed {r.seed}: {r.status} at {r.time:.1f} s")
+        elif r.status == "fell":
+            parts.append(f"seed {r.seed}: fell at {r.time:.1f} s")
+        else:
+            parts.append(f"seed {r.seed}: {r.status}, {r.why}")
+    return "; ".join(parts)
+
+
+def _layers_figure(results: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    from .seeds import binomial_interval
+
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    for i, (label, (system, table, amps)) in enumerate(results.items()):
+        xs, ys, lo, hi = [], [], [], []
+        for a in amps:
+            runs = table[np.isclose(table["amplitude"], a)] if len(table) else table
+            if len(runs) == 0:
+                continue
+            k, n = int(runs["robust"].sum()), len(runs)
+            b = binomial_interval(k, n)
+            xs.append(a + (i - 2.5) * 0.001)
+            ys.append(k / n)
+            lo.append(k / n - b[0])
+            hi.append(b[1] - k / n)
+        ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o-" if system.kind == "robot" else "s--", ms=4, lw=1,
+                    capsize=2, label=label)
+    ax.set_xlabel("tile amplitude A (heights in [0, A x 0.96 m])")
+    ax.set_ylabel("robust runs (95 % interval)")
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend(fontsize=7)
+    ax.set_title("layers: robust runs per tile amplitude")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progress) -> ExperimentResult:
+    duration = exp.quick_duration if quick else exp.duration
+    results, rows, brackets, n_seeds = {}, [], {}, {}
+    for system in LAYER_SYSTEMS:
+        amps = LAYER_AMPLITUDES_QUICK if quick else (system.amplitudes or LAYER_AMPLITUDES)
+        if quick:
+            seeds = exp.quick_seeds
+        else:
+            seeds = evaluation_seeds(system.seeds) if system.seeds is not None else exp.seeds
+        if system.kind == "smm":
+            table = _layer_smm(system, amps, seeds, duration)
+        else:
+            table = _layer_robot(exp, system, amps, seeds, duration, out / "sweep", workers, scheduler, progress)
+        results[system.label] = (system, table, amps)
+        ran = [a for a in amps if (np.isclose(table["amplitude"], a).any() if len(table) else False)]
+        for a in ran:
+            runs = table[np.isclose(table["amplitude"], a)]
+            k = int(runs["robust"].sum())
+            rows.append({"claim": f"robust runs, {system.label}, A = {a:g}",
+                         "paper": LAYER_PAPER.get((system.label, float(a)), "-"),
+                         "ours": count_text(k, len(runs)), "n": len(runs),
+                         "note": f"seeds {min(seeds)}-{max(seeds)}, {duration:g} s; " + _layer_note(runs, system.kind)})
+        tol, nxt = tolerated_on_grid(table, amps), first_failing(table, amps)
+        brackets[system.label] = (tol, nxt)
+        n_seeds[system.label] = len(seeds)
+        skipped = [a for a in amps if a not in ran]
+        how = ("smm.profile_run on the paper's tiles, runs without a fall" if system.kind == "smm" else
+               "experiments.seeds.robust: no fall and the last 5 s a gait")
+        rows.append({"claim": f"tolerated amplitude, {system.label}", "paper": LAYER_PAPER.get(system.label, "-"),
+                     "ours": f"{tol:g}" + (f" (first failing {nxt:g})" if math.isfinite(nxt) else
+                                           " (the whole grid robust)"),
+                     "n": len(seeds),
+                     "note": f"the largest grid amplitude up to which all {len(seeds)} seeds are robust ({how}); "
+                             f"grid {', '.join(f'{a:g}' for a in amps)}"
+                             + (f"; not run (no seed robust at {max(ran):g}): {', '.join(f'{a:g}' for a in skipped)}"
+                                if skipped else "")})
+    for robot_label, ref_label in LAYER_COMPARISONS:
+        verdict, lo, hi = within_fraction(brackets[robot_label], brackets[ref_label])
+        hi_text = "inf" if math.isinf(hi) else f"{hi * 100:.0f} %"
+        paper = "yes" if robot_label == "ATRIAS SEA 700 N m, fig10 gait" else "-"
+        rows.append({"claim": f"{robot_label} within 80 % of {ref_label}", "paper": paper, "ours": verdict,
+                     "n": min(n_seeds[robot_label], n_seeds[ref_label]),
+                     "note": f"the ratio of the tolerated amplitudes lies in [{lo * 100:.0f} %, {hi_text}]: "
+                             f"the robot's in {_bracket_text(brackets[robot_label])}, the reference's in "
+                             f"{_bracket_text(brackets[ref_label])} (grid brackets [tolerated, first failing))"})
+    runs = pd.concat([t.assign(system=label) for label, (_, t, _) in results.items()], ignore_index=True)
+    figures = [_layers_figure(results, out / "layers.png")]
+    return ExperimentResult(exp.name, pd.DataFrame(rows), runs, figures, out)
 
 
 # --------------------------------------------------------------------------------- driver
