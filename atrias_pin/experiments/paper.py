@@ -516,11 +516,32 @@ def _bracket_text(bracket: tuple[float, float]) -> str:
     return f"[{lo:g}, {hi:g})" if math.isfinite(hi) else f"[{lo:g}, beyond the grid)"
 
 
-def _layer_smm(system: LayerSystem, amplitudes, seeds, duration: float) -> pd.DataFrame:
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in label.lower()).strip("-")
+
+
+def _layer_smm(system: LayerSystem, amplitudes, seeds, duration: float, cache_dir: Path | None = None
+               ) -> pd.DataFrame:
+    """The SMM's runs of a grid; with ``cache_dir``, kept in ``cache_dir/<system>.csv`` beside the
+    grid they were made for, and read from there when the grid, seeds, gait and duration match (a
+    resumed ``layers`` does not run them again)."""
     from ..model import load_robot
     from ..resolve import resolve_terrain
     from ..smm import gait, profile_run
 
+    key = {"gait": system.gait, "amplitudes": [float(a) for a in amplitudes], "seeds": [int(s) for s in seeds],
+           "duration": float(duration)}
+    cache = meta = None
+    if cache_dir is not None:
+        cache, meta = cache_dir / f"{_slug(system.label)}.csv", cache_dir / f"{_slug(system.label)}.json"
+        if cache.is_file() and meta.is_file():
+            try:
+                if json.loads(meta.read_text()) == key:
+                    table = pd.read_csv(cache, keep_default_na=False)
+                    table["robust"] = table["robust"].astype(str) == "True"
+                    return table
+            except (OSError, ValueError):
+                pass
     robot = load_robot()
     g = gait(system.gait)
     rows = []
@@ -530,7 +551,12 @@ def _layer_smm(system: LayerSystem, amplitudes, seeds, duration: float) -> pd.Da
                             g.apex_height, g.apex_speed, duration, energy_reference=g.energy_reference)
             rows.append({"amplitude": float(a), "seed": int(s), "status": r.status, "robust": r.completed,
                          "time": float(r.time) if not r.completed else float(duration), "why": r.reason})
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows, columns=["amplitude", "seed", "status", "robust", "time", "why"])
+    if cache is not None:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        table.to_csv(cache, index=False)
+        meta.write_text(json.dumps(key))
+    return table
 
 
 def _layer_robot(exp: Experiment, system: LayerSystem, amplitudes, seeds, duration: float, sweep_root: Path,
@@ -538,7 +564,7 @@ def _layer_robot(exp: Experiment, system: LayerSystem, amplitudes, seeds, durati
     from .spec import sweep_spec_from_dict
     from .sweep import run_sweep
 
-    slug = "".join(c if c.isalnum() else "-" for c in system.label.lower()).strip("-")
+    slug = _slug(system.label)
     rows = []
     for a in amplitudes:
         sweep_dir = sweep_root / slug / f"A{a:g}"
@@ -618,7 +644,7 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
         else:
             seeds = evaluation_seeds(system.seeds) if system.seeds is not None else exp.seeds
         if system.kind == "smm":
-            table = _layer_smm(system, amps, seeds, duration)
+            table = _layer_smm(system, amps, seeds, duration, out / "smm")
         else:
             table = _layer_robot(exp, system, amps, seeds, duration, out / "sweep", workers, scheduler, progress)
         results[system.label] = (system, table, amps)
