@@ -430,23 +430,25 @@ class LayerSystem:
 
 #: The tile amplitudes (fractions of l0, the paper's tiles: heights in [0, A x 0.96 m]) of
 #: ``layers``, and those of --quick.
-LAYER_AMPLITUDES = (0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.20)
+LAYER_AMPLITUDES = (0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.16, 0.20)
 LAYER_AMPLITUDES_QUICK = (0.02, 0.04)
 #: The systems of ``layers``: layer 1 (the SMM alone, both gaits), layer 2 (the ideal biped) and the
 #: robot (ATRIAS with SEAs) at 300 and 700 N m; the robot's grids are coarser than the SMM's
 #: (compute: a 20 s run costs 15-60 s of one core), and a robot's grid stops after the first
 #: amplitude at which no seed is robust (the tolerated amplitude does not depend on the rest).
-_COARSE = (0.04, 0.08, 0.12, 0.16, 0.20)
+_COARSE = (0.04, 0.08, 0.10, 0.12, 0.16, 0.20)
 LAYER_SYSTEMS = (
     LayerSystem("SMM alone, fig9 polynomial", "smm", "fig9"),
-    LayerSystem("SMM alone, fig10 family", "smm", "fig10", amplitudes=LAYER_AMPLITUDES + (0.25, 0.30)),
+    LayerSystem("SMM alone, fig10 family", "smm", "fig10",
+                amplitudes=(0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.20, 0.25, 0.30)),
     LayerSystem("ATRIAS SEA 300 N m, fig9 gait", "robot", "fig9",
-                {"actuators": "sea", "torque_limit": "paper-300"}, amplitudes=(0.02, 0.04, 0.06, 0.08, 0.12)),
+                {"actuators": "sea", "torque_limit": "paper-300"}, amplitudes=(0.02, 0.04, 0.06, 0.08, 0.10, 0.12)),
     LayerSystem("ATRIAS SEA 700 N m, fig9 gait", "robot", "fig9",
                 {"actuators": "sea", "torque_limit": "upgrade-700"}, amplitudes=_COARSE),
     LayerSystem("ideal biped, fig9 gait", "robot", "fig9", {"actuators": "ideal"}, amplitudes=_COARSE),
     LayerSystem("ATRIAS SEA 700 N m, fig10 gait", "robot", "fig10",
-                {"actuators": "sea", "torque_limit": "upgrade-700", "gait": "fig10"}, amplitudes=_COARSE),
+                {"actuators": "sea", "torque_limit": "upgrade-700", "gait": "fig10"},
+                amplitudes=(0.04, 0.08, 0.12, 0.16, 0.20)),
 )
 #: The paper's "within 80 %" (Section V: the 700 N m robot's Fig. 10 performance "is within 80 %
 #: of the performance observed for the theoretical spring mass model and for the control mapping
