@@ -742,7 +742,8 @@ def _write_claims(result: ExperimentResult, exp: Experiment, quick: bool) -> Non
                       "works; the numbers below are not a reproduction (run without --quick for "
                       "that).", ""]
     for r in result.claims.itertuples():
-        lines.append(f"| {r.claim} | {r.paper} | {r.ours} | {r.n} | {caveat}{r.note} |")
+        cells = [str(c).replace("|", "\\|") for c in (r.claim, r.paper, r.ours, r.n, f"{caveat}{r.note}")]
+        lines.append("| " + " | ".join(cells) + " |")  # a "|" in a cell (|trunk pitch|) escaped
     lines += ["", "figures: " + ", ".join(Path(f).name for f in result.figures)]
     (out / "claims.md").write_text("\n".join(lines) + "\n")
     (out / "experiment.json").write_text(json.dumps({"name": exp.name, "quick": quick,
