@@ -90,10 +90,9 @@ def test_quick_version_runs(name, tmp_path):
 
     claims = pd.read_csv(tmp_path / name / "claims.csv")
     assert len(claims) >= 1 and claims["ours"].notna().all()
-    if name != "layers":
-        figures = [line for line in table.splitlines() if line.startswith("figures: ")][0]
-        for png in figures.removeprefix("figures: ").split(", "):
-            assert (tmp_path / name / png).stat().st_size > 10_000, png
+    figures = [line for line in table.splitlines() if line.startswith("figures: ")][0]
+    for png in figures.removeprefix("figures: ").split(", "):
+        assert (tmp_path / name / png).stat().st_size > 10_000, png
 
 
 def test_tolerated_on_grid_is_the_last_amplitude_before_any_fall():
