@@ -243,6 +243,8 @@ class CompiledTick:
         self._n_commands = len(ACTUATORS)  # out: the commands (ACTUATORS order), then the signals
         self._time = self._n_commands + self.names.index("time")
         self.out = None  # the last tick's output (commands, signals)
+        self._out_size = int(self.core.out_size)
+        self._core_step = self.core.step
         self._mass, self._gravity = ctrl.energy.mass, ctrl.energy.gravity
         self.contacts = {s: CoreContact(self.core, n, ctrl.params.contact, s) for n, s in enumerate(SIDES)}
 
@@ -255,10 +257,14 @@ class CompiledTick:
         self.out = None
 
     def step(self, measurement: Measurement) -> Command:
-        out = np.empty(self.core.out_size)
-        self.core.step(float(measurement.time), _positions(measurement), out)
+        out = np.empty(self._out_size)
+        self._core_step(float(measurement.time), _positions(measurement), out)
         self.out = out
-        return Command(out[:self._n_commands])
+        # the core's own output: ACTUATORS-many float64 torques, so Command's check is skipped
+        # (it costs about a third of this method's Python time)
+        cmd = object.__new__(Command)
+        object.__setattr__(cmd, "torques", out[:self._n_commands])
+        return cmd
 
     def signals(self) -> dict[str, float]:
         out = self.out
