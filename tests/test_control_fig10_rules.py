@@ -116,7 +116,8 @@ def test_compiled_tick_reports_the_rules_unsupported():
                                 ("energy", {"landing_reference": True}, "landing_reference"),
                                 ("energy", {"initial_offset": 75.0}, "initial_offset"),
                                 ("swing", {"target_pitch_rate": "measured"}, "target_pitch_rate"),
-                                ("swing", {"plan_end": "policy"}, "plan_end")):
+                                ("swing", {"plan_end": "policy"}, "plan_end"),
+                                ("swing", {"touchdown_rate_match": 0.5}, "touchdown_rate_match")):
         ctrl.params = base.with_(**{table: change})
         assert word in (ct.unsupported_reason(ctrl) or ""), change
 
@@ -235,3 +236,45 @@ def test_plan_end_policy_joins_the_policy_where_it_is():
                                                          p.stance.rest_length, com_offset=off)
         assert (L, Ld, phi, phid) == pytest.approx((L2, Ld2, phi2, phid2), abs=1e-12), mode
     assert base.swing.plan_end == "apex" and base.swing.min_time_to_apex == 0.1
+
+
+def test_touchdown_match_offset_along_a_ballistic_fall():
+    """``swing.touchdown_rate_match`` alone (swing.touchdown_match_offset). Along a ballistic fall
+    h(t) = h0 + vy0 t - g t^2 / 2 the time to the take-off ground tau decreases at exactly 1 s/s, so
+    the rate and acceleration the rule returns must be the central differences (step 1e-5 s) of its
+    own offset along that fall (tolerances 1e-6 m/s and 1e-3 m/s^2: the differences' truncation
+    and round-off); the offset against the closed form with tau from numpy's roots of h(t) = 0
+    (1e-12 m); at tau = T zero with zero rate, at the take-off ground the rate m ldot (the stance's
+    first rate times m); below it the exponential tail to -a T / 2 - d; never an extension; off
+    (0) when rising, when the leg would extend, or with m = 0."""
+    from atrias_pin.control.swing import touchdown_match_offset
+
+    g, m, T, ldot, floor = 5.900428, 0.6, 0.1, -1.7, -0.03
+    h0, vy0 = 0.12, -1.2
+    a, d = m * -ldot, -floor
+
+    def off(t):
+        h, vy = h0 + vy0 * t - 0.5 * g * t * t, vy0 - g * t
+        return touchdown_match_offset(h, vy, ldot, m, T, g, floor)
+
+    t_td = max(np.roots([-0.5 * g, vy0, h0]).real)  # h(t_td) = 0, independently of the rule's formula
+    dt = 1e-5
+    for tau in (0.09, 0.06, 0.03, 0.01, -0.01, -0.03, -0.08):
+        t = t_td - tau
+        o, od, odd = off(t)
+        closed = -a * (T - tau) ** 2 / (2 * T) if tau >= 0 else -a * T / 2 - d * (1 - math.exp(a * tau / d))
+        assert o == pytest.approx(closed, abs=1e-12) and o <= 0.0
+        assert od == pytest.approx((off(t + dt)[0] - off(t - dt)[0]) / (2 * dt), abs=1e-6)
+        assert odd == pytest.approx((off(t + dt)[0] - 2 * o + off(t - dt)[0]) / dt**2, abs=1e-3)
+    o, od, _ = off(t_td - T + 1e-9)
+    assert abs(o) < 1e-9 and abs(od) < 1e-6  # enters smoothly at tau = T
+    o, od, _ = off(t_td)
+    assert o == pytest.approx(-a * T / 2, abs=1e-9) and od == pytest.approx(m * ldot, abs=1e-6)
+    assert off(t_td - 0.2) == (0.0, 0.0, 0.0)  # tau > T
+    assert off(t_td + 2.0)[0] == pytest.approx(-a * T / 2 - d, abs=1e-9)  # the tail's limit
+    assert touchdown_match_offset(0.0, -1.0, ldot, m, T, g, 0.0)[1] == pytest.approx(m * ldot)
+    assert touchdown_match_offset(-0.05, -1.0, ldot, m, T, g, 0.0) == (-a * T / 2, 0.0, 0.0)  # d = 0
+    assert touchdown_match_offset(0.02, +0.3, ldot, m, T, g) == (0.0, 0.0, 0.0)  # rising
+    assert touchdown_match_offset(0.02, -1.0, +0.4, m, T, g) == (0.0, 0.0, 0.0)  # the leg would extend
+    assert touchdown_match_offset(0.02, -1.0, ldot, 0.0, T, g) == (0.0, 0.0, 0.0)  # off
+    assert load_control_params().swing.touchdown_rate_match == 0.0  # the paper preset: off

@@ -91,6 +91,8 @@ def unsupported_reason(ctrl) -> str | None:
         return f"swing plan_end {p.swing.plan_end!r} (it runs 'apex')"
     if p.swing.target_pitch_rate != "fixed":
         return f"swing target_pitch_rate {p.swing.target_pitch_rate!r} (it runs 'fixed')"
+    if p.swing.touchdown_rate_match != 0.0:
+        return f"swing touchdown_rate_match {p.swing.touchdown_rate_match!r} (it runs 0)"
     if p.swing.clearance_rule != "none":
         return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
     if p.energy.initial_offset != 0.0:

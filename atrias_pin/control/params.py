@@ -484,6 +484,15 @@ class SwingParams(_Table):
     apex configuration alpha*(0), at the predicted apex or ``min_time_to_apex`` from now, whichever
     is later, then alpha*(t - t_apex) from the apex on, a jump when the plan ends after the apex) or
     ``"policy"``: at that same time on alpha*(t) itself (angle and rates), followed to its end.
+    ``touchdown_rate_match`` m (ours; 0: off, the paper), ``touchdown_match_time`` T (s) and
+    ``touchdown_match_floor`` -d (m, <= 0): touchdown velocity matching. In the last T before the
+    primary's foot would reach the take-off ground (tau, from its measured height above it and the
+    COM's vertical rate, ballistic) its length target retracts from rest at constant deceleration
+    to the rate m ldot_v at tau = 0, ldot_v = v_COM . (COM - foot) / |COM - foot| the rate at which
+    the virtual leg compresses once the foot is held (the stance's first rate), so that the leg and
+    the rotors already move at m times it when the springs load (offset -m |ldot_v| T / 2 there);
+    below the take-off ground (a lower tile) the rate decays exponentially while the offset goes on
+    by at most d (:func:`~atrias_pin.control.swing.touchdown_match_offset`).
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
     the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
     (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
@@ -513,6 +522,9 @@ class SwingParams(_Table):
     foot_clearance: float = _nonneg(default=0.0)
     target_pitch_rate: str = _choice("fixed", "measured", default="fixed")
     plan_end: str = _choice("apex", "policy", default="apex")
+    touchdown_rate_match: float = _in(0.0, 1.0, default=0.0)
+    touchdown_match_time: float = _pos(default=0.08)
+    touchdown_match_floor: float = _in(-math.inf, 0.0, default=-0.03)
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

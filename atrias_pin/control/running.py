@@ -58,7 +58,7 @@ from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, 
 from .stance import StanceController
 from .standing import StandingController
 from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, clearance_length, mirror_leg_angle,
-                    secondary_leg_length, segment_trajectory)
+                    secondary_leg_length, segment_trajectory, touchdown_match_offset)
 
 MODES = ("stand", "hop", "run")
 _CH = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
@@ -280,6 +280,7 @@ class RunningController:
         self._stride_policy = self.policy
         # the ground of the last take-off (clearance_rule "ground"): before one, the lower foot's
         self._takeoff_ground = min(float(e.legs[s].foot_contact[1]) for s in SIDES)
+        self._takeoff_seen = False  # swing.touchdown_rate_match acts after the first take-off
         if self.start == "running":
             self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
             self.apex_time = float(t)
@@ -408,6 +409,7 @@ class RunningController:
             if ev.kind == "takeoff":  # the primary leaves stance: sample E, predict apex, switch roles
                 vx, vy = e.com_velocity_average
                 self._takeoff_ground = float(e.legs[prim].foot_contact[1])
+                self._takeoff_seen = True
                 ground = e.legs[prim].foot_contact[1] if self.params.energy.height_reference == "takeoff_foot" else 0.0
                 self._energy_ground = float(ground)
                 self._landing_ground = None
@@ -486,6 +488,8 @@ class RunningController:
         sig["stage"] = float(STAGES.index(self.stage))
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
+        if self.params.swing.touchdown_rate_match > 0.0:  # the rule's length offset and its rate
+            sig["touchdown_offset"], sig["touchdown_offset_rate"] = getattr(self, "_td_offset", (0.0, 0.0))
         pl = e.legs[prim]
         com, foot = e.com.tolist(), pl.foot_contact.tolist()
         sig["alpha"] = math.atan2(com[1] - foot[1], -(com[0] - foot[0]))
@@ -684,6 +688,31 @@ class RunningController:
         return sw.prepare_length if self.stage == "run" else min(sw.prepare_length, sw.retracted_length)
 
     def _primary_swing_targets(self, side, e, t):
+        """((L, Ld, Ldd), (phi, phid, phidd), alpha*) for the primary leg in swing, with
+        ``swing.touchdown_rate_match``'s length offset (swing.touchdown_match_offset) when set."""
+        L, phi, a = self._primary_swing_targets_base(side, e, t)
+        sw = self.params.swing
+        self._td_offset = (0.0, 0.0)
+        if sw.touchdown_rate_match > 0.0 and self.stage == "run" and self._takeoff_seen:
+            leg = e.legs[side]
+            rel = np.asarray(e.com, dtype=float) - np.asarray(leg.foot_contact, dtype=float)
+            n = float(np.hypot(rel[0], rel[1]))
+            vel = np.asarray(e.com_velocity, dtype=float)
+            ldot = float(vel[0] * rel[0] + vel[1] * rel[1]) / n if n > 0 else 0.0
+            off, offd, offdd = touchdown_match_offset(float(leg.foot_contact[1]) - self._takeoff_ground,
+                                                      float(vel[1]), ldot, sw.touchdown_rate_match,
+                                                      sw.touchdown_match_time, self.energy.gravity,
+                                                      floor=sw.touchdown_match_floor)
+            self._td_offset = (off, offd)
+            if off != 0.0 or offd != 0.0:  # on the limited length (the offset is never > 0)
+                hi = sw.leg_length_limits[1]
+                L0, L1, L2 = (float(x) for x in L)
+                if L0 > hi:
+                    L0, L1, L2 = hi, 0.0, 0.0
+                L = (L0 + off, L1 + offd, L2 + offdd)
+        return L, phi, a
+
+    def _primary_swing_targets_base(self, side, e, t):
         """((L, Ld, Ldd), (phi, phid, phidd), alpha*) for the primary leg in swing."""
         plan = self.plans.get(side)
         before_apex = (not math.isfinite(self.apex_time)) or t < self.apex_time

@@ -198,6 +198,37 @@ def clearance_length(hip_height: float, leg_angle_global: float, clearance: floa
     return h / down, hip_rate / down - h * math.sin(leg_angle_global) * angle_rate / down**2
 
 
+def touchdown_match_offset(height: float, com_vy: float, leg_rate: float, match: float, window: float,
+                           gravity: float, floor: float = -0.03) -> tuple[float, float, float]:
+    """``swing.touchdown_rate_match``: the offset (m), rate (m/s) and acceleration (m/s^2) added to
+    the primary's length target in late flight. ``height`` h (m): its foot above the take-off
+    ground; ``com_vy`` (m/s): the COM's vertical rate; ``leg_rate`` ldot_v (m/s): the rate at which
+    the virtual leg would compress with the foot held (v_COM . (COM - foot) / |COM - foot|);
+    ``match`` m, ``window`` T (s), ``gravity`` g (m/s^2), ``floor`` -d (m, <= 0). With
+    tau = (vy + sqrt(vy^2 + 2 g h)) / g, the time to h = 0 in the ballistic flight, and
+    a = m max(-ldot_v, 0): for 0 <= tau <= T the leg retracts with constant deceleration from rest,
+    offset -a (T - tau)^2 / (2 T), rate -a (T - tau) / T (0 at tau = T, -a at the take-off ground:
+    m times the stance's first rate), acceleration -a / T; below the take-off ground (tau < 0, a
+    lower tile) the rate decays, -a exp(a tau / d), the offset going on to -a T / 2 - d
+    (d = 0: it stops there). Never an extension. Rising (vy >= 0), no real tau or a = 0: (0, 0, 0)."""
+    a = match * max(-float(leg_rate), 0.0)
+    vy, g = float(com_vy), float(gravity)
+    disc = vy * vy + 2.0 * g * float(height)
+    if a <= 0.0 or vy >= 0.0 or disc < 0.0:
+        return 0.0, 0.0, 0.0
+    tau = (vy + math.sqrt(disc)) / g
+    T = float(window)
+    if tau > T:
+        return 0.0, 0.0, 0.0
+    if tau >= 0.0:
+        return -a * (T - tau) ** 2 / (2.0 * T), -a * (T - tau) / T, -a / T
+    d = -float(floor)
+    if d <= 0.0:
+        return -a * T / 2.0, 0.0, 0.0
+    x = math.exp(a * tau / d)
+    return -a * T / 2.0 - d * (1.0 - x), -a * x, a * a / d * x
+
+
 # --------------------------------------------------------------------------------- cubics
 class CubicTrajectory:
     """p(t) = a t^3 + b t^2 + c t + d on [0, T] with p(0) = p0, p'(0) = v0, p(T) = p1, p'(T) = v1
@@ -354,5 +385,5 @@ class SwingPD:
         return x.copy(), xd.copy(), xdd
 
 
-__all__ = ["apply_leg_limits", "clearance_length", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
+__all__ = ["apply_leg_limits", "clearance_length", "touchdown_match_offset", "virtual_leg_targets", "alpha_joint_targets", "alpha_leg_rates", "segment_trajectory",
            "mirror_leg_angle", "secondary_leg_length", "CubicTrajectory", "SwingPD"]
