@@ -70,6 +70,24 @@ def warn_unsupported(reason: str) -> None:
                   "this warning)", CompiledTickWarning, stacklevel=4)
 
 
+#: The ``[control.*]`` options the compiled tick runs at one value only: (table, key, that value).
+#: Any other value runs the Python tick (``unsupported_reason`` names the option).
+CORE_FIXED_OPTIONS: tuple[tuple[str, str, object], ...] = (
+    ("distribution", "solver", "kkt"),
+    ("stance", "dynamics", "full"),
+    ("energy", "height_sample", "takeoff"),
+    ("contact", "takeoff_rule", "code"),
+    ("sea", "stance_entry_ramp", 0.0),
+    ("swing", "plan_end", "apex"),
+    ("swing", "target_pitch_rate", "fixed"),
+    ("swing", "touchdown_rate_match", 0.0),
+    ("swing", "clearance_rule", "none"),
+    ("energy", "initial_offset", 0.0),
+    ("energy", "landing_reference", False),
+    ("energy", "takeoff_sample", "event"),
+)
+
+
 def unsupported_reason(ctrl) -> str | None:
     """Why ``ctrl``'s configuration cannot run in the compiled tick (None: it can)."""
     p = ctrl.params
@@ -77,30 +95,10 @@ def unsupported_reason(ctrl) -> str | None:
         return f"mode {ctrl.mode!r} (it runs 'run' and 'hop')"
     if ctrl.actuators != "sea":
         return f"actuators {ctrl.actuators!r} (it runs 'sea')"
-    if p.distribution.solver != "kkt":
-        return f"distribution solver {p.distribution.solver!r} (it runs 'kkt')"
-    if p.stance.dynamics != "full":
-        return f"stance dynamics {p.stance.dynamics!r} (it runs 'full')"
-    if p.energy.height_sample != "takeoff":
-        return f"energy height_sample {p.energy.height_sample!r} (it runs 'takeoff')"
-    if p.contact.takeoff_rule != "code":
-        return f"contact takeoff_rule {p.contact.takeoff_rule!r} (it runs 'code')"
-    if p.sea.stance_entry_ramp != 0.0:
-        return f"sea stance_entry_ramp {p.sea.stance_entry_ramp!r} (it runs 0)"
-    if p.swing.plan_end != "apex":
-        return f"swing plan_end {p.swing.plan_end!r} (it runs 'apex')"
-    if p.swing.target_pitch_rate != "fixed":
-        return f"swing target_pitch_rate {p.swing.target_pitch_rate!r} (it runs 'fixed')"
-    if p.swing.touchdown_rate_match != 0.0:
-        return f"swing touchdown_rate_match {p.swing.touchdown_rate_match!r} (it runs 0)"
-    if p.swing.clearance_rule != "none":
-        return f"swing clearance_rule {p.swing.clearance_rule!r} (it runs 'none')"
-    if p.energy.initial_offset != 0.0:
-        return f"energy initial_offset {p.energy.initial_offset!r} J (it runs 0)"
-    if p.energy.landing_reference:
-        return "energy landing_reference true (it runs false)"
-    if p.energy.takeoff_sample != "event":
-        return f"energy takeoff_sample {p.energy.takeoff_sample!r} (it runs 'event')"
+    for table, key, runs in CORE_FIXED_OPTIONS:
+        value = getattr(getattr(p, table), key)
+        if value != runs:
+            return f"{table} {key} {value!r} (it runs {runs!r})"
     if polynomial_coefficients(ctrl.policy) is None:
         return f"policy {type(ctrl.policy).__name__} (it runs PolynomialPolicy)"
     return None
