@@ -61,6 +61,9 @@ class Command:
     torques: np.ndarray = field(default_factory=lambda: np.zeros(len(ACTUATORS)))
 
     def __post_init__(self) -> None:
+        t = self.torques
+        if type(t) is np.ndarray and t.dtype == _FLOAT and t.shape == _COMMAND_SHAPE:
+            return  # already what the check would make of it (a controller's own output, each tick)
         try:
             t = np.asarray(self.torques, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -106,4 +109,6 @@ class Controller(Protocol):
 
 
 _CHANNEL_INDEX = {n: i for i, n in enumerate(ENCODER_CHANNELS)}
+_FLOAT = np.dtype(float)
+_COMMAND_SHAPE = (len(ACTUATORS),)
 _ACTUATOR_INDEX = {n: i for i, n in enumerate(ACTUATORS)}

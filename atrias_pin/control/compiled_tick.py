@@ -260,11 +260,7 @@ class CompiledTick:
         out = np.empty(self._out_size)
         self._core_step(float(measurement.time), _positions(measurement), out)
         self.out = out
-        # the core's own output: ACTUATORS-many float64 torques, so Command's check is skipped
-        # (it costs about a third of this method's Python time)
-        cmd = object.__new__(Command)
-        object.__setattr__(cmd, "torques", out[:self._n_commands])
-        return cmd
+        return Command(out[:self._n_commands])
 
     def signals(self) -> dict[str, float]:
         out = self.out

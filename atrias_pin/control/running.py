@@ -281,6 +281,7 @@ class RunningController:
         # the ground of the last take-off (clearance_rule "ground"): before one, the lower foot's
         self._takeoff_ground = min(float(e.legs[s].foot_contact[1]) for s in SIDES)
         self._takeoff_seen = False  # swing.touchdown_rate_match acts after the first take-off
+        self._td_offset = (0.0, 0.0)  # swing.touchdown_rate_match's offset and rate (signals)
         if self.start == "running":
             self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
             self.apex_time = float(t)
@@ -489,7 +490,7 @@ class RunningController:
         sig["apex_time"] = self.apex_time
         sig["alpha_star"] = alpha_star
         if self.params.swing.touchdown_rate_match > 0.0:  # the rule's length offset and its rate
-            sig["touchdown_offset"], sig["touchdown_offset_rate"] = getattr(self, "_td_offset", (0.0, 0.0))
+            sig["touchdown_offset"], sig["touchdown_offset_rate"] = self._td_offset
         pl = e.legs[prim]
         com, foot = e.com.tolist(), pl.foot_contact.tolist()
         sig["alpha"] = math.atan2(com[1] - foot[1], -(com[0] - foot[0]))

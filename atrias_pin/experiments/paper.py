@@ -418,14 +418,13 @@ class LayerSystem:
     :func:`atrias_pin.smm.profile_run` with the gait ``gait``) or ``"robot"`` (the sweep's runs with
     the run options ``options`` on top of the experiment's ``base``, the gait ``gait``);
     ``amplitudes``: its grid of tile amplitudes (fractions of l0; :data:`LAYER_AMPLITUDES` unless
-    given); ``seeds``: how many evaluation seeds (None: the experiment's)."""
+    given); every system runs the experiment's seeds."""
 
     label: str
     kind: str
     gait: str = "fig9"
     options: dict = field(default_factory=dict)
     amplitudes: tuple | None = None
-    seeds: int | None = None
 
 
 #: The tile amplitudes (fractions of l0, the paper's tiles: heights in [0, A x 0.96 m]) of
@@ -476,14 +475,9 @@ def tolerated_on_grid(table: pd.DataFrame, amplitudes) -> float:
     (column ``robust``; 0 if a run at the smallest is not, or an amplitude has no runs). Robustness
     is not monotonic in the amplitude on our tiles (a seed can fall at 2 % and run at 5 %), so a
     bisection would report whatever interval it happens to keep; this is the conservative reading
-    of the whole grid."""
-    best = 0.0
-    for a in sorted(amplitudes):
-        runs = table[np.isclose(table["amplitude"], a)]
-        if len(runs) == 0 or not bool(runs["robust"].astype(bool).all()):
-            break
-        best = float(a)
-    return best
+    of the whole grid: the grid amplitude just below :func:`first_failing`."""
+    fail = first_failing(table, amplitudes)
+    return max((float(a) for a in amplitudes if a < fail), default=0.0)
 
 
 def first_failing(table: pd.DataFrame, amplitudes) -> float:
@@ -641,10 +635,7 @@ def _layers(exp: Experiment, out: Path, quick: bool, workers, scheduler, progres
     results, rows, brackets, n_seeds = {}, [], {}, {}
     for system in LAYER_SYSTEMS:
         amps = LAYER_AMPLITUDES_QUICK if quick else (system.amplitudes or LAYER_AMPLITUDES)
-        if quick:
-            seeds = exp.quick_seeds
-        else:
-            seeds = evaluation_seeds(system.seeds) if system.seeds is not None else exp.seeds
+        seeds = exp.quick_seeds if quick else exp.seeds
         if system.kind == "smm":
             table = _layer_smm(system, amps, seeds, duration, out / "smm")
         else:

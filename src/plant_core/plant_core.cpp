@@ -51,8 +51,8 @@ namespace atrias_core
     Mat3x G;
     // the step's linear solve x = lhs^-1 rhs: Gaussian elimination with partial (row) pivoting, as
     // numpy.linalg.solve (LAPACK's dgesv) does, written out for the step's small dense system (13
-    // unknowns with SEAs): Eigen's PartialPivLU takes ~1.7x the instructions at this size (its
-    // blocked driver and strided kernels); a singular lhs gives non-finite x, which the step reports
+    // unknowns with SEAs): Eigen's PartialPivLU took ~1.5x the instructions at this size (12 k
+    // against 8.2 k a solve, callgrind); a singular lhs gives non-finite x, which the step reports
     std::vector<double> lu_a;
     std::vector<int> lu_piv;
     void solve(const Mat & lhs, const Vec & rhs, Vec & x)

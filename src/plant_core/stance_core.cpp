@@ -1,5 +1,6 @@
-// Eq. (4)'s terms in the stance coordinates y = [x, z, L, gamma, theta]: a line-by-line port of
-// atrias_pin.model.stance.StanceKernel.terms (read that, and stance_terms, first).
+// Eq. (4)'s terms in the stance coordinates y = [x, z, L, gamma, theta]: a port of
+// atrias_pin.model.stance.StanceKernel.terms (read that, and stance_terms, first), the same terms from
+// fewer passes over the joints (compute's comment says which).
 #include "stance_core.hpp"
 
 #include <pinocchio/algorithm/center-of-mass.hpp>
@@ -39,7 +40,7 @@ namespace atrias_core
     bool cw;
     double cw_weight, R, ls;
     int i_front, i_back, i_pitch;
-    Vec zero, v_red, nle;
+    Vec v_red, nle;
     Mat M_full;
     Eigen::Matrix<double, Eigen::Dynamic, 5> MA; // M A (nv x 5)
     Mat6x J6, Jcw;
@@ -71,7 +72,6 @@ namespace atrias_core
     d.i_front = i_front;
     d.i_back = i_back;
     d.i_pitch = i_pitch;
-    d.zero = Vec::Zero(nv);
     d.v_red = Vec::Zero(nv);
     d.nle = Vec::Zero(nv);
     d.M_full = Mat::Zero(nv, nv);
@@ -171,8 +171,7 @@ namespace atrias_core
       pinocchio::getFrameJacobian(model, data, d.cw_fid, pinocchio::LOCAL_WORLD_ALIGNED, d.Jcw);
       d.nle -= d.Jcw.row(2).transpose() * d.cw_weight;
     }
-    // the small products coefficient-wise (lazyProduct): Eigen's GEMM path (blocking, workspace
-    // allocations) costs more than the arithmetic at these sizes
+    // the small products coefficient-wise (lazyProduct), not through Eigen's GEMM path
     d.MA.noalias() = d.M_full.lazyProduct(A);
     const Mat5 M_p = A.transpose().lazyProduct(d.MA);
     const Vec5 h_p = -(A.transpose() * d.nle);
