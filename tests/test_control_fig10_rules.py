@@ -117,7 +117,8 @@ def test_compiled_tick_reports_the_rules_unsupported():
                                 ("energy", {"initial_offset": 75.0}, "initial_offset"),
                                 ("swing", {"target_pitch_rate": "measured"}, "target_pitch_rate"),
                                 ("swing", {"plan_end": "policy"}, "plan_end"),
-                                ("swing", {"touchdown_rate_match": 0.5}, "touchdown_rate_match")):
+                                ("swing", {"touchdown_rate_match": 0.5}, "touchdown_rate_match"),
+                                ("swing", {"speed_correction": 0.2}, "speed_correction")):
         ctrl.params = base.with_(**{table: change})
         assert word in (ct.unsupported_reason(ctrl) or ""), change
 
@@ -278,3 +279,37 @@ def test_touchdown_match_offset_along_a_ballistic_fall():
     assert touchdown_match_offset(0.02, -1.0, +0.4, m, T, g) == (0.0, 0.0, 0.0)  # the leg would extend
     assert touchdown_match_offset(0.02, -1.0, ldot, 0.0, T, g) == (0.0, 0.0, 0.0)  # off
     assert load_control_params().swing.touchdown_rate_match == 0.0  # the paper preset: off
+
+
+def test_speed_correction_turns_the_member_by_the_speed_error(fig10):
+    """``swing.speed_correction`` k: a family's member for an apex y m above the take-off ground at
+    v m/s is turned by -k (v - v_m), v_m = sqrt(2 (E_sys / m - g y)) with the gait's own numbers
+    (E_sys from its 1.146 m, 2.467 m/s target, computed here from m, g_red and those two numbers,
+    not from the family), clamped to the limit; at the gait's own apex and speed the turn is zero,
+    with k = 0 (the paper) it is the member itself, and a single policy is never turned. Angles to
+    1e-12 rad (one subtraction and a square root apart)."""
+    from atrias_pin.control.stages import member_speed, stride_policy
+    from atrias_pin.smm import PAPER_POLICY, policy_for_apex
+
+    fam = fig10.policy
+    m, g = 60.412, 5.900428
+    e_sys = m * (g * 1.146 + 0.5 * 2.467**2)
+    assert math.isclose(member_speed(fam, 1.146), 2.467, abs_tol=1e-12)
+    base = load_control_params().swing
+    on = dataclasses.replace(base, speed_correction=0.2, speed_correction_limit=0.35)
+    t = np.linspace(0.0, 0.3, 7)
+    for y, v in ((1.10, 1.9), (1.20, 2.8), (1.146, 2.467), (1.30, 0.2)):
+        member = policy_for_apex(fam, y, v)
+        v_m = math.sqrt(2.0 * (e_sys / m - g * y))
+        d = min(max(-0.2 * (v - v_m), -0.35), 0.35)
+        got = stride_policy(fam, y, v, on)
+        np.testing.assert_allclose(got(t) - member(t), d, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.rate(t), member.rate(t), rtol=0, atol=0)
+        np.testing.assert_allclose(got.acceleration(t), member.acceleration(t), rtol=0, atol=0)
+        np.testing.assert_allclose(stride_policy(fam, y, v, base)(t), member(t), rtol=0, atol=0)
+    # (1.30, 0.2): v_m 2.07 m/s, -0.2 (0.2 - 2.07) = +0.37 rad: held at the 0.35 rad limit
+    assert math.isclose(stride_policy(fam, 1.30, 0.2, on)(0.1) - policy_for_apex(fam, 1.30)(0.1), 0.35)
+    # above the members' range the member (and its speed) is the highest one's
+    top = float(fam.member_apex[-1])
+    assert math.isclose(member_speed(fam, top + 0.2), math.sqrt(2.0 * (e_sys / m - g * top)), rel_tol=1e-12)
+    assert stride_policy(PAPER_POLICY, 1.0, 0.5, on) is PAPER_POLICY

@@ -81,6 +81,7 @@ CORE_FIXED_OPTIONS: tuple[tuple[str, str, object], ...] = (
     ("swing", "plan_end", "apex"),
     ("swing", "target_pitch_rate", "fixed"),
     ("swing", "touchdown_rate_match", 0.0),
+    ("swing", "speed_correction", 0.0),
     ("swing", "clearance_rule", "none"),
     ("energy", "initial_offset", 0.0),
     ("energy", "landing_reference", False),

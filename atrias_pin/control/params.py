@@ -493,6 +493,11 @@ class SwingParams(_Table):
     the rotors already move at m times it when the springs load (offset -m |ldot_v| T / 2 there);
     below the take-off ground (a lower tile) the rate decays exponentially while the offset goes on
     by at most d (:func:`~atrias_pin.control.swing.touchdown_match_offset`).
+    ``speed_correction`` k (rad per m/s; ours, 0: off, the paper) and ``speed_correction_limit``
+    (rad): a policy family's member is turned by -k (v - v_m), clamped to the limit, v the
+    predicted apex speed and v_m the speed the member is made for (E_sys at its apex height;
+    :func:`~atrias_pin.control.stages.stride_policy`): off-design apexes (energy short or spent on
+    height) get a steeper leg when slow and a flatter one when fast (docs/control.md).
     ``segment_inertia`` (kg m^2): a segment's own inertia at the hip (sheet: j_segments 0.145-0.155),
     the feed-forward inertia of ideal torque sources on the segments, whose PD uses ``ideal_kp``
     (N m/rad) and ``ideal_kd`` (N m s/rad) instead of ``kp`` / ``kd``.
@@ -525,6 +530,8 @@ class SwingParams(_Table):
     touchdown_rate_match: float = _in(0.0, 1.0, default=0.0)
     touchdown_match_time: float = _pos(default=0.08)
     touchdown_match_floor: float = _in(-math.inf, 0.0, default=-0.03)
+    speed_correction: float = _nonneg(default=0.0)
+    speed_correction_limit: float = _in(0.0, math.pi / 2, default=0.35)
     segment_inertia: float = _pos()
     ideal_kp: float = _nonneg()
     ideal_kd: float = _nonneg()

@@ -46,7 +46,7 @@ from ..interface import ACTUATORS, ENCODER_CHANNELS, Command, Measurement
 from ..model.robot import SEA_ACTUATORS
 from ..model.urdf import SIDES
 from ..model.wholebody import effective_point_mass
-from ..smm.policies import PAPER_POLICY, policy_for_apex
+from ..smm.policies import PAPER_POLICY
 from . import compiled_tick as _ct
 from .contact import PHASE_CODES, ContactPhase, ContactStateMachine
 from .estimation import LoadObserver, StateEstimator, TakeoffEnergy, flight_velocity, velocity_lag
@@ -54,7 +54,7 @@ from .filters import LowPass, MovingAverage
 from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
 from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, policy_angle,
-                     polynomial_coefficients, stage_energy)
+                     polynomial_coefficients, stage_energy, stride_policy)
 from .stance import StanceController
 from .standing import StandingController
 from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, clearance_length, mirror_leg_angle,
@@ -285,7 +285,8 @@ class RunningController:
         if self.start == "running":
             self.energy.sample(t, float(e.com_velocity[0]), 0.0, float(e.com[1]))
             self.apex_time = float(t)
-            self._stride_policy = policy_for_apex(self.policy, float(e.com[1]), float(e.com_velocity[0]))
+            self._stride_policy = stride_policy(self.policy, float(e.com[1]), float(e.com_velocity[0]),
+                                               self.params.swing)
             return
         for s in SIDES:  # a leg starting in the air plans its way to the apex configuration
             if not self.contacts[s].in_stance:
@@ -425,7 +426,7 @@ class RunningController:
                 # a policy family: the member of the predicted apex above the take-off foot's ground
                 apex = float(e.com[1] - e.legs[prim].foot_contact[1]) + max(float(vy), 0.0) ** 2 / (
                     2.0 * self.energy.gravity)
-                self._stride_policy = policy_for_apex(self.policy, apex, float(vx))
+                self._stride_policy = stride_policy(self.policy, apex, float(vx), self.params.swing)
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
                     self.last_stance_duration = max(t - td, 0.05)
@@ -599,7 +600,7 @@ class RunningController:
         if self.stage != "run":
             return
         apex = y - self._takeoff_ground + max(vy, 0.0) ** 2 / (2.0 * self.energy.gravity)
-        self._stride_policy = policy_for_apex(self.policy, apex, vx)
+        self._stride_policy = stride_policy(self.policy, apex, vx, self.params.swing)
         plan = self.plans.get(prim)
         follow = plan is not None and (t < plan.start + plan.duration if self.params.swing.plan_end == "policy"
                                        else t < self.apex_time)

@@ -74,6 +74,37 @@ def hop_placement_angle(speed: float, last_stance_duration: float, desired: floa
     return math.acos(min(max(x_foot / params.stance.rest_length, -0.9), 0.9))
 
 
+def member_speed(family, apex_height: float) -> float:
+    """The apex speed (m/s) a policy family's member for ``apex_height`` (m above the take-off
+    ground, clamped to the members' range) is made for: v = sqrt(2 (E_sys / m - g y)) with the
+    family's own E_sys, m and g (the "ground" reference: every member starts at E_sys)."""
+    ys = family.member_apex
+    y = min(max(float(apex_height), float(ys[0])), float(ys[-1]))
+    p = family.params
+    return math.sqrt(max(2.0 * (family.system_energy / p.mass - p.gravity * y), 0.0))
+
+
+def stride_policy(policy, apex_height: float, apex_speed: float, swing_params):
+    """The policy of the stride from an apex ``apex_height`` m above the take-off ground at
+    ``apex_speed`` m/s: a family's member for that height (:func:`~atrias_pin.smm.policy_for_apex`),
+    any other policy as it is.
+
+    ``swing.speed_correction`` k (rad per m/s; 0: off, the paper) turns a family's member by
+    d = -k (v - v_m), clamped to +-``speed_correction_limit`` rad, where v_m is the speed the
+    member is made for (:func:`member_speed`): a member assumes the apex holds E_sys, so an apex
+    slower than that (energy short, or spent on height) gets a steeper leg, one that brakes less,
+    and a faster one a flatter leg (Raibert's speed term, as an angle)."""
+    from ..smm.policies import ShiftedPolicy, is_family, policy_for_apex
+
+    member = policy_for_apex(policy, apex_height, apex_speed)
+    k = swing_params.speed_correction
+    if k == 0.0 or not is_family(policy):
+        return member
+    lim = swing_params.speed_correction_limit
+    d = min(max(-k * (float(apex_speed) - member_speed(policy, apex_height)), -lim), lim)
+    return ShiftedPolicy(member, d)
+
+
 def polynomial_coefficients(policy):
     """(p, p', p'') of a :class:`~atrias_pin.smm.PolynomialPolicy` as lists of floats, lowest power
     first, or None for any other policy."""

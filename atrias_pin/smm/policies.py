@@ -173,6 +173,8 @@ class ShiftedPolicy(_BasePolicy):
         self.policy, self.offset = policy, offset
         self.time_window = policy.time_window
         self.breakpoints = tuple(getattr(policy, "breakpoints", ()))
+        if hasattr(policy, "acceleration"):  # alpha'' where the wrapped policy has it: the offset is constant
+            self.acceleration = policy.acceleration
 
     def _evaluate(self, t):
         return np.asarray(self.policy(t), dtype=float) + self.offset
