@@ -262,6 +262,8 @@ class RunningController:
         self._rebounds = 0
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
         self.last_stance_duration = 0.2
+        self.last_stride_duration = None  # the primary's last take-off to take-off (hop.speed_correction)
+        self._last_takeoff_time = None
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None
         self.primary_filter.reset(e.legs[self.primary].leg_angle)
@@ -429,6 +431,9 @@ class RunningController:
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
                     self.last_stance_duration = max(t - td, 0.05)
+                if self._last_takeoff_time is not None:
+                    self.last_stride_duration = t - self._last_takeoff_time
+                self._last_takeoff_time = t
                 self._advance_stage(t, float(vx))
                 self.primary = prim = sec
                 sec = _other(prim)
@@ -577,7 +582,7 @@ class RunningController:
             e = self.estimator.estimate
             v = float(e.com_velocity_average[0])
             return hop_placement_angle(v, self.last_stance_duration, self._desired_speed(float(e.time)),
-                                       self.params), 0.0, 0.0
+                                       self.params, self.last_stride_duration, self.energy.gravity), 0.0, 0.0
         if self._stride_policy is not self.policy:  # a family's member (a spline): its own derivatives
             return policy_angle(self._stride_policy, t_policy)
         return policy_angle(self.policy, t_policy, self._policy_coefficients)

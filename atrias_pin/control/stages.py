@@ -67,10 +67,32 @@ def advance_stage(stage: str, mode: str, params, t: float, start_time: float, ac
     return stage, accelerate_from, strides_at_speed
 
 
-def hop_placement_angle(speed: float, last_stance_duration: float, desired: float, params) -> float:
+def placement_gain(params, last_stance_duration: float = 0.2, last_stride_duration: float | None = None,
+                   gravity: float = 9.81) -> float:
+    """Raibert's placement gain k (s): ``hop.placement_gain``; with ``hop.speed_correction`` beta > 0
+    and a measured stride T_c (s) the gain that removes the share beta of the speed error in one
+    stance of the linearised spring-mass stance: the leg's force averaged over the stance T_s
+    carries the stride's weight impulse m g T_c, so a COM a distance e behind the foot accelerates
+    as e'' = omega^2 e with omega^2 = g T_c / (T_s l0); a foot delta ahead of the neutral point
+    changes the forward speed by dv = -delta omega sinh(omega T_s), hence
+    k = beta / (omega sinh(omega T_s)) (-> beta l0 / (g T_c) for a short stance). Without a
+    measured stride the fixed gain."""
+    hop = params.hop
+    beta = getattr(hop, "speed_correction", 0.0)
+    if beta > 0.0 and last_stride_duration is not None and last_stride_duration > 0.0 \
+            and last_stance_duration > 0.0:
+        omega = math.sqrt(gravity * last_stride_duration / (last_stance_duration * params.stance.rest_length))
+        return beta / (omega * math.sinh(omega * last_stance_duration))
+    return hop.placement_gain
+
+
+def hop_placement_angle(speed: float, last_stance_duration: float, desired: float, params,
+                        last_stride_duration: float | None = None, gravity: float = 9.81) -> float:
     """Raibert's foot placement while hopping (rad): the foot x_f = v T_s / 2 + k (v - v*) ahead of
-    the COM, alpha = acos(x_f / l0) with x_f / l0 clamped to +-0.9."""
-    x_foot = speed * last_stance_duration / 2.0 + params.hop.placement_gain * (speed - desired)
+    the COM, alpha = acos(x_f / l0) with x_f / l0 clamped to +-0.9; k from :func:`placement_gain`
+    (the fixed ``hop.placement_gain`` unless ``hop.speed_correction`` is set)."""
+    k = placement_gain(params, last_stance_duration, last_stride_duration, gravity)
+    x_foot = speed * last_stance_duration / 2.0 + k * (speed - desired)
     return math.acos(min(max(x_foot / params.stance.rest_length, -0.9), 0.9))
 
 
@@ -121,5 +143,5 @@ def policy_angle(policy, t: float, coefficients=None):
     return a, float(rate(t)), (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
 
 
-__all__ = ["STAGES", "desired_speed", "stage_energy", "advance_stage", "hop_placement_angle",
+__all__ = ["STAGES", "desired_speed", "stage_energy", "advance_stage", "placement_gain", "hop_placement_angle",
            "polynomial_coefficients", "policy_angle"]
