@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 from atrias_pin.control.params import ControlParameterError, load_control_params
-from atrias_pin.control.stages import hop_placement_angle, placement_gain
+from atrias_pin.control.stages import hop_placement_angle, placement_gain, stance_duration_estimate
 from atrias_pin.smm import ConstantAnglePolicy
 from atrias_pin.smm.dynamics import stride
 from atrias_pin.smm.params import SMMParams
@@ -89,3 +89,26 @@ def test_speed_correction_runs_the_python_tick(robot):
     assert RunningController(robot, mode="hop", params=p).backend == "compiled"
     c = RunningController(robot, mode="hop", params=p.with_(hop={"speed_correction": 0.5}))
     assert c.backend in ("kernels", "mixed") and "speed_correction" in c.compiled_tick_support()
+
+
+def test_stance_average():
+    """T_s the mean of the last n stances (n = 1, the preset: the last one); n a whole number >= 1."""
+    assert load_control_params().hop.stance_average == 1
+    d = [0.2, 0.43, 0.36, 0.45]
+    assert stance_duration_estimate(d, 1) == 0.45
+    assert stance_duration_estimate(d, 2) == pytest.approx(0.405, abs=1e-15)
+    assert stance_duration_estimate(d, 3) == pytest.approx((0.43 + 0.36 + 0.45) / 3, abs=1e-15)
+    assert stance_duration_estimate([0.2], 2) == 0.2
+    for bad in (0, 1.5, True):
+        with pytest.raises(ControlParameterError, match="stance_average"):
+            load_control_params().with_(hop={"stance_average": bad})
+
+
+def test_stance_average_runs_the_python_tick(robot):
+    """stance_average > 1 is not in the compiled tick: it reports itself unsupported."""
+    from conftest import require_compiled_core
+    from atrias_pin.control.running import RunningController
+
+    require_compiled_core()
+    c = RunningController(robot, mode="hop", params=load_control_params().with_(hop={"stance_average": 2}))
+    assert c.backend in ("kernels", "mixed") and "stance_average" in c.compiled_tick_support()

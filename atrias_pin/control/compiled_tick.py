@@ -86,6 +86,7 @@ CORE_FIXED_OPTIONS: tuple[tuple[str, str, object], ...] = (
     ("energy", "landing_reference", False),
     ("energy", "takeoff_sample", "event"),
     ("hop", "speed_correction", 0.0),
+    ("hop", "stance_average", 1),
 )
 
 

@@ -558,13 +558,22 @@ class HopParams(_Table):
     omega^2 = g T_c / (T_s l0), T_c the last stride (the primary's last two take-offs), g
     ``energy.gravity``: the gain that removes the share beta of the speed error in one stance of
     the linearised spring-mass stance (:func:`~atrias_pin.control.stages.placement_gain`); the fixed
-    gain until a stride has been measured."""
+    gain until a stride has been measured. ``stance_average`` n (ours; 1, the default, is
+    CTRL-0315's last stance): T_s the mean of the last n stance durations (the two legs' stances
+    alternate, and a foot placed ahead lengthens the stance that follows: with n = 1 a positive
+    feedback through v T_s / 2, halved by n = 2; docs/control.md)."""
 
     apex_height: float = _pos()
     placement_gain: float = _nonneg()
     desired_speed: float = _in(-5.0, 5.0)
     speed_correction: float = _in(0.0, 2.0, default=0.0)
+    stance_average: int = 1
     _table = "control.hop"
+
+    def _check(self) -> None:
+        n = self.stance_average
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ControlParameterError(f"control.hop.stance_average = {n!r}: must be a whole number >= 1")
 
 
 @dataclass(frozen=True, kw_only=True)

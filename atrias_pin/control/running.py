@@ -54,7 +54,7 @@ from .filters import LowPass, MovingAverage
 from .params import SEA_ACTUATOR_NAMES, ControlParams, ControllerConfigError, load_control_params
 from .sea import SeaTorqueLoop
 from .stages import (STAGES, advance_stage, desired_speed, hop_placement_angle, policy_angle,
-                     polynomial_coefficients, stage_energy)
+                     polynomial_coefficients, stage_energy, stance_duration_estimate)
 from .stance import StanceController
 from .standing import StandingController
 from .swing import (CubicTrajectory, SwingPD, alpha_leg_rates, apply_leg_limits, clearance_length, mirror_leg_angle,
@@ -262,6 +262,7 @@ class RunningController:
         self._rebounds = 0
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
         self.last_stance_duration = 0.2
+        self._stance_durations = [0.2]  # the last hop.stance_average stances (their mean is T_s)
         self.last_stride_duration = None  # the primary's last take-off to take-off (hop.speed_correction)
         self._last_takeoff_time = None
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
@@ -431,6 +432,8 @@ class RunningController:
                 td = getattr(self, "_touchdown_time", None)
                 if td is not None:
                     self.last_stance_duration = max(t - td, 0.05)
+                    n = self.params.hop.stance_average
+                    self._stance_durations = (self._stance_durations + [self.last_stance_duration])[-n:]
                 if self._last_takeoff_time is not None:
                     self.last_stride_duration = t - self._last_takeoff_time
                 self._last_takeoff_time = t
@@ -581,7 +584,8 @@ class RunningController:
         if self.stage != "run":
             e = self.estimator.estimate
             v = float(e.com_velocity_average[0])
-            return hop_placement_angle(v, self.last_stance_duration, self._desired_speed(float(e.time)),
+            ts = stance_duration_estimate(self._stance_durations, self.params.hop.stance_average)
+            return hop_placement_angle(v, ts, self._desired_speed(float(e.time)),
                                        self.params, self.last_stride_duration, self.energy.gravity), 0.0, 0.0
         if self._stride_policy is not self.policy:  # a family's member (a spline): its own derivatives
             return policy_angle(self._stride_policy, t_policy)

@@ -67,6 +67,13 @@ def advance_stage(stage: str, mode: str, params, t: float, start_time: float, ac
     return stage, accelerate_from, strides_at_speed
 
 
+def stance_duration_estimate(durations, n: int) -> float:
+    """T_s of Raibert's neutral point v T_s / 2: the mean of the last ``n`` stance durations (s) of
+    ``durations`` (oldest first; all of them when fewer)."""
+    last = list(durations)[-n:]
+    return sum(last) / len(last)
+
+
 def placement_gain(params, last_stance_duration: float = 0.2, last_stride_duration: float | None = None,
                    gravity: float = 9.81) -> float:
     """Raibert's placement gain k (s): ``hop.placement_gain``; with ``hop.speed_correction`` beta > 0
@@ -143,5 +150,6 @@ def policy_angle(policy, t: float, coefficients=None):
     return a, float(rate(t)), (float(rate(t + h)) - float(rate(max(t - h, 0.0)))) / (h + min(h, t))
 
 
-__all__ = ["STAGES", "desired_speed", "stage_energy", "advance_stage", "placement_gain", "hop_placement_angle",
+__all__ = ["STAGES", "desired_speed", "stage_energy", "advance_stage", "stance_duration_estimate", "placement_gain",
+           "hop_placement_angle",
            "polynomial_coefficients", "policy_angle"]
