@@ -1,4 +1,4 @@
-"""The hop stage's Raibert placement (control.stages): the fixed gain, and ``hop.speed_correction``'s
+"""The hop stage's Raibert placement (control.stages): the fixed gain, and ``hop.deadbeat_share``'s
 gain from the linearised spring-mass stance, checked against the SMM's own stride map."""
 
 import math
@@ -14,10 +14,10 @@ from atrias_pin.smm.params import SMMParams
 
 
 def test_fixed_gain_by_default():
-    """speed_correction = 0 (the preset): k = placement_gain whatever the stride, and the angle is
+    """deadbeat_share = 0 (the preset): k = placement_gain whatever the stride, and the angle is
     acos((v T_s / 2 + k (v - v*)) / l0) by hand."""
     p = load_control_params()
-    assert p.hop.speed_correction == 0.0
+    assert p.hop.deadbeat_share == 0.0
     for stride_time in (None, 0.3, 0.67, 1.2):
         assert placement_gain(p, 0.4, stride_time, 5.9) == p.hop.placement_gain
     v, ts, vd, l0 = 0.6, 0.4, 0.444, p.stance.rest_length
@@ -26,10 +26,10 @@ def test_fixed_gain_by_default():
     assert hop_placement_angle(v, ts, vd, p, 0.67, 5.9) == pytest.approx(expected, abs=1e-15)
 
 
-def test_speed_correction_gain_by_hand():
+def test_deadbeat_share_gain_by_hand():
     """k = beta / (w sinh(w T_s)), w^2 = g T_c / (T_s l0); the fixed gain without a stride; the
     short-stance limit beta l0 / (g T_c); beta outside [0, 2] refused."""
-    p = load_control_params().with_(hop={"speed_correction": 0.5})
+    p = load_control_params().with_(hop={"deadbeat_share": 0.5})
     g, ts, tc, l0 = 5.900428, 0.4, 0.67, p.stance.rest_length
     w = math.sqrt(g * tc / (ts * l0))
     assert placement_gain(p, ts, tc, g) == pytest.approx(0.5 / (w * math.sinh(w * ts)), rel=1e-14)
@@ -37,8 +37,8 @@ def test_speed_correction_gain_by_hand():
     assert placement_gain(p, 1e-6, tc, g) == pytest.approx(0.5 * l0 / (g * tc), rel=1e-5)
     x = 0.6 * ts / 2 + placement_gain(p, ts, tc, g) * (0.6 - 0.444)
     assert hop_placement_angle(0.6, ts, 0.444, p, tc, g) == pytest.approx(math.acos(x / l0), abs=1e-15)
-    with pytest.raises(ControlParameterError, match="speed_correction"):
-        load_control_params().with_(hop={"speed_correction": -0.1})
+    with pytest.raises(ControlParameterError, match="deadbeat_share"):
+        load_control_params().with_(hop={"deadbeat_share": -0.1})
 
 
 @pytest.mark.parametrize("apex", [1.09, 1.06])
@@ -64,12 +64,12 @@ def test_gain_is_the_smm_deadbeat_gain(apex):
     xn = l0 * math.cos(neutral)
     d = 1e-3
     dvdx = (run(v, math.acos((xn + d) / l0)).apex_speed - run(v, math.acos((xn - d) / l0)).apex_speed) / (2 * d)
-    p1 = pc.with_(hop={"speed_correction": 1.0})
+    p1 = pc.with_(hop={"deadbeat_share": 1.0})
     k1 = placement_gain(p1, ts, tc, g)
     assert k1 * -dvdx == pytest.approx(1.0, abs=0.1)
     # the stride map: v = v* + 0.1, the foot at the neutral point (of this speed) + k (v - v*)
     for beta, left in ((1.0, 0.0), (0.5, 0.5)):
-        p = pc.with_(hop={"speed_correction": beta})
+        p = pc.with_(hop={"deadbeat_share": beta})
         k = placement_gain(p, ts, tc, g)
         v0 = v + 0.1
         n0 = brentq(lambda a: run(v0, a).apex_speed - v0, 1.40, 1.55, xtol=1e-12)
@@ -78,8 +78,8 @@ def test_gain_is_the_smm_deadbeat_gain(apex):
         assert err / 0.1 == pytest.approx(left, abs=0.2 if beta == 1.0 else 0.1), (beta, err)
 
 
-def test_speed_correction_runs_the_python_tick(robot):
-    """The compiled tick has the fixed gain only: speed_correction > 0 reports itself unsupported
+def test_deadbeat_share_runs_the_python_tick(robot):
+    """The compiled tick has the fixed gain only: deadbeat_share > 0 reports itself unsupported
     (the Python tick runs it); 0 stays compiled."""
     from conftest import require_compiled_core
     from atrias_pin.control.running import RunningController
@@ -87,8 +87,8 @@ def test_speed_correction_runs_the_python_tick(robot):
     require_compiled_core()
     p = load_control_params()
     assert RunningController(robot, mode="hop", params=p).backend == "compiled"
-    c = RunningController(robot, mode="hop", params=p.with_(hop={"speed_correction": 0.5}))
-    assert c.backend in ("kernels", "mixed") and "speed_correction" in c.compiled_tick_support()
+    c = RunningController(robot, mode="hop", params=p.with_(hop={"deadbeat_share": 0.5}))
+    assert c.backend in ("kernels", "mixed") and "deadbeat_share" in c.compiled_tick_support()
 
 
 def test_stance_average():

@@ -85,7 +85,7 @@ CORE_FIXED_OPTIONS: tuple[tuple[str, str, object], ...] = (
     ("energy", "initial_offset", 0.0),
     ("energy", "landing_reference", False),
     ("energy", "takeoff_sample", "event"),
-    ("hop", "speed_correction", 0.0),
+    ("hop", "deadbeat_share", 0.0),
     ("hop", "stance_average", 1),
 )
 

@@ -553,7 +553,7 @@ class HopParams(_Table):
     basic leg placement strategy"): the target apex height ``apex_height`` (m; the hardware's
     1.091 m) sets the energy target m g y (no forward speed); the foot is placed by Raibert's rule
     x_foot - x_com = v T_s / 2 + k (v - ``desired_speed``) with T_s the last stance duration
-    (CTRL-0315's Raibert hopping, k = ``placement_gain``, k_placement 0.2). ``speed_correction``
+    (CTRL-0315's Raibert hopping, k = ``placement_gain``, k_placement 0.2). ``deadbeat_share``
     beta > 0 (ours; 0, the default, keeps the fixed gain): k = beta / (omega sinh(omega T_s)),
     omega^2 = g T_c / (T_s l0), T_c the last stride (the primary's last two take-offs), g
     ``energy.gravity``: the gain that removes the share beta of the speed error in one stance of
@@ -566,7 +566,7 @@ class HopParams(_Table):
     apex_height: float = _pos()
     placement_gain: float = _nonneg()
     desired_speed: float = _in(-5.0, 5.0)
-    speed_correction: float = _in(0.0, 2.0, default=0.0)
+    deadbeat_share: float = _in(0.0, 2.0, default=0.0)
     stance_average: int = 1
     _table = "control.hop"
 

@@ -263,7 +263,7 @@ class RunningController:
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
         self.last_stance_duration = 0.2
         self._stance_durations = [0.2]  # the last hop.stance_average stances (their mean is T_s)
-        self.last_stride_duration = None  # the primary's last take-off to take-off (hop.speed_correction)
+        self.last_stride_duration = None  # the primary's last take-off to take-off (hop.deadbeat_share)
         self._last_takeoff_time = None
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
         self.prepare_plan: CubicTrajectory | None = None

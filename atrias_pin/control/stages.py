@@ -76,7 +76,7 @@ def stance_duration_estimate(durations, n: int) -> float:
 
 def placement_gain(params, last_stance_duration: float = 0.2, last_stride_duration: float | None = None,
                    gravity: float = 9.81) -> float:
-    """Raibert's placement gain k (s): ``hop.placement_gain``; with ``hop.speed_correction`` beta > 0
+    """Raibert's placement gain k (s): ``hop.placement_gain``; with ``hop.deadbeat_share`` beta > 0
     and a measured stride T_c (s) the gain that removes the share beta of the speed error in one
     stance of the linearised spring-mass stance: the leg's force averaged over the stance T_s
     carries the stride's weight impulse m g T_c, so a COM a distance e behind the foot accelerates
@@ -85,7 +85,7 @@ def placement_gain(params, last_stance_duration: float = 0.2, last_stride_durati
     k = beta / (omega sinh(omega T_s)) (-> beta l0 / (g T_c) for a short stance). Without a
     measured stride the fixed gain."""
     hop = params.hop
-    beta = getattr(hop, "speed_correction", 0.0)
+    beta = hop.deadbeat_share
     if beta > 0.0 and last_stride_duration is not None and last_stride_duration > 0.0 \
             and last_stance_duration > 0.0:
         omega = math.sqrt(gravity * last_stride_duration / (last_stance_duration * params.stance.rest_length))
@@ -97,7 +97,7 @@ def hop_placement_angle(speed: float, last_stance_duration: float, desired: floa
                         last_stride_duration: float | None = None, gravity: float = 9.81) -> float:
     """Raibert's foot placement while hopping (rad): the foot x_f = v T_s / 2 + k (v - v*) ahead of
     the COM, alpha = acos(x_f / l0) with x_f / l0 clamped to +-0.9; k from :func:`placement_gain`
-    (the fixed ``hop.placement_gain`` unless ``hop.speed_correction`` is set)."""
+    (the fixed ``hop.placement_gain`` unless ``hop.deadbeat_share`` is set)."""
     k = placement_gain(params, last_stance_duration, last_stride_duration, gravity)
     x_foot = speed * last_stance_duration / 2.0 + k * (speed - desired)
     return math.acos(min(max(x_foot / params.stance.rest_length, -0.9), 0.9))
