@@ -128,10 +128,10 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                       "forward speed (m/s)": "0.444 +- 0.088 (hardware)",
                       "robust runs": "-"}),
     Experiment("fig11-hopping-forward", "the hopping stage on flat ground with Raibert placement to "
-               "0.444 m/s forward (the hardware's speed; the code's target speed is not known), SEA, "
-               "paper-300 (Fig. 11)",
+               "0.444 m/s forward (the hardware's speed; the code's target speed is not known), T_s the "
+               "mean of the last two stances (hop.stance_average, ours), SEA, paper-300 (Fig. 11)",
                {"controller": "hop", "terrain": "flat", "actuators": "sea", "torque_limit": "paper-300",
-                "start": "drop", "control": {"hop": {"desired_speed": 0.444}}},
+                "start": "drop", "control": {"hop": {"desired_speed": 0.444, "stance_average": 2}}},
                seeds=evaluation_seeds(3), duration=15.0, steady_after=3.0, quick_duration=5.0,
                quick_steady_after=2.0,
                paper={"apex height (m)": "1.091 +- 0.009 (hardware)",
