@@ -439,7 +439,7 @@ _COARSE = (0.04, 0.08, 0.10, 0.12, 0.16, 0.20)
 LAYER_SYSTEMS = (
     LayerSystem("SMM alone, fig9 polynomial", "smm", "fig9"),
     LayerSystem("SMM alone, fig10 family", "smm", "fig10",
-                amplitudes=(0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.20, 0.25, 0.30)),
+                amplitudes=(0.02, 0.04, 0.06, 0.08, 0.12, 0.16, 0.20, 0.25, 0.30, 0.35, 0.40, 0.50)),
     LayerSystem("ATRIAS SEA 300 N m, fig9 gait", "robot", "fig9",
                 {"actuators": "sea", "torque_limit": "paper-300"}, amplitudes=(0.02, 0.04, 0.06, 0.08, 0.10, 0.12)),
     LayerSystem("ATRIAS SEA 700 N m, fig9 gait", "robot", "fig9",
@@ -447,13 +447,16 @@ LAYER_SYSTEMS = (
     LayerSystem("ideal biped, fig9 gait", "robot", "fig9", {"actuators": "ideal"}, amplitudes=_COARSE),
     LayerSystem("ATRIAS SEA 700 N m, fig10 gait", "robot", "fig10",
                 {"actuators": "sea", "torque_limit": "upgrade-700", "gait": "fig10"},
-                amplitudes=(0.04, 0.08, 0.12, 0.16, 0.20)),
+                amplitudes=(0.04, 0.08, 0.12, 0.16, 0.20, 0.25, 0.30)),
+    LayerSystem("ideal biped, fig10 gait", "robot", "fig10", {"actuators": "ideal", "gait": "fig10"},
+                amplitudes=(0.04, 0.08, 0.12, 0.16, 0.20, 0.25, 0.30)),
 )
 #: The paper's "within 80 %" (Section V: the 700 N m robot's Fig. 10 performance "is within 80 %
 #: of the performance observed for the theoretical spring mass model and for the control mapping
 #: applied to an ideal biped model"): (the robot, the reference) pairs of LAYER_SYSTEMS labels.
 LAYER_COMPARISONS = (
     ("ATRIAS SEA 700 N m, fig10 gait", "SMM alone, fig10 family"),
+    ("ATRIAS SEA 700 N m, fig10 gait", "ideal biped, fig10 gait"),
     ("ATRIAS SEA 700 N m, fig10 gait", "ideal biped, fig9 gait"),
     ("ATRIAS SEA 700 N m, fig9 gait", "SMM alone, fig9 polynomial"),
     ("ATRIAS SEA 700 N m, fig9 gait", "ideal biped, fig9 gait"),
