@@ -594,7 +594,7 @@ def test_a_policy_family_picks_the_member_of_each_predicted_apex(tmp_path):
     import warnings
 
     from atrias_pin.resolve import build_run, normalise_run_options
-    from atrias_pin.smm import SplinePolicy
+    from atrias_pin.smm import ShiftedPolicy, SplinePolicy
 
     inputs, _ = normalise_run_options({"gait": "fig10", "duration": 3.0, "torque_limit": "upgrade-700"})
     setup = build_run(inputs, normalised=True)
@@ -613,7 +613,10 @@ def test_a_policy_family_picks_the_member_of_each_predicted_apex(tmp_path):
     assert len(asked) >= 4  # the flying start and three take-offs in 3 s (strides of about 0.7 s)
     assert asked[0] == pytest.approx(1.146, abs=0.02)
     assert all(abs(y - 1.146) < 0.25 for y in asked)
-    assert isinstance(ctrl._stride_policy, SplinePolicy) and ctrl._stride_policy is not fam
+    # the member itself, or (the gait's swing.speed_correction) the member turned by a constant
+    stride = ctrl._stride_policy
+    member = stride.policy if isinstance(stride, ShiftedPolicy) else stride
+    assert isinstance(member, SplinePolicy) and stride is not fam
 
 
 def test_stance_entry_ramp_takes_the_desired_torque_from_the_measured_one_to_tau_star(robot):

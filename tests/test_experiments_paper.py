@@ -138,11 +138,9 @@ def test_layers_smm_rows_on_the_papers_tiles(tmp_path, monkeypatch):
     out here (the slow quick test runs them)."""
     import atrias_pin.experiments.paper as paper
 
-    monkeypatch.setattr(paper, "LAYER_SYSTEMS", tuple(s for s in paper.LAYER_SYSTEMS if s.kind == "smm")
-                        + (paper.LayerSystem("ATRIAS SEA 700 N m, fig10 gait", "smm", "fig10"),
-                           paper.LayerSystem("ideal biped, fig9 gait", "smm", "fig9"),
-                           paper.LayerSystem("ATRIAS SEA 700 N m, fig9 gait", "smm", "fig9"),
-                           paper.LayerSystem("ATRIAS SEA 300 N m, fig9 gait", "smm", "fig9")))
+    # every robot system stood in for by the SMM on its gait, under its own label (the comparisons need them)
+    monkeypatch.setattr(paper, "LAYER_SYSTEMS", tuple(s if s.kind == "smm" else paper.LayerSystem(s.label, "smm", s.gait)
+                                                      for s in paper.LAYER_SYSTEMS))
     r = run_experiment("layers", tmp_path / "l", quick=True)
     claims = r.claims.set_index("claim")
     row = claims.loc["robust runs, SMM alone, fig9 polynomial, A = 0.04"]
