@@ -262,7 +262,8 @@ class RunningController:
         self._rebounds = 0
         self.rest_length = self.params.stance.rest_length  # eq. (1)'s l0 this stance (_impact_rest_length)
         self.last_stance_duration = 0.2
-        self._stance_durations = [0.2]  # the last hop.stance_average stances (their mean is T_s)
+        self._stance_durations = [0.2]  # the last hop.stance_average stances
+        self._neutral_stance_time = 0.2  # their mean: T_s of the hop's neutral point
         self.last_stride_duration = None  # the primary's last take-off to take-off (hop.deadbeat_share)
         self._last_takeoff_time = None
         self.plans: dict[str, CubicTrajectory | None] = {s: None for s in SIDES}
@@ -435,6 +436,7 @@ class RunningController:
                     self.last_stance_duration = max(t - td, 0.05)
                     n = self.params.hop.stance_average
                     self._stance_durations = (self._stance_durations + [self.last_stance_duration])[-n:]
+                    self._neutral_stance_time = stance_duration_estimate(self._stance_durations, n)
                 if self._last_takeoff_time is not None:
                     self.last_stride_duration = t - self._last_takeoff_time
                 self._last_takeoff_time = t
@@ -585,8 +587,7 @@ class RunningController:
         if self.stage != "run":
             e = self.estimator.estimate
             v = float(e.com_velocity_average[0])
-            ts = stance_duration_estimate(self._stance_durations, self.params.hop.stance_average)
-            return hop_placement_angle(v, ts, self._desired_speed(float(e.time)),
+            return hop_placement_angle(v, self._neutral_stance_time, self._desired_speed(float(e.time)),
                                        self.params, self.last_stride_duration, self.energy.gravity), 0.0, 0.0
         if self._stride_policy is not self.policy:  # a family's member (a spline): its own derivatives
             return policy_angle(self._stride_policy, t_policy)

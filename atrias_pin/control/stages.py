@@ -109,8 +109,7 @@ def member_speed(family, apex_height: float) -> float:
     family's own E_sys, m and g (the "ground" reference: every member starts at E_sys)."""
     ys = family.member_apex
     y = min(max(float(apex_height), float(ys[0])), float(ys[-1]))
-    p = family.params
-    return math.sqrt(max(2.0 * (family.system_energy / p.mass - p.gravity * y), 0.0))
+    return family.params.apex_speed_for_energy(family.system_energy, y)  # members stay below E_sys / (m g)
 
 
 def stride_policy(policy, apex_height: float, apex_speed: float, swing_params):
